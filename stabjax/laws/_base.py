@@ -1,0 +1,195 @@
+"""Base classes shared by every feedback law.
+
+A law is an immutable ``equinox.Module`` whose numeric fields are its parameters (named
+as in the paper). Numeric fields are arrays, so a law can carry a batch axis on any of
+them and be ``vmap``-ed over (a gain sweep in one compiled call). Its static structure
+(which phases exist, which variant of a formula) is marked static.
+
+Every law is called as ``law(t, x) -> u`` with ``x`` of shape ``(..., n)``. Laws are
+*time-piecewise stationary*: on each phase the law is a continuous stationary feedback
+``phase_feedbacks()[i](x)``. Autonomous laws have one phase; the paper's periodic laws
+have phase 1 on [kT, kT + T/2] and phase 2 on (kT + T/2, (k+1)T) (``defTPC``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Callable, NamedTuple
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ..theory import TheoryReport
+
+
+def as_parameter(value):
+    """Converter for numeric law parameters: a floating-point JAX array."""
+    array = jnp.asarray(value)
+    if not jnp.issubdtype(array.dtype, jnp.floating):
+        array = array.astype(jnp.result_type(float))
+    return array
+
+
+def concrete(value):
+    """The value as a numpy array, or ``None`` while it is traced (inside jit/vmap)."""
+    try:
+        return np.asarray(value, dtype=float)
+    except (jax.errors.TracerArrayConversionError, jax.errors.ConcretizationTypeError, TypeError):
+        return None
+
+
+class PhaseHomogeneity(NamedTuple):
+    """Weights r and degree κ of the closed loop on one phase, as the paper gives them.
+
+    ``weights`` covers the full state; ``stated`` says which part the paper states and
+    which part stabjax derived (the paper often gives weights only for a subsystem).
+    """
+
+    weights: tuple
+    degree: object
+    stated: str
+
+
+class FeedbackLaw(eqx.Module):
+    """Base class of every feedback law ``u = law(t, x)``."""
+
+    @property
+    def name(self) -> str:
+        return type(self).law_name
+
+    law_name = "feedback_law"
+    #: label of the formula the law transcribes
+    label = ""
+    #: the theorem whose hypotheses ``theory()`` reports
+    theorem = ""
+    #: names of the systems (``stabjax.systems``) the law is written for
+    systems = ()
+    n_states = 0
+    n_controls = 1
+
+    # -- structure ---------------------------------------------------------------------
+    @property
+    def period(self):
+        """The period T of a periodic law, ``None`` for an autonomous law."""
+        return None
+
+    def phase_feedbacks(self) -> tuple[Callable, ...]:
+        """The continuous stationary feedback of each phase, in time order."""
+        raise NotImplementedError
+
+    def phase_fractions(self) -> tuple[float, ...]:
+        """Length of each phase as a fraction of the period (``(1.0,)`` when autonomous)."""
+        return (1.0,)
+
+    def homogeneity(self) -> tuple[PhaseHomogeneity, ...]:
+        """Weights and degree of the closed loop on each phase."""
+        raise NotImplementedError
+
+    @property
+    def degree(self):
+        """The homogeneity degree κ of the closed loop on the last phase (where it settles)."""
+        return self.homogeneity()[-1].degree
+
+    @property
+    def weights(self):
+        """The weights r of the closed loop on the last phase."""
+        return self.homogeneity()[-1].weights
+
+    def theory(self) -> TheoryReport:
+        """Every hypothesis of the law's theorem with both sides and whether it holds."""
+        raise NotImplementedError
+
+    # -- parameters --------------------------------------------------------------------
+    @property
+    def parameters(self) -> dict:
+        """The numeric parameters, by their paper names."""
+        return {
+            f.name: getattr(self, f.name)
+            for f in dataclasses.fields(self)
+            if not f.metadata.get("static", False)
+        }
+
+    def replace(self, **parameters) -> "FeedbackLaw":
+        """A copy with some parameters changed (validated like a new law)."""
+        unknown = set(parameters) - set(self.parameters)
+        if unknown:
+            raise ValueError(
+                f"{self.name}: unknown parameter(s) {sorted(unknown)}; "
+                f"parameters are {sorted(self.parameters)}"
+            )
+        static = {
+            f.name: getattr(self, f.name)
+            for f in dataclasses.fields(self)
+            if f.metadata.get("static", False)
+        }
+        return type(self)(**{**self.parameters, **static, **parameters})
+
+    # -- validation helpers ------------------------------------------------------------
+    def _require_finite(self):
+        for key, value in self.parameters.items():
+            array = concrete(value)
+            if array is not None and not np.all(np.isfinite(array)):
+                raise ValueError(f"{self.name}: parameter {key} = {array} must be finite")
+
+    def _require(self, parameter: str, value, ok: Callable, bound: str, label: str):
+        """Raise ``ValueError`` when a concrete ``value`` violates ``bound``."""
+        array = concrete(value)
+        if array is not None and not np.all(ok(array)):
+            raise ValueError(
+                f"{self.name}: {parameter} = {_short(array)} violates {bound}, "
+                f"needed for ({label}) to be defined and continuous"
+            )
+
+
+def _short(array) -> str:
+    array = np.asarray(array)
+    return f"{float(array):.6g}" if array.ndim == 0 else np.array2string(array, precision=6, threshold=6)
+
+
+class AutonomousLaw(FeedbackLaw):
+    """A stationary feedback u = feedback(x) (one phase)."""
+
+    def feedback(self, x):
+        raise NotImplementedError
+
+    def phase_feedbacks(self):
+        return (self.feedback,)
+
+    def __call__(self, t, x):
+        del t
+        return self.feedback(jnp.asarray(x))
+
+
+class TwoPhasePeriodicLaw(FeedbackLaw):
+    """A T-periodic law with phase 1 on [kT, kT + T/2] and phase 2 on (kT + T/2, (k+1)T).
+
+    Subclasses have a parameter ``T`` and define ``phase_1(x)`` and ``phase_2(x)``.
+    """
+
+    @property
+    def period(self):
+        return self.T
+
+    def phase_1(self, x):
+        raise NotImplementedError
+
+    def phase_2(self, x):
+        raise NotImplementedError
+
+    def phase_feedbacks(self):
+        return (self.phase_1, self.phase_2)
+
+    def phase_fractions(self):
+        return (0.5, 0.5)
+
+    def phase_index(self, t):
+        """0 on [kT, kT + T/2], 1 on (kT + T/2, (k+1)T) (``u1u2_unicycle_en0_fast4``)."""
+        tau = jnp.mod(jnp.asarray(t), self.T)
+        return jnp.where(tau <= self.T / 2, 0, 1)
+
+    def __call__(self, t, x):
+        x = jnp.asarray(x)
+        in_phase_1 = self.phase_index(t) == 0
+        return jnp.where(jnp.expand_dims(in_phase_1, -1), self.phase_1(x), self.phase_2(x))
