@@ -1,0 +1,42 @@
+"""The ``stabjax`` command line: a thin layer over the library.
+
+Each command lives in its own module exposing a ``click`` command named ``command``;
+library errors (``ValueError``, ``stabjax.sweep.SpecError``, …) become usage errors
+with exit status 2 (see ``_errors.py``), never tracebacks.
+"""
+
+import importlib
+
+import click
+
+from .. import __version__
+
+#: command name -> module of this package defining ``command``
+COMMANDS = {
+    "simulate": "simulate",
+    "sweep": "sweep",
+    "audit": "audit",
+    "plot": "plot",
+    "bench": "bench",
+}
+
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(__version__, prog_name="stabjax")
+def main():
+    """Batch simulation and gain sweeps of small-time stabilizing feedback laws."""
+
+
+def _register():
+    for name, module_name in COMMANDS.items():
+        qualified = f"{__name__}.{module_name}"
+        try:
+            module = importlib.import_module(qualified)
+        except ModuleNotFoundError as error:
+            if error.name == qualified:
+                continue
+            raise
+        main.add_command(module.command, name)
+
+
+_register()
