@@ -6,7 +6,7 @@ import click
 
 
 def translate_errors(function):
-    """Decorator for CLI commands: ``ValueError``/``KeyError``/``FileNotFoundError`` → ``click.UsageError``."""
+    """Decorator for CLI commands: ``ValueError``, ``KeyError``, ``FileNotFoundError`` → ``click.UsageError``."""
 
     @functools.wraps(function)
     def wrapper(*args, **kwargs):
@@ -16,7 +16,7 @@ def translate_errors(function):
             raise
         except FileNotFoundError as error:
             raise click.UsageError(f"file not found: {error.filename or error}") from None
-        except (ValueError, KeyError, TypeError) as error:
+        except (ValueError, KeyError) as error:
             message = error.args[0] if error.args else str(error)
             raise click.UsageError(str(message)) from None
 
