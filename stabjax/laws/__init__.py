@@ -20,6 +20,7 @@ from .double_integrator import (
     di_g2,
     di_modified,
 )
+from .defaults import DEFAULT_PARAMETERS, default_law
 from .integrator import IntegratorPowerLaw, integrator_power
 from .slider import SliderLaw, slider, slider_homogeneous, slider_weights
 from .unicycle import UnicycleLaw, unicycle
@@ -37,6 +38,7 @@ LAWS = {
 }
 
 __all__ = [
+    "DEFAULT_PARAMETERS",
     "LAWS",
     "AutonomousLaw",
     "BacksteppingLaw",
@@ -56,6 +58,7 @@ __all__ = [
     "backstepping_law",
     "backstepping_step",
     "chain_of_integrators_law",
+    "default_law",
     "di_desingularized",
     "di_g1",
     "di_g2",
