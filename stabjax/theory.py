@@ -146,7 +146,8 @@ class TheoryReport:
         checkable = [c.holds for c in self.conditions if c.holds is not None]
         if not checkable:
             return True
-        result = np.logical_and.reduce([np.asarray(c) for c in checkable])
+        # conditions on unbatched parameters are scalars: broadcast before reducing
+        result = np.logical_and.reduce(np.broadcast_arrays(*[np.asarray(c) for c in checkable]))
         return bool(result) if np.ndim(result) == 0 else result
 
     @property
