@@ -516,6 +516,8 @@ def simulate(
                 return _simulate_chunk(p, x, plan=plan_, method=method, **scalars)
         return _run_pairs(chunk_fn, params_flat, x0_device, pairs[0], pairs[1], chunk_size, report)
 
+    if method == "reference":
+        chunk_size = min(chunk_size, 256)  # the reference saves the whole grid per trajectory
     metrics = run(plan)
     shape = batch_shape + (n_states,)
 
