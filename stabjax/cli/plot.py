@@ -1,0 +1,60 @@
+"""``stabjax plot RESULT -o FILE``: draw a sweep result (``docs/DATASET.md``)."""
+
+from __future__ import annotations
+
+import os
+
+import click
+
+from ._errors import translate_errors
+
+
+def open_dataset(path):
+    """Open a sweep result: ``stabjax.sweep.open_result`` when available, else xarray directly."""
+    if not os.path.exists(path):
+        raise FileNotFoundError(path)
+    try:
+        from ..sweep import open_result
+    except ImportError:
+        open_result = None
+    if open_result is not None:
+        return open_result(path)
+    import xarray as xr
+
+    if path.rstrip("/").endswith(".zarr"):
+        return xr.open_zarr(path)
+    return xr.open_dataset(path)
+
+
+@click.command()
+@click.argument("result", type=click.Path(dir_okay=True))
+@click.option("--kind", type=click.Choice(["basin", "settling", "fraction"]), default=None,
+              help="Plot kind (default: chosen from the dataset's dimensions).")
+@click.option("--sel", "selection", multiple=True, metavar="NAME=VALUE",
+              help="Fix a swept parameter not on the axes (repeatable; default: its first value).")
+@click.option("-x", "x", default=None, help="Quantity on the x axis (a state for basin, a parameter otherwise).")
+@click.option("-y", "y", default=None, help="Quantity on the y axis (basin and fraction).")
+@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False),
+              help="Output file: .png, .pdf or .svg.")
+@click.option("--dpi", default=150, show_default=True, type=click.IntRange(30, 1200))
+@translate_errors
+def command(result, kind, selection, x, y, output, dpi):
+    """Draw the sweep result RESULT (NetCDF or Zarr) into a PNG, PDF or SVG file."""
+    from .. import plots
+    from ..plots._data import parse_selection
+
+    if os.path.splitext(output)[1].lower() not in plots._style.FORMATS:
+        raise click.BadParameter("extension must be .png, .pdf or .svg", param_hint="-o/--output")
+    sel = parse_selection(selection)
+    ds = open_dataset(result)
+    kind = kind or plots.choose_kind(ds)
+    options = {}
+    if kind == "settling":
+        if y is not None:
+            raise ValueError("-y: the settling plot has the settling time on its y axis")
+        options["parameter"] = x
+    else:
+        options.update(x=x, y=y)
+    fig = plots.plot(ds, kind, sel=sel, **options)
+    plots.save_figure(fig, output, dpi=dpi)
+    click.echo(f"{kind} plot of {result} -> {output}")

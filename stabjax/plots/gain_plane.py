@@ -1,0 +1,136 @@
+"""Basin fraction over two swept parameters, with its confidence and the theorem's boundary."""
+
+from __future__ import annotations
+
+import numpy as np
+from matplotlib.lines import Line2D
+
+from . import _data
+from .settling import _is_log_spaced
+from ._style import THEORY_COLOUR, new_figure
+
+
+def basin_fraction_map(ds, *, x=None, y=None, sel=None, annotate=None, fig=None):
+    """Heatmap of the basin fraction over two swept parameters, next to its 95% interval width.
+
+    The sufficient-condition boundary of the law's theorem (for example k3 = h(l, κ2, ν, k2)
+    for the unicycle, k4 = 2^{−2κ2} k3^{1/(1+κ2)} for the slider) is drawn on both panels
+    as the zero level of lhs − rhs of each condition that changes verdict across the plane,
+    evaluated on a fine grid by the law's own ``theory()`` (which calls ``stabjax.h``,
+    ``stabjax.g``, ``stabjax.slider_k4_bound``). Without a rebuildable law it falls back to
+    the dataset's ``theory_holds`` at the swept points.
+
+    Args:
+        ds: a sweep dataset with at least two swept parameters.
+        x, y: the parameters on the axes (default: the first two swept).
+        sel: values for the other swept parameters (default: their first values).
+        annotate: write each cell's fraction in it (default: when the grid has ≤ 100 cells).
+        fig: an existing figure (default: a new one).
+    """
+    swept = _data.swept_dims(ds)
+    if len(swept) < 2:
+        raise ValueError(f"basin-fraction map needs two swept parameters; this dataset sweeps {swept}")
+    x = x or next(d for d in swept if d != y)
+    y = y or next(d for d in swept if d != x)
+    for name in (x, y):
+        if name not in swept:
+            raise ValueError(f"basin-fraction map: {name!r} is not swept; swept parameters are {swept}")
+    if x == y:
+        raise ValueError(f"basin-fraction map: x and y must differ, both are {x!r}")
+    ds, chosen = _data.select(ds, keep=[x, y], selection=sel)
+    fraction, lower, upper = (v.transpose(y, x) for v in _data.basin_fraction(ds))
+    xs, ys = np.asarray(ds[x].values, float), np.asarray(ds[y].values, float)
+    fig = fig or new_figure(11.0, 4.6)
+    ax_fraction, ax_width = fig.subplots(1, 2, sharex=True, sharey=True)
+    image = ax_fraction.pcolormesh(xs, ys, fraction.values, cmap="magma", vmin=0, vmax=1, shading="nearest")
+    fig.colorbar(image, ax=ax_fraction).set_label("basin fraction [1]")
+    width = upper.values - lower.values
+    image = ax_width.pcolormesh(xs, ys, width, cmap="Greys", vmin=0, vmax=max(float(np.nanmax(width)), 1e-3),
+                                shading="nearest")
+    fig.colorbar(image, ax=ax_width).set_label("width of 95% Wilson interval [1]")
+    if annotate is None:
+        annotate = xs.size * ys.size <= 100
+    if annotate:
+        for j, yv in enumerate(ys):
+            for i, xv in enumerate(xs):
+                value = fraction.values[j, i]
+                ax_fraction.text(xv, yv, f"{value:.2f}", ha="center", va="center", fontsize=6,
+                                 color="black" if value > 0.5 else "white")
+    log_x, log_y = _is_log_spaced(xs), _is_log_spaced(ys)
+    handles = _draw_boundary((ax_fraction, ax_width), ds, x, y, xs, ys, log_x, log_y)
+    for ax in (ax_fraction, ax_width):
+        ax.set_xlabel(_data.axis_label(ds, x))
+        ax.set_ylabel(_data.axis_label(ds, y))
+        if log_x:
+            ax.set_xscale("log")
+        if log_y:
+            ax.set_yscale("log")
+        ax.set_xlim(_span(xs, log_x))
+        ax.set_ylim(_span(ys, log_y))
+    if handles:
+        ax_fraction.legend(handles=handles, fontsize="small", loc="upper left", framealpha=0.85)
+    n_ic = int(np.prod([ds.sizes[d] for d in _data.ic_dims(ds)]))
+    title = ds.attrs.get("title") or f"{ds.attrs.get('law', '')} basin fraction"
+    fig.suptitle(f"{title}: basin fraction over {n_ic} initial states per cell"
+                 + (f"\nat {chosen}" if chosen else ""), fontsize="medium")
+    ax_fraction.set_title("basin fraction", fontsize="small")
+    ax_width.set_title("confidence: 95% interval width", fontsize="small")
+    return fig
+
+
+def _draw_boundary(axes, ds, x, y, xs, ys, log_x, log_y):
+    fine_x = _fine(xs, log_x)
+    fine_y = _fine(ys, log_y)
+    from .settling import chosen_fixed
+
+    report = _data.theory_on_grid(ds, {x: fine_x, y: fine_y}, chosen_fixed(ds, x))
+    handles = []
+    if report is not None:
+        shape = (fine_x.size, fine_y.size)
+        styles = ["-", "--", ":", "-."]
+        for index, (condition, margin) in enumerate(_data.varying_conditions(report, shape)):
+            style = styles[index % len(styles)]
+            for ax in axes:
+                ax.contour(fine_x, fine_y, margin.T, levels=[0.0], colors=[THEORY_COLOUR],
+                           linewidths=1.8, linestyles=[style])
+            handles.append(Line2D([], [], color=THEORY_COLOUR, ls=style, lw=1.8,
+                                  label=f"{condition.lhs_name} = {condition.rhs_name} ({condition.label})"))
+        holds = _data.holds_on_grid(report, shape)
+        if holds.any() and not holds.all():
+            for ax in axes:
+                ax.contourf(fine_x, fine_y, holds.T.astype(float), levels=[0.5, 1.5], colors="none",
+                            hatches=["//"])
+            handles.append(_hatch_handle())
+        return handles
+    if "theory_holds" in ds:
+        holds = ds["theory_holds"].transpose(y, x).values == 1
+        if holds.any() and not holds.all():
+            for ax in axes:
+                ax.contour(xs, ys, holds.astype(float), levels=[0.5], colors=[THEORY_COLOUR], linewidths=1.8)
+            handles.append(Line2D([], [], color=THEORY_COLOUR, lw=1.8,
+                                  label="sufficient condition boundary (grid points)"))
+    return handles
+
+
+def _hatch_handle():
+    from matplotlib.patches import Patch
+
+    return Patch(facecolor="none", edgecolor="0.2", hatch="//", label="theorem's conditions hold")
+
+
+def _fine(values, log):
+    """400 points across the drawn span (half a cell beyond the swept values), kept positive."""
+    low, high = _span(values, log)
+    if np.all(values > 0):
+        low = max(low, values.min() / 2)
+    return np.geomspace(low, high, 400) if log else np.linspace(low, high, 400)
+
+
+def _span(values, log):
+    if values.size < 2:
+        return values[0] - 0.5, values[0] + 0.5
+    if log:
+        ratio = np.sqrt(values[1] / values[0])
+        return values[0] / ratio, values[-1] * ratio
+    step = (values[1] - values[0]) / 2
+    return values[0] - step, values[-1] + step
