@@ -1,0 +1,137 @@
+"""``stabjax simulate LAW``: a few initial conditions from the command line."""
+
+from __future__ import annotations
+
+import click
+import numpy as np
+
+from ._errors import translate_errors
+
+
+def _parse_param(text):
+    name, sep, value = text.partition("=")
+    if not sep or not name:
+        raise click.BadParameter(f"expected NAME=VALUE, got {text!r}", param_hint="--param")
+    try:
+        return name.strip(), float(value)
+    except ValueError:
+        raise click.BadParameter(f"{name}: expected a number, got {value!r}", param_hint="--param") from None
+
+
+def _parse_state(text, n):
+    try:
+        values = [float(v) for v in text.split(",")]
+    except ValueError:
+        raise click.BadParameter(f"expected {n} comma-separated numbers, got {text!r}", param_hint="--x0") from None
+    if len(values) != n:
+        raise click.BadParameter(f"expected {n} comma-separated numbers, got {len(values)} in {text!r}",
+                                 param_hint="--x0")
+    return values
+
+
+@click.command(context_settings={"help_option_names": ["-h", "--help"]})
+@click.argument("law")
+@click.option("--system", default=None, help="System name (default: the law's first system, e.g. unicycle).")
+@click.option("--param", "params", multiple=True, metavar="NAME=VALUE",
+              help="Law parameter (repeatable); unset ones take the law's defaults.")
+@click.option("--x0", "x0", multiple=True, metavar="X1,X2,...", help="Initial state (repeatable).")
+@click.option("--periods", type=float, default=None, help="Horizon in periods (periodic laws).")
+@click.option("--t1", type=float, default=None, help="Horizon in seconds.")
+@click.option("--steps-per-half-period", type=int, default=None, help="Steps per half period (periodic laws).")
+@click.option("--dt", type=float, default=None, help="Step size (autonomous laws).")
+@click.option("--steps", type=int, default=None, help="Total number of steps.")
+@click.option("--method", default="rk4", show_default=True,
+              help="euler | heun | rk4 | semi_implicit_euler | reference")
+@click.option("--tol", type=float, default=None, help="Settling tolerance on |x|_inf (default: the simulator's).")
+@click.option("--certify", is_flag=True, help="Re-run at dt/2 and report whether results agree.")
+@click.option("--trajectory", "trajectory_path", type=click.Path(), default=None,
+              help="Also write the trajectories (states, controls) to this NetCDF file.")
+@click.option("--save-every", type=int, default=1, show_default=True, help="Trajectory: keep every k-th step.")
+@translate_errors
+def command(law, system, params, x0, periods, t1, steps_per_half_period, dt, steps, method, tol, certify,
+            trajectory_path, save_every):
+    """Simulate LAW from the initial states given with --x0 and print a table.
+
+    Example: stabjax simulate unicycle --system unicycle --param T=2 --param k2=1
+    --x0 0.1,0.05,-0.02 --periods 2 --steps-per-half-period 500
+    """
+    import warnings
+
+    from .. import simulate as simulate_fn
+    from .. import trajectory as trajectory_fn
+    from ..laws.defaults import default_law
+    from ..systems import SYSTEMS
+
+    built = default_law(law, **dict(_parse_param(p) for p in params))
+    system_name = system or built.systems[0]
+    if system_name not in SYSTEMS:
+        raise ValueError(f"--system: unknown system {system_name!r}; systems are {sorted(SYSTEMS)}")
+    if system_name not in built.systems:
+        raise ValueError(f"--system: law {law} is written for {list(built.systems)}, not {system_name!r}")
+    factory = SYSTEMS[system_name]
+    import inspect
+
+    system_args = {p: built.parameters[p] for p in inspect.signature(factory).parameters}
+    plant = factory(**system_args)
+    if not x0:
+        raise click.UsageError("give at least one initial state with --x0")
+    states = np.array([_parse_state(s, plant.n_states) for s in x0])
+    if periods is None and t1 is None:
+        periods = 2.0 if built.period is not None else None
+        if periods is None:
+            raise click.UsageError("give the horizon: --t1 (autonomous law)")
+    horizon = {"periods": periods, "t1": t1}
+    step = {"steps_per_half_period": steps_per_half_period, "dt": dt, "steps": steps}
+    if all(v is None for v in step.values()):
+        step = {"steps_per_half_period": 500} if built.period is not None else {"steps": 2000}
+    options = {k: v for k, v in {**horizon, **step}.items() if v is not None}
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        result = simulate_fn(plant, built, states, method=method, tol=tol, certify=certify, **options)
+    status_names = ["settled", "not_settled", "chattering", "diverged"]
+    names = plant.state_names
+    header = ["#", *(f"{n}(0)" for n in names), *(f"{n}(t1)" for n in names), "|x(t1)|", "status",
+              "settling_time"]
+    if certify:
+        header.append("certified")
+    rows = []
+    for i, state in enumerate(states):
+        row = [str(i), *(f"{v:.4g}" for v in state), *(f"{v:.3e}" for v in result.final_state[i]),
+               f"{result.final_norm[i]:.3e}", status_names[int(result.status[i])],
+               f"{result.settling_time[i]:.4f}" if np.isfinite(result.settling_time[i]) else "inf"]
+        if certify:
+            row.append({1: "yes", 0: "NO", -1: "-"}[int(result.certified[i])])
+        rows.append(row)
+    widths = [max(len(r[j]) for r in [header, *rows]) for j in range(len(header))]
+    click.echo(f"{built.name} on {plant.name}, {method}, dt = {float(np.max(result.dt)):.4g} s, "
+               f"horizon {float(np.max(result.t1)):.4g} s, tol = {result.tol:.3g}")
+    for r in [header, *rows]:
+        click.echo("  ".join(v.rjust(w) for v, w in zip(r, widths)))
+    for warning in caught:
+        click.echo(f"warning: {warning.message}", err=True)
+    if trajectory_path:
+        if method == "reference":
+            raise click.UsageError("--trajectory needs a fixed-step method")
+        traj = trajectory_fn(plant, built, states, method=method, save_every=save_every, **options)
+        _write_trajectory(traj, plant, built, trajectory_path)
+        click.echo(f"wrote {trajectory_path}")
+
+
+def _write_trajectory(traj, plant, law, path):
+    import xarray as xr
+
+    dataset = xr.Dataset(
+        {
+            "x": (("trajectory", "time", "state"), traj.x, {"long_name": "state", "units": "1"}),
+            "u": (("trajectory", "time", "control"), traj.u, {"long_name": "control", "units": "1"}),
+            "phase": (("time",), traj.phase, {"long_name": "phase of the law (0: first half period)", "units": "1"}),
+        },
+        coords={
+            "time": ("time", traj.t, {"long_name": "time", "units": "s"}),
+            "state": ("state", np.array(plant.state_names, dtype=object)),
+            "control": ("control", np.array(plant.control_names, dtype=object)),
+        },
+        attrs={"law": law.name, "system": plant.name, "method": traj.method, "dt": traj.dt,
+               "parameters": str({k: float(np.asarray(v)) for k, v in law.parameters.items()})},
+    )
+    dataset.to_netcdf(path, engine="h5netcdf")

@@ -1,0 +1,78 @@
+"""Gain sweeps: spec files, chunked resumable runs, the labelled dataset, basin measures.
+
+``run_sweep(spec)`` returns the ``xarray.Dataset`` described in ``docs/DATASET.md``;
+``sweep_to_file(spec, out)`` writes it (resuming from ``OUT.partial/``), as
+``stabjax sweep SPEC -o OUT`` does; ``open_result(path)`` reads one back.
+"""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+from .basin import (
+    basin_fraction,
+    basin_radius_from_grid,
+    settled_by_fraction,
+    settling_time_quantiles,
+    wilson_interval,
+)
+from .dataset import build_dataset, open_result, write_dataset
+from .initial_conditions import dilate, homogeneous_norm
+from .runner import execute, plan_sweep
+from .spec import Spec, SpecError, load_spec, parse_spec
+
+
+def _as_spec(spec) -> Spec:
+    return spec if isinstance(spec, Spec) else load_spec(spec)
+
+
+def run_sweep(spec, *, simulate=None, partial_dir=None, progress=None, after_chunk=None):
+    """Run a sweep (a :class:`Spec` or a spec file path) and return its Dataset."""
+    plan = plan_sweep(_as_spec(spec))
+    result = execute(plan, simulate=simulate, partial_dir=partial_dir, progress=progress,
+                     after_chunk=after_chunk)
+    return build_dataset(result)
+
+
+def partial_path(out) -> Path:
+    """Where unfinished chunks of a run writing ``out`` are kept."""
+    out = Path(out)
+    return out.with_name(out.name.rstrip("/") + ".partial")
+
+
+def sweep_to_file(spec, out, *, simulate=None, progress=None, after_chunk=None):
+    """Run (or resume) a sweep and write it to ``out``; returns the Dataset.
+
+    Finished chunks live in ``OUT.partial/`` until the final file has been written
+    (to a temporary name, then renamed), so an interrupted run resumes where it stopped.
+    """
+    partial = partial_path(out)
+    dataset = run_sweep(spec, simulate=simulate, partial_dir=partial, progress=progress,
+                        after_chunk=after_chunk)
+    write_dataset(dataset, out)
+    shutil.rmtree(partial, ignore_errors=True)
+    return dataset
+
+
+__all__ = [
+    "Spec",
+    "SpecError",
+    "basin_fraction",
+    "basin_radius_from_grid",
+    "build_dataset",
+    "dilate",
+    "execute",
+    "homogeneous_norm",
+    "load_spec",
+    "open_result",
+    "parse_spec",
+    "partial_path",
+    "plan_sweep",
+    "run_sweep",
+    "settled_by_fraction",
+    "settling_time_quantiles",
+    "sweep_to_file",
+    "wilson_interval",
+    "write_dataset",
+]

@@ -1,0 +1,290 @@
+"""The labelled layer: a finished sweep as an ``xarray.Dataset`` (``docs/DATASET.md``)."""
+
+from __future__ import annotations
+
+import importlib.metadata
+import json
+import os
+import shutil
+from pathlib import Path
+
+import numpy as np
+import xarray as xr
+
+from ..laws import LAWS
+from . import basin
+from .runner import SweepResult
+
+STATUS_MEANINGS = "settled not_settled chattering diverged"
+
+_LONG_NAMES = {
+    "T": "period T", "nu": "exponent ν", "mu": "exponent μ", "l": "desingularizing power l",
+    "kappa": "homogeneity degree κ", "kappa1": "homogeneity degree κ1", "kappa2": "homogeneity degree κ2",
+    "k": "gain k",
+}
+
+_VARIABLES = {
+    "settling_time": ("s", "settling time (extrapolated to tolerance 0; inf when not settled)"),
+    "settling_time_error": ("s", "error estimate of the settling time"),
+    "settling_time_at_tol": ("s", "last exit time from the tolerance ball"),
+    "converged": ("1", "settled within tolerance by the horizon"),
+    "status": ("1", "trajectory status"),
+    "max_norm": ("1", "peak max-norm |x|_inf along the trajectory"),
+    "final_norm": ("1", "max-norm |x(t1)|_inf at the horizon"),
+    "floor": ("1", "chattering floor: peak |x|_inf over the last half period (last 10% of the horizon)"),
+    "certified": ("1", "classification and settling time survive halving the step (-1: not checked)"),
+    "settling_time_refined": ("s", "settling time at half the step (NaN: not checked)"),
+    "status_refined": ("1", "trajectory status at half the step (-1: not checked)"),
+}
+
+
+def parameter_long_name(name: str) -> str:
+    if name in _LONG_NAMES:
+        return _LONG_NAMES[name]
+    if name.startswith("k") and name[1:].isdigit():
+        return f"gain k{name[1:]}"
+    return name
+
+
+def _version(package: str) -> str:
+    try:
+        return importlib.metadata.version(package)
+    except importlib.metadata.PackageNotFoundError:
+        return "unknown"
+
+
+def _settled_horizon(law_name, values, spec):
+    """Horizon for ``settled_by_horizon_fraction``: T (unicycle), 2T (slider), else the simulation horizon."""
+    integration = spec.integration
+    if "T" in values:
+        T = values["T"]
+        if law_name == "unicycle":
+            return T, "T"
+        if law_name.startswith("slider"):
+            return 2 * T, "2T"
+        if integration.periods is not None:
+            return integration.periods * T, f"{integration.periods:g} T (the horizon)"
+    return np.full_like(next(iter(values.values())), integration.t1, dtype=float), "t1 (the horizon)"
+
+
+def build_dataset(result: SweepResult) -> xr.Dataset:
+    """Assemble the labelled dataset of a finished sweep."""
+    plan = result.plan
+    spec = plan.spec
+    ics = plan.initial_conditions
+    swept = dict(spec.swept)
+    param_dims = (("law",) if spec.law_dimension else ()) + spec.swept_names
+    param_shape = ((len(spec.laws),) if spec.law_dimension else ()) + tuple(len(swept[p]) for p in spec.swept_names)
+    ic_dims = ics.dims
+    n_ic = len(ic_dims)
+
+    def full(per_law_arrays, trailing_dims=(), trailing_shape=(), fill=None):
+        """Broadcast per-law arrays (law.shape + trailing) onto the full parameter grid."""
+        stacked = []
+        for law_plan, array in zip(plan.laws, per_law_arrays):
+            array = np.asarray(array)
+            shape = []
+            for p in spec.swept_names:
+                shape.append(len(swept[p]) if p in law_plan.swept else 1)
+            array = array.reshape(tuple(shape) + tuple(trailing_shape))
+            target = tuple(len(swept[p]) for p in spec.swept_names) + tuple(trailing_shape)
+            stacked.append(np.broadcast_to(array, target))
+        out = np.stack(stacked) if spec.law_dimension else stacked[0]
+        return out
+
+    data_vars = {}
+    fields = result.fields[0].keys()
+    for name in fields:
+        per_law = [fields_of_law[name] for fields_of_law in result.fields]
+        values = full(per_law, ic_dims, ics.shape)
+        if name == "certified":
+            refined = full([f["settling_time_refined"] for f in result.fields], ic_dims, ics.shape)
+            values = np.where(np.isnan(refined), -1, values).astype(np.int8)
+        elif name == "status_refined":
+            refined = full([f["settling_time_refined"] for f in result.fields], ic_dims, ics.shape)
+            values = np.where(np.isnan(refined), -1, values).astype(np.int8)
+        elif name in ("converged", "status"):
+            values = values.astype(np.int8)
+        units, long_name = _VARIABLES[name]
+        attrs = {"units": units, "long_name": long_name}
+        if name in ("status", "status_refined"):
+            attrs.update(flag_values=np.array([0, 1, 2, 3], dtype=np.int8), flag_meanings=STATUS_MEANINGS)
+        data_vars[name] = (param_dims + ic_dims, values, attrs)
+
+    data_vars["initial_state"] = (
+        ic_dims + ("state",), ics.grid_shaped, {"units": "1", "long_name": "initial state x(0)"})
+
+    # theorem conditions, per parameter point
+    data_vars.update(_conditions(plan, full, param_dims))
+
+    # derived basin measures
+    converged = data_vars["converged"][1].astype(bool)
+    settling = data_vars["settling_time"][1]
+    fraction, lower, upper = basin.basin_fraction(converged, n_ic)
+    data_vars["basin_fraction"] = (param_dims, fraction, {"units": "1", "long_name": "basin fraction: share of initial conditions that converge"})
+    data_vars["basin_fraction_lower"] = (param_dims, lower, {"units": "1", "long_name": "basin fraction, lower end of the 95% Wilson interval"})
+    data_vars["basin_fraction_upper"] = (param_dims, upper, {"units": "1", "long_name": "basin fraction, upper end of the 95% Wilson interval"})
+    horizons, descriptions = zip(*(_settled_horizon(law.name, law.values, spec) for law in plan.laws))
+    horizon = full(horizons)
+    data_vars["settled_by_horizon_fraction"] = (
+        param_dims, basin.settled_by_fraction(settling, converged, horizon, n_ic),
+        {"units": "1", "long_name": "share of initial conditions settled by the horizon",
+         "horizon": "; ".join(f"{law}: {d}" for law, d in zip(spec.laws, descriptions)) if spec.law_dimension else descriptions[0]})
+    data_vars["settled_by_horizon"] = (param_dims, horizon, {"units": "s", "long_name": "horizon of settled_by_horizon_fraction"})
+    if "certified" in data_vars:
+        certified = data_vars["certified"][1]
+        checked = (certified >= 0).sum(axis=tuple(range(-n_ic, 0)))
+        with np.errstate(invalid="ignore", divide="ignore"):
+            share = (certified == 1).sum(axis=tuple(range(-n_ic, 0))) / checked
+        data_vars["certified_fraction"] = (param_dims, share, {"units": "1", "long_name": "share of checked trajectories certified at dt/2"})
+    quantiles = np.asarray(spec.quantiles, float)
+    if len(quantiles):
+        data_vars["settling_time_quantile"] = (
+            param_dims + ("quantile",), basin.settling_time_quantiles(settling, converged, quantiles, n_ic),
+            {"units": "s", "long_name": "settling-time quantile over converged initial conditions"})
+    if ics.kind == "rays":
+        data_vars["basin_radius"] = (
+            param_dims + ("direction",), full([b[0] for b in result.bisection], ("direction",), (len(ics.directions),)),
+            {"units": "1", "long_name": "basin radius along the ray: largest homogeneous radius below which every sampled point converges",
+             "bisection_steps": spec.initial_conditions.bisection_steps})
+        data_vars["basin_radius_upper"] = (
+            param_dims + ("direction",), full([b[1] for b in result.bisection], ("direction",), (len(ics.directions),)),
+            {"units": "1", "long_name": "smallest sampled homogeneous radius that fails to converge (inf: none failed)"})
+        data_vars["direction_vector"] = (
+            ("direction", "state"), ics.directions, {"units": "1", "long_name": "unit direction d (homogeneous norm 1); x0 = dilation(radius, d)"})
+
+    coords = {}
+    if spec.law_dimension:
+        coords["law"] = ("law", np.array(spec.laws, dtype=object), {"long_name": "feedback law"})
+    for p in spec.swept_names:
+        coords[p] = (p, swept[p], {"long_name": parameter_long_name(p), "units": "s" if p == "T" else "1", "swept": 1})
+    for d in ic_dims:
+        attrs = {"units": "1"}
+        if d in ics.state_names:
+            attrs["long_name"] = f"initial {d}"
+        elif d == "radius":
+            attrs["long_name"] = "homogeneous radius of the initial state"
+        else:
+            attrs["long_name"] = f"{d} index"
+        coords[d] = (d, ics.coords[d], attrs)
+    coords["state"] = ("state", np.array(ics.state_names, dtype=object), {"long_name": "state component"})
+    if len(quantiles):
+        coords["quantile"] = ("quantile", quantiles, {"units": "1", "long_name": "quantile level"})
+
+    dataset = xr.Dataset(data_vars, coords=coords, attrs=_global_attrs(result))
+    return dataset
+
+
+def _conditions(plan, full, param_dims):
+    """``condition_<name>`` (int8 0/1, -1 unknown or not a hypothesis of that law), ``_rhs``, ``theory_holds``."""
+    spec = plan.spec
+    reports = []
+    for law_plan in plan.laws:
+        law = LAWS[law_plan.name](**{p: np.asarray(v).reshape(law_plan.shape) for p, v in law_plan.values.items()})
+        reports.append(law.theory())
+    names = []
+    for report in reports:
+        names += [c.name for c in report.conditions if c.name not in names]
+    out = {}
+    for name in names:
+        holds, rhs, labels, texts, has_rhs = [], [], [], [], False
+        for law_plan, report in zip(plan.laws, reports):
+            shape = law_plan.shape
+            found = [c for c in report.conditions if c.name == name]
+            if not found:
+                holds.append(np.full(shape, -1, np.int8))
+                rhs.append(np.full(shape, np.nan))
+                continue
+            c = found[0]
+            holds.append(np.full(shape, -1, np.int8) if c.holds is None
+                         else np.broadcast_to(np.asarray(c.holds, np.int8), shape))
+            rhs_value = np.full(shape, np.nan) if c.rhs is None else np.broadcast_to(np.asarray(c.rhs, float), shape)
+            has_rhs |= c.rhs is not None and np.ndim(c.rhs) > 0 and np.ptp(rhs_value) > 0
+            rhs.append(rhs_value)
+            labels.append(f"{report.law}: {c.label}" if spec.law_dimension else c.label)
+            texts.append(f"{c.lhs_name} {c.relation} {c.rhs_name}" + (f" ({c.note})" if c.note else ""))
+        attrs = {"units": "1", "long_name": "; ".join(dict.fromkeys(texts)), "label": "; ".join(labels),
+                 "flag_values": np.array([-1, 0, 1], np.int8), "flag_meanings": "unknown fails holds"}
+        out[f"condition_{name}"] = (param_dims, full(holds).astype(np.int8), attrs)
+        if has_rhs:
+            out[f"condition_{name}_rhs"] = (param_dims, full(rhs), {"units": "1", "long_name": f"right-hand side of {attrs['long_name']}"})
+    holds_all = [np.broadcast_to(np.asarray(r.holds, np.int8), lp.shape) for r, lp in zip(reports, plan.laws)]
+    out["theory_holds"] = (param_dims, full(holds_all).astype(np.int8),
+                           {"units": "1", "long_name": "every checkable hypothesis of the theorem holds"})
+    return out
+
+
+def _global_attrs(result: SweepResult) -> dict:
+    plan = result.plan
+    spec = plan.spec
+    integration = spec.integration
+    ics = plan.initial_conditions
+    from .. import __version__
+    from .spec import build_system
+
+    attrs = {
+        "title": spec.title or f"stabjax sweep of {', '.join(spec.laws)}",
+        "system": ", ".join(dict.fromkeys(build_system(spec, law).name for law in spec.laws)),
+        "law": ", ".join(spec.laws),
+        "spec": spec.to_json(),
+        "spec_file": spec.source,
+        "stabjax_version": __version__,
+        "jax_version": _version("jax"),
+        "diffrax_version": _version("diffrax"),
+        "device": result.device,
+        "created": result.created,
+        "method": integration.method,
+        "horizon": f"{integration.periods:g} periods" if integration.periods is not None else f"t1 = {integration.t1:g} s",
+        "tol": plan.tol,
+        "tol_rule": "given in the spec" if integration.tol is not None
+        else "auto: max(default, 10 x a priori residual h^(r_i/-kappa)) over the sweep",
+        "norm": "max",
+        "dtype": integration.dtype,
+        "certify": json.dumps(integration.certify),
+        "ic_kind": "samples" if ics.kind == "samples" else ics.kind,
+        "Conventions": "CF-1.10",
+        "history": f"{result.created} stabjax sweep {spec.source}",
+    }
+    for key in ("steps_per_half_period", "dt", "steps"):
+        if getattr(integration, key) is not None:
+            attrs[key] = getattr(integration, key)
+    if ics.kind == "grid":
+        attrs["ic_fixed"] = json.dumps(ics.fixed, sort_keys=True)
+    if ics.weights is not None:
+        attrs["ic_weights"] = json.dumps(list(ics.weights))
+    if spec.initial_conditions.kind in ("box", "ball"):
+        attrs["ic_sampling"] = spec.initial_conditions.kind
+    return attrs
+
+
+# -- files -----------------------------------------------------------------------------
+def is_zarr(path) -> bool:
+    return str(path).rstrip("/").endswith(".zarr")
+
+
+def write_dataset(dataset: xr.Dataset, path):
+    """Write to a temporary name next to ``path``, then rename (a partial file never looks complete)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.writing")
+    if tmp.exists():
+        shutil.rmtree(tmp) if tmp.is_dir() else tmp.unlink()
+    if is_zarr(path):
+        dataset.to_zarr(tmp, mode="w")
+        if path.exists():
+            shutil.rmtree(path)
+        os.replace(tmp, path)
+    else:
+        dataset.to_netcdf(tmp, engine="h5netcdf")
+        os.replace(tmp, path)
+
+
+def open_result(path) -> xr.Dataset:
+    """Read a sweep result written by ``stabjax sweep`` (NetCDF or Zarr), loaded into memory."""
+    path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(path)
+    if is_zarr(path):
+        return xr.open_zarr(path).load()
+    with xr.open_dataset(path, engine="h5netcdf") as dataset:
+        return dataset.load()

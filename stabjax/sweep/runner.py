@@ -1,0 +1,327 @@
+"""Chunked, resumable execution of a sweep: parameter points × initial conditions.
+
+The work is cut into chunks (a block of parameter points × a block of initial
+conditions, at most ``integration.chunk_size`` trajectories, padded to one shape so one
+compiled function serves them all). With a ``partial_dir`` every finished chunk is saved
+there as an ``.npz`` file (written to a temporary name, then renamed) next to a
+``manifest.json`` holding the spec digest and the time the run first started; a rerun
+loads the finished chunks instead of recomputing them.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import datetime
+import inspect
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+
+from ..laws import LAWS
+from . import basin
+from .initial_conditions import InitialConditions, dilate, from_spec
+from .spec import Spec, SpecError, build_system
+
+#: per-trajectory result fields copied from ``SimulationResult``
+FIELDS = ("settling_time", "settling_time_error", "settling_time_at_tol", "converged", "status",
+          "max_norm", "final_norm", "floor")
+#: extra fields when certification is on
+CERTIFY_FIELDS = ("certified", "settling_time_refined", "status_refined")
+MANIFEST = "manifest.json"
+FORMAT_VERSION = 1
+
+
+@dataclasses.dataclass(frozen=True)
+class LawPlan:
+    """One law's share of the sweep: its swept parameters and flattened parameter points."""
+
+    index: int
+    name: str
+    swept: tuple  # names of the swept parameters this law has, in spec order
+    shape: tuple  # lengths of those
+    values: dict  # parameter -> (P,) values at every point (fixed ones broadcast)
+
+    @property
+    def n_points(self) -> int:
+        return int(np.prod(self.shape, dtype=int))
+
+
+@dataclasses.dataclass(frozen=True)
+class Chunk:
+    law: int
+    number: int
+    points: slice
+    ics: slice
+
+    @property
+    def name(self) -> str:
+        return f"L{self.law}_{self.number:05d}"
+
+
+@dataclasses.dataclass(frozen=True)
+class SweepPlan:
+    spec: Spec
+    laws: tuple  # LawPlan per law
+    initial_conditions: InitialConditions
+    chunks: tuple
+    point_block: int
+    ic_block: int
+    tol: float  # settling tolerance used for every chunk
+
+    def simulate_kwargs(self) -> dict:
+        return {**self.spec.integration.simulate_kwargs(), "tol": self.tol,
+                "chunk_size": self.spec.integration.chunk_size}
+
+    @property
+    def n_trajectories(self) -> int:
+        return sum(law.n_points for law in self.laws) * len(self.initial_conditions.x0)
+
+
+def plan_sweep(spec: Spec) -> SweepPlan:
+    """Lay out the parameter points, the initial conditions and the chunks."""
+    swept = dict(spec.swept)
+    law_plans = []
+    for index, name in enumerate(spec.laws):
+        names = inspect.signature(LAWS[name]).parameters
+        relevant = tuple(p for p in spec.swept_names if p in names)
+        shape = tuple(len(swept[p]) for p in relevant)
+        grids = np.meshgrid(*(swept[p] for p in relevant), indexing="ij") if relevant else []
+        n_points = int(np.prod(shape, dtype=int))
+        values = {p: np.full(n_points, float(spec.fixed[p])) for p in names if p in spec.fixed}
+        values.update({p: g.ravel().astype(float) for p, g in zip(relevant, grids)})
+        law_plans.append(LawPlan(index, name, relevant, shape, values))
+    system = build_system(spec, spec.laws[0])
+    weights = _dilation_weights(spec, law_plans)
+    ics = from_spec(spec.initial_conditions, system.state_names, weights)
+    n_ics = len(ics.x0)
+    ic_block = min(n_ics, spec.integration.chunk_size)
+    point_block = max(1, spec.integration.chunk_size // ic_block)
+    chunks = []
+    for law in law_plans:
+        number = 0
+        for p0 in range(0, law.n_points, point_block):
+            for i0 in range(0, n_ics, ic_block):
+                chunks.append(Chunk(law.index, number, slice(p0, min(p0 + point_block, law.n_points)),
+                                    slice(i0, min(i0 + ic_block, n_ics))))
+                number += 1
+    return SweepPlan(spec, tuple(law_plans), ics, tuple(chunks), point_block, ic_block,
+                     _tolerance(spec, law_plans))
+
+
+def _tolerance(spec, law_plans) -> float:
+    """The spec's tol, or (``tol = "auto"``) the simulator's default rule applied once to the
+    whole sweep — max(default, 10 × a priori residual) over every parameter point — so that
+    results do not depend on how the sweep is cut into chunks."""
+    if spec.integration.tol is not None:
+        return spec.integration.tol
+    import importlib
+
+    simulate_module = importlib.import_module("stabjax.simulate")
+    horizon = {k: v for k, v in spec.integration.simulate_kwargs().items()
+               if k in ("t1", "periods", "dt", "steps_per_half_period", "steps")}
+    tol = simulate_module.DEFAULT_TOL[spec.integration.dtype]
+    for plan in law_plans:
+        law = LAWS[plan.name](**plan.values)
+        _, dt_values, _ = simulate_module.plan_steps(law, **horizon)
+        tol = max(tol, 10.0 * simulate_module.residual_estimate(law, dt_values))
+    return float(tol)
+
+
+def _dilation_weights(spec, law_plans):
+    """The laws' weights r (last phase), required constant over the sweep, for balls and rays."""
+    ic = spec.initial_conditions
+    if ic.kind not in ("ball", "rays") or ic.weights is not None:
+        return ic.weights
+    found = None
+    for plan in law_plans:
+        law = LAWS[plan.name](**plan.values)
+        weights = np.stack(np.broadcast_arrays(*(np.asarray(w, float) for w in law.weights)), axis=-1)
+        weights = weights.reshape(-1, weights.shape[-1])
+        if np.ptp(weights, axis=0).max() > 1e-12 or (found is not None and np.abs(found - weights[0]).max() > 1e-12):
+            raise SpecError(spec.source, "initial_conditions.weights",
+                            "explicit weights: the laws' weights vary over the sweep "
+                            f"(swept: {list(spec.swept_names)})")
+        found = weights[0]
+    return tuple(found.tolist())
+
+
+# -- execution ---------------------------------------------------------------------------
+def default_simulate():
+    import importlib
+
+    # the module, not the function that ``stabjax/__init__`` re-exports under the same name
+    return importlib.import_module("stabjax.simulate").simulate
+
+
+def _take(array, index_slice, block):
+    """Rows ``index_slice`` of ``array`` padded to ``block`` rows by repeating the last one."""
+    idx = np.arange(index_slice.start, index_slice.stop)
+    idx = np.concatenate([idx, np.full(block - len(idx), idx[-1], dtype=int)])
+    return array[idx]
+
+
+def run_chunk(plan: SweepPlan, chunk: Chunk, simulate) -> dict:
+    """Simulate one chunk; returns the result fields, shape (points, ics), unpadded."""
+    spec = plan.spec
+    law_plan = plan.laws[chunk.law]
+    point_block = min(plan.point_block, law_plan.n_points)
+    params = {p: _take(v, chunk.points, point_block) for p, v in law_plan.values.items()}
+    law = LAWS[law_plan.name](**params)
+    x0 = _take(plan.initial_conditions.x0, chunk.ics, plan.ic_block)
+    system = build_system(spec, law_plan.name)
+    result = simulate(system, law, x0, **plan.simulate_kwargs())
+    n_points = chunk.points.stop - chunk.points.start
+    n_ics = chunk.ics.stop - chunk.ics.start
+    fields = FIELDS + (CERTIFY_FIELDS if spec.integration.certify else ())
+    out = {}
+    for name in fields:
+        if not hasattr(result, name):
+            raise RuntimeError(f"stabjax.simulate returned no field {name!r} (see docs/DESIGN.md)")
+        value = np.asarray(getattr(result, name))
+        out[name] = value.reshape(point_block, plan.ic_block)[:n_points, :n_ics]
+    return out
+
+
+def simulate_converged(plan, law_index, point, x0, simulate):
+    """Whether each of the states ``x0`` (D, n) converges at one parameter point."""
+    spec = plan.spec
+    law_plan = plan.laws[law_index]
+    params = {p: v[point : point + 1] for p, v in law_plan.values.items()}
+    law = LAWS[law_plan.name](**params)
+    system = build_system(spec, law_plan.name)
+    result = simulate(system, law, x0, **plan.simulate_kwargs())
+    return np.asarray(result.converged).reshape(-1).astype(bool)
+
+
+@dataclasses.dataclass
+class SweepResult:
+    """Raw arrays of a finished sweep: per law, fields of shape (points, ics)."""
+
+    plan: SweepPlan
+    fields: list  # per law: dict name -> (P, N)
+    bisection: list  # per law: (lower, upper) of shape (P, D), or None
+    created: str
+    device: str
+
+
+def _now() -> str:
+    return datetime.datetime.now(datetime.timezone.utc).replace(microsecond=0).isoformat()
+
+
+def _device() -> str:
+    import jax
+
+    devices = jax.local_devices()
+    return f"{devices[0].platform} x{len(devices)}"
+
+
+def _save_npz(path: Path, arrays: dict):
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "wb") as handle:
+        np.savez(handle, **arrays)
+        handle.flush()
+        os.fsync(handle.fileno())
+    os.replace(tmp, path)
+
+
+def _load_npz(path: Path):
+    try:
+        with np.load(path) as data:
+            return {k: data[k] for k in data.files}
+    except (OSError, ValueError, EOFError):
+        return None  # damaged: recompute
+
+
+def open_partial(partial_dir: Path, spec: Spec) -> dict:
+    """Create or check the partial-results directory; returns its manifest."""
+    partial_dir = Path(partial_dir)
+    manifest_path = partial_dir / MANIFEST
+    if manifest_path.exists():
+        manifest = json.loads(manifest_path.read_text())
+        if manifest.get("spec_digest") != spec.digest() or manifest.get("format") != FORMAT_VERSION:
+            raise SpecError(
+                spec.source, "(resume)",
+                f"a spec matching the unfinished run in {partial_dir} (it was started from "
+                f"{manifest.get('spec_file')!r} with a different content); remove {partial_dir} "
+                "to start over, or write to another output",
+            )
+        return manifest
+    partial_dir.mkdir(parents=True, exist_ok=True)
+    manifest = {"format": FORMAT_VERSION, "spec_digest": spec.digest(), "spec_file": spec.source,
+                "created": _now()}
+    tmp = manifest_path.with_name(MANIFEST + ".tmp")
+    tmp.write_text(json.dumps(manifest, indent=1))
+    os.replace(tmp, manifest_path)
+    return manifest
+
+
+def execute(plan: SweepPlan, simulate=None, partial_dir=None, progress=None, after_chunk=None) -> SweepResult:
+    """Run (or resume) every chunk of ``plan``.
+
+    Args:
+        simulate: the simulator (default ``stabjax.simulate``), injectable for tests.
+        partial_dir: where finished chunks are kept for resuming (``None``: in memory only).
+        progress: optional ``callable(done, total)`` in trajectories.
+        after_chunk: optional ``callable(number_of_chunks_computed)`` after each computed chunk
+            is saved (tests raise from it to simulate an interruption).
+    """
+    simulate = simulate or default_simulate()
+    spec = plan.spec
+    manifest = open_partial(partial_dir, spec) if partial_dir is not None else {"created": _now()}
+    n_ics = len(plan.initial_conditions.x0)
+    fields = FIELDS + (CERTIFY_FIELDS if spec.integration.certify else ())
+    results = [
+        {name: np.empty((law.n_points, n_ics), dtype=_dtype(name)) for name in fields} for law in plan.laws
+    ]
+    total = plan.n_trajectories
+    done = 0
+    computed = 0
+    for chunk in plan.chunks:
+        path = Path(partial_dir) / f"{chunk.name}.npz" if partial_dir is not None else None
+        arrays = _load_npz(path) if path is not None and path.exists() else None
+        if arrays is None or set(arrays) != set(fields):
+            arrays = run_chunk(plan, chunk, simulate)
+            if path is not None:
+                _save_npz(path, arrays)
+            computed += 1
+            if after_chunk is not None:
+                after_chunk(computed)
+        for name in fields:
+            results[chunk.law][name][chunk.points, chunk.ics] = arrays[name]
+        done += (chunk.points.stop - chunk.points.start) * (chunk.ics.stop - chunk.ics.start)
+        if progress is not None:
+            progress(done, total)
+    bisection = [_bisect(plan, law, results[law.index], simulate, partial_dir) for law in plan.laws]
+    return SweepResult(plan, results, bisection, manifest["created"], _device())
+
+
+def _dtype(name):
+    return np.int8 if name in ("converged", "status", "certified", "status_refined") else np.float64
+
+
+def _bisect(plan, law_plan, results, simulate, partial_dir):
+    """Refine the basin radius along each ray by bisection (``bisection_steps`` > 0)."""
+    ic = plan.spec.initial_conditions
+    ics = plan.initial_conditions
+    if ic.kind != "rays":
+        return None
+    shape = (law_plan.n_points,) + ics.shape  # (P, D, R)
+    lower, upper = basin.basin_radius_from_grid(results["converged"].reshape(shape).astype(bool),
+                                                ics.coords["radius"])
+    for step in range(ic.bisection_steps):
+        path = Path(partial_dir) / f"L{law_plan.index}_bisect_{step:03d}.npz" if partial_dir else None
+        arrays = _load_npz(path) if path is not None and path.exists() else None
+        if arrays is None:
+            mid = 0.5 * (lower + np.where(np.isfinite(upper), upper, lower))
+            converged = np.empty(lower.shape, dtype=bool)
+            for point in range(law_plan.n_points):
+                x0 = dilate(mid[point], ics.directions, ics.weights)
+                converged[point] = simulate_converged(plan, law_plan.index, point, x0, simulate)
+            lower, upper = basin.bisection_step(lower, upper, converged)
+            if path is not None:
+                _save_npz(path, {"lower": lower, "upper": upper})
+        else:
+            lower, upper = arrays["lower"], arrays["upper"]
+    return lower, upper

@@ -1,0 +1,23 @@
+"""A deterministic stand-in for ``stabjax.simulate`` used by the sweep tests."""
+
+import types
+
+import numpy as np
+
+
+def fake_simulate(system, law, x0, **kwargs):
+    """Converges iff (sum of the law's parameters) × |x0|_inf < 3; settling time = that product."""
+    params = {k: np.atleast_1d(np.asarray(v, float)) for k, v in law.parameters.items()}
+    batch = np.broadcast_shapes(*(v.shape for v in params.values()))
+    scale = sum(np.broadcast_to(v, batch) for v in params.values())
+    product = np.abs(scale)[..., None] * np.abs(np.asarray(x0)).max(-1)
+    converged = product < 3.0
+    status = np.where(converged, 0, 1).astype(np.int8)
+    fields = dict(
+        converged=converged, status=status, settling_time=np.where(converged, product, np.inf),
+        settling_time_error=0.01 * product, settling_time_at_tol=0.9 * product, max_norm=product + 1,
+        final_norm=0 * product, floor=0 * product + 1e-9,
+        certified=converged.astype(np.int8), settling_time_refined=np.where(converged, product, np.inf),
+        status_refined=status,
+    )
+    return types.SimpleNamespace(**fields)
