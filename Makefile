@@ -1,0 +1,36 @@
+# Two entry points that work on a fresh clone with only Python >= 3.11 and make:
+#   make run   - create .venv, install stabjax, run the default sweep, write a results file and a figure
+#   make test  - create .venv, install stabjax with its test extra, run the test suite
+PYTHON ?= python3
+VENV ?= .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+
+.PHONY: run test test-all figures bench clean
+
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -e '.[test,zarr]'
+	touch $(STAMP)
+
+run: $(STAMP)
+	$(BIN)/stabjax sweep sweeps/unicycle_paper.toml -o results/unicycle_paper.nc
+	$(BIN)/stabjax plot results/unicycle_paper.nc -o results/unicycle_paper.png
+	@echo "wrote results/unicycle_paper.nc and results/unicycle_paper.png"
+
+test: $(STAMP)
+	$(BIN)/python -m pytest
+
+test-all: $(STAMP)
+	$(BIN)/python -m pytest -m ''
+
+figures: $(STAMP)
+	$(BIN)/python figures/make_figures.py
+
+bench: $(STAMP)
+	$(BIN)/python -m pip install --quiet -e '.[bench]'
+	$(BIN)/stabjax bench
+
+clean:
+	rm -rf $(VENV) results
