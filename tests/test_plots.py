@@ -315,3 +315,18 @@ def test_cli_plot_bad_input_is_a_usage_error(tmp_path):
     assert result.exit_code == 2 and "two swept parameters" in result.output
     result = runner.invoke(main, ["plot", str(tmp_path / "missing.nc"), "-o", str(tmp_path / "a.png")])
     assert result.exit_code == 2 and "missing.nc" in result.output
+
+
+def test_settling_curve_compares_laws_along_a_law_dimension():
+    one = samples_dataset(np.geomspace(20.0, 2000.0, 4))
+    two = one.copy(deep=True)
+    two["settling_time"] = two["settling_time"] * 2
+    ds = xr.concat([one, two], dim=xr.DataArray(["di_g1", "di_g2"], dims="law", name="law"))
+    ds.attrs["law"] = "di_g1, di_g2"
+    assert plots.choose_kind(ds) == "settling"
+    fig = plots.settling_curve(ds)
+    ax = fig.axes[0]
+    medians = {line.get_label(): line.get_ydata() for line in ax.get_lines() if "median" in line.get_label()}
+    np.testing.assert_allclose(medians["di_g2: median"], 2 * medians["di_g1: median"])
+    fig = plots.settling_curve(ds, sel={"law": "di_g2"})
+    assert "law = di_g2" in fig.axes[0].get_title()

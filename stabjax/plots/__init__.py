@@ -33,6 +33,8 @@ def choose_kind(ds) -> str:
     ``basin``; otherwise one swept parameter → ``settling``; otherwise ``basin`` (scatter).
     """
     swept = _data.swept_dims(ds)
+    if "law" in ds.dims and len(swept) == 1:
+        return "settling"  # laws compared along one parameter
     if len(swept) >= 2:
         return "fraction"
     if ds.attrs.get("ic_kind") == "grid":

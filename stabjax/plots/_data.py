@@ -26,11 +26,16 @@ def swept_dims(ds: xr.Dataset) -> list[str]:
     return [d for d in ds.dims if d in ds.coords and int(ds[d].attrs.get("swept", 0)) == 1]
 
 
+def parameter_dims(ds: xr.Dataset) -> list[str]:
+    """Swept dimensions plus the categorical ``law`` dimension of a spec listing several laws."""
+    return (["law"] if "law" in ds.dims else []) + swept_dims(ds)
+
+
 def ic_dims(ds: xr.Dataset) -> list[str]:
-    """The initial-condition dimensions (everything on ``settling_time`` that is not swept)."""
+    """The initial-condition dimensions (everything on ``settling_time`` that is not a parameter)."""
     if "settling_time" not in ds:
         raise ValueError("dataset has no variable 'settling_time' (see docs/DATASET.md)")
-    swept = set(swept_dims(ds))
+    swept = set(parameter_dims(ds))
     return [d for d in ds["settling_time"].dims if d not in swept]
 
 
@@ -51,7 +56,7 @@ def parse_selection(items) -> dict:
         try:
             selection[name.strip()] = float(value)
         except ValueError:
-            raise ValueError(f"--sel {name.strip()}: value {value!r} is not a number") from None
+            selection[name.strip()] = value.strip()  # a law name along the ``law`` dimension
     return selection
 
 
@@ -66,20 +71,30 @@ def select(ds: xr.Dataset, keep: list[str], selection: dict | None = None):
         ``"k3 = 5 (first value), T = 2"``.
     """
     selection = dict(selection or {})
-    unknown = set(selection) - set(swept_dims(ds))
+    unknown = set(selection) - set(parameter_dims(ds))
     if unknown:
         raise ValueError(
-            f"--sel: {sorted(unknown)} not swept in this dataset; swept dimensions are {swept_dims(ds)}"
+            f"--sel: {sorted(unknown)} not swept in this dataset; swept dimensions are {parameter_dims(ds)}"
         )
     clash = set(selection) & set(keep)
     if clash:
         raise ValueError(f"--sel: {sorted(clash)} is an axis of this plot and cannot be fixed")
     parts, indexers = [], {}
-    for dim in swept_dims(ds):
+    for dim in parameter_dims(ds):
         if dim in keep:
+            continue
+        if dim == "law":
+            names = [str(v) for v in ds["law"].values]
+            wanted = selection.get("law", names[0])
+            if str(wanted) not in names:
+                raise ValueError(f"--sel law={wanted}: not in this dataset; laws are {names}")
+            indexers["law"] = names.index(str(wanted))
+            parts.append(f"law = {wanted}" + ("" if "law" in selection or len(names) == 1 else " (first value)"))
             continue
         values = np.asarray(ds[dim].values, dtype=float)
         if dim in selection:
+            if isinstance(selection[dim], str):
+                raise ValueError(f"--sel {dim}={selection[dim]}: value is not a number")
             index = int(np.argmin(np.abs(values - selection[dim])))
             step = np.min(np.abs(np.diff(values))) if values.size > 1 else np.inf
             # a swept value up to rounding (typed on a command line), not merely the nearest one

@@ -51,11 +51,14 @@ def settling_curve(ds, *, parameter=None, sel=None, band=(0.1, 0.9), fig=None):
         raise ValueError(f"settling plot: {parameter!r} is not swept; swept parameters are {swept}")
     if not 0 < band[0] < 0.5 < band[1] < 1:
         raise ValueError(f"band must be two quantiles around the median, got {band}")
-    ds, chosen = _data.select(ds, keep=[parameter], selection=sel)
+    compare = "law" in ds.dims and "law" not in (sel or {})
+    ds, chosen = _data.select(ds, keep=[parameter] + (["law"] if compare else []), selection=sel)
     values = np.asarray(ds[parameter].values, dtype=float)
-    (low, median, high), counts = settling_quantiles(ds, parameter, (band[0], 0.5, band[1]))
     fig = fig or new_figure()
     ax = fig.add_subplot()
+    if compare:
+        return _compare_laws(fig, ax, ds, parameter, values, band, chosen)
+    (low, median, high), counts = settling_quantiles(ds, parameter, (band[0], 0.5, band[1]))
     _shade_theory(ax, ds, parameter, values, chosen_fixed(ds, parameter))
     ax.fill_between(values, low, high, color="C0", alpha=0.25, lw=0,
                     label=f"{band[0]:.0%}–{band[1]:.0%} quantiles")
@@ -73,6 +76,40 @@ def settling_curve(ds, *, parameter=None, sel=None, band=(0.1, 0.9), fig=None):
     handles_twin = twin.get_legend_handles_labels()
     ax.legend(handles[0] + handles_twin[0], handles[1] + handles_twin[1], fontsize="small", loc="best")
     title = ds.attrs.get("title") or f"{ds.attrs.get('law', '')} settling time"
+    ax.set_title(f"{title}\n{total} initial states per point" + (f"; at {chosen}" if chosen else ""),
+                 fontsize="medium")
+    return fig
+
+
+def _compare_laws(fig, ax, ds, parameter, values, band, chosen):
+    """One median and band per law; below them, a bar per law where its theorem holds."""
+    laws = [str(v) for v in ds["law"].values]
+    total = int(np.prod([ds.sizes[d] for d in _data.ic_dims(ds)]))
+    twin = ax.twinx()
+    for index, law in enumerate(laws):
+        one = ds.isel(law=index)
+        colour = f"C{index}"
+        (low, median, high), counts = settling_quantiles(one, parameter, (band[0], 0.5, band[1]))
+        ax.fill_between(values, low, high, color=colour, alpha=0.18, lw=0)
+        ax.plot(values, median, "o-", color=colour, ms=3, label=f"{law}: median")
+        twin.plot(values, counts / total, "--", color=colour, lw=1)
+        if "theory_holds" in one:
+            holds = np.asarray(one["theory_holds"].values == 1).ravel()
+            edges = _cell_edges(values)
+            for start, stop in _runs(holds):
+                ax.axvspan(edges[start], edges[stop + 1], ymin=0.01 + 0.025 * index, ymax=0.03 + 0.025 * index,
+                           color=colour, lw=0)
+    ax.plot([], [], "--", color="0.35", label="fraction converged (right axis)")
+    ax.fill_between([], [], [], color="0.5", alpha=0.3, label=f"{band[0]:.0%}–{band[1]:.0%} quantiles")
+    ax.plot([], [], "s", color="0.3", label="bars at bottom: the law's theorem holds")
+    ax.set_xlabel(_data.axis_label(ds, parameter))
+    ax.set_ylabel(f"settling time [{ds['settling_time'].attrs.get('units', 's')}]")
+    if _is_log_spaced(values):
+        ax.set_xscale("log")
+    twin.set_ylabel("fraction converged [1]")
+    twin.set_ylim(-0.02, 1.05)
+    ax.legend(fontsize="small", loc="best")
+    title = ds.attrs.get("title") or "laws compared"
     ax.set_title(f"{title}\n{total} initial states per point" + (f"; at {chosen}" if chosen else ""),
                  fontsize="medium")
     return fig
