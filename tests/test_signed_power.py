@@ -1,0 +1,101 @@
+"""spow {x}^a and abspow |x|^a: exact values, zero, extreme magnitudes, gradients."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from stabjax import abspow, spow
+
+EXPONENTS = (0.0, 0.2, 0.5, 1.0, 4 / 3, 2.5)
+EXTREMES = np.array([5e-324, 1e-310, 1e-300, 1e-30, 1.0, 1e30, 1e300, 1.7e308])
+
+
+def test_exact_values():
+    assert float(spow(8.0, 1 / 3)) == pytest.approx(2.0, rel=1e-15)
+    assert float(spow(-8.0, 1 / 3)) == pytest.approx(-2.0, rel=1e-15)
+    assert float(spow(-2.0, 2.0)) == -4.0
+    assert float(spow(-3.0, 1.0)) == -3.0
+    assert float(spow(3.0, 0.0)) == 1.0 and float(spow(-3.0, 0.0)) == -1.0
+    assert float(spow(-0.25, 0.5)) == -0.5
+    assert float(abspow(-8.0, 2 / 3)) == pytest.approx(4.0, rel=1e-15)
+    assert float(abspow(-2.0, 3.0)) == 8.0
+    assert float(abspow(-5.0, 0.0)) == 1.0
+
+
+@pytest.mark.parametrize("a", EXPONENTS + (-0.5,))
+def test_zero_at_zero(a):
+    assert float(spow(0.0, a)) == 0.0
+    assert float(spow(-0.0, a)) == 0.0
+    assert float(abspow(0.0, a)) == (1.0 if a == 0 else 0.0)
+
+
+def test_matches_numpy_formula_at_random_points(rng):
+    x = rng.normal(size=200) * 10.0 ** rng.uniform(-5, 5, size=200)
+    a = rng.uniform(0.05, 3.0, size=200)
+    np.testing.assert_allclose(spow(x, a), np.sign(x) * np.abs(x) ** a, rtol=1e-14)
+    np.testing.assert_allclose(abspow(x, a), np.abs(x) ** a, rtol=1e-14)
+
+
+@pytest.mark.parametrize("a", EXPONENTS)
+def test_no_nan_for_huge_and_tiny(a):
+    x = np.concatenate([EXTREMES, -EXTREMES, [0.0]])
+    for f in (spow, abspow):
+        value = np.asarray(f(x, a))
+        assert not np.any(np.isnan(value)), (f.__name__, a, value)
+    # where the true value is representable it is returned; XLA on CPU flushes subnormal
+    # inputs (|x| < 2.2e-308) to zero, so those behave as x = 0
+    with np.errstate(over="ignore"):
+        expected = np.sign(x) * np.abs(x) ** a
+    ok = np.isfinite(expected) & (np.abs(x) >= np.finfo(float).tiny)
+    np.testing.assert_allclose(np.asarray(spow(x, a))[ok], expected[ok], rtol=1e-13)
+
+
+@pytest.mark.parametrize("a", EXPONENTS)
+def test_gradients_finite_everywhere(a):
+    x = jnp.asarray(np.concatenate([EXTREMES[:-2], -EXTREMES[:-2], [0.0]]))
+    for f in (spow, abspow):
+        dx = jax.vmap(jax.grad(f, argnums=0), in_axes=(0, None))(x, a)
+        da = jax.vmap(jax.grad(f, argnums=1), in_axes=(0, None))(x, jnp.asarray(a))
+        assert np.all(np.isfinite(dx)), (f.__name__, a, dx)
+        assert np.all(np.isfinite(da)), (f.__name__, a, da)
+
+
+def test_gradient_values_away_from_zero(rng):
+    x = rng.uniform(0.1, 5.0, size=20) * rng.choice([-1.0, 1.0], size=20)
+    a = rng.uniform(0.1, 2.5, size=20)
+    d_spow_dx = jax.vmap(jax.grad(spow, 0))(jnp.asarray(x), jnp.asarray(a))
+    np.testing.assert_allclose(d_spow_dx, a * np.abs(x) ** (a - 1), rtol=1e-13)
+    d_spow_da = jax.vmap(jax.grad(spow, 1))(jnp.asarray(x), jnp.asarray(a))
+    np.testing.assert_allclose(d_spow_da, np.sign(x) * np.abs(x) ** a * np.log(np.abs(x)), rtol=1e-12)
+    d_abspow_dx = jax.vmap(jax.grad(abspow, 0))(jnp.asarray(x), jnp.asarray(a))
+    np.testing.assert_allclose(d_abspow_dx, a * np.sign(x) * np.abs(x) ** (a - 1), rtol=1e-13)
+    # against a central difference, independently of the formula
+    h = 1e-6
+    fd = (np.sign(x + h) * np.abs(x + h) ** a - np.sign(x - h) * np.abs(x - h) ** a) / (2 * h)
+    np.testing.assert_allclose(d_spow_dx, fd, rtol=1e-6)
+
+
+def test_documented_gradient_values_at_zero():
+    # d/dx {x}^a at 0: 1 when a = 1, 0 otherwise (exact for a > 1, a finite convention for a < 1)
+    assert float(jax.grad(spow, 0)(0.0, 1.0)) == 1.0
+    for a in (0.3, 0.5, 2.0, 3.0):
+        assert float(jax.grad(spow, 0)(0.0, a)) == 0.0
+        assert float(jax.grad(spow, 1)(0.0, a)) == 0.0
+        assert float(jax.grad(abspow, 0)(0.0, a)) == 0.0
+        assert float(jax.grad(abspow, 1)(0.0, a)) == 0.0
+    assert float(jax.grad(abspow, 0)(0.0, 1.0)) == 0.0
+
+
+def test_jit_vmap_and_broadcast(rng):
+    x = rng.normal(size=(4, 3))
+    a = np.array([0.5, 1.0, 2.0])
+    np.testing.assert_array_equal(jax.jit(spow)(x, a), spow(x, a))
+    batched = jax.vmap(spow, in_axes=(0, None))(jnp.asarray(x), jnp.asarray(a))
+    np.testing.assert_array_equal(batched, spow(x, a))
+    assert spow(x, 0.5).shape == (4, 3)
+
+
+def test_float32_stays_float32():
+    x = jnp.asarray([0.0, -2.0, 3.0], dtype=jnp.float32)
+    assert spow(x, jnp.float32(0.5)).dtype == jnp.float32
