@@ -42,11 +42,14 @@ def basin_fraction_map(ds, *, x=None, y=None, sel=None, annotate=None, fig=None)
     xs, ys = np.asarray(ds[x].values, float), np.asarray(ds[y].values, float)
     fig = fig or new_figure(11.0, 4.6)
     ax_fraction, ax_width = fig.subplots(1, 2, sharex=True, sharey=True)
-    image = ax_fraction.pcolormesh(xs, ys, fraction.values, cmap="magma", vmin=0, vmax=1, shading="nearest")
+    log_x, log_y = _is_log_spaced(xs), _is_log_spaced(ys)
+    # explicit cell edges: geometric midpoints on log axes, so each cell is centred on its value
+    x_edges, y_edges = _edges(xs, log_x), _edges(ys, log_y)
+    image = ax_fraction.pcolormesh(x_edges, y_edges, fraction.values, cmap="magma", vmin=0, vmax=1)
     fig.colorbar(image, ax=ax_fraction).set_label("basin fraction [1]")
     width = upper.values - lower.values
-    image = ax_width.pcolormesh(xs, ys, width, cmap="Greys", vmin=0, vmax=max(float(np.nanmax(width)), 1e-3),
-                                shading="nearest")
+    image = ax_width.pcolormesh(x_edges, y_edges, width, cmap="Greys", vmin=0,
+                                vmax=max(float(np.nanmax(width)), 1e-3))
     fig.colorbar(image, ax=ax_width).set_label("width of 95% Wilson interval [1]")
     if annotate is None:
         annotate = xs.size * ys.size <= 100
@@ -56,7 +59,6 @@ def basin_fraction_map(ds, *, x=None, y=None, sel=None, annotate=None, fig=None)
                 value = fraction.values[j, i]
                 ax_fraction.text(xv, yv, f"{value:.2f}", ha="center", va="center", fontsize=6,
                                  color="black" if value > 0.5 else "white")
-    log_x, log_y = _is_log_spaced(xs), _is_log_spaced(ys)
     handles = _draw_boundary((ax_fraction, ax_width), ds, x, y, xs, ys, log_x, log_y)
     for ax in (ax_fraction, ax_width):
         ax.set_xlabel(_data.axis_label(ds, x))
@@ -98,8 +100,10 @@ def _draw_boundary(axes, ds, x, y, xs, ys, log_x, log_y):
         holds = _data.holds_on_grid(report, shape)
         if holds.any() and not holds.all():
             for ax in axes:
-                ax.contourf(fine_x, fine_y, holds.T.astype(float), levels=[0.5, 1.5], colors="none",
-                            hatches=["//"])
+                region = ax.contourf(fine_x, fine_y, holds.T.astype(float), levels=[0.5, 1.5], colors="none",
+                                     hatches=["//"])
+                if hasattr(region, "set_hatchcolor"):
+                    region.set_hatchcolor("0.55")  # visible on black and on pale cells
             handles.append(_hatch_handle())
         return handles
     if "theory_holds" in ds:
@@ -115,7 +119,7 @@ def _draw_boundary(axes, ds, x, y, xs, ys, log_x, log_y):
 def _hatch_handle():
     from matplotlib.patches import Patch
 
-    return Patch(facecolor="none", edgecolor="0.2", hatch="//", label="theorem's conditions hold")
+    return Patch(facecolor="none", edgecolor="0.55", hatch="//", label="theorem's conditions hold")
 
 
 def _fine(values, log):
@@ -126,11 +130,16 @@ def _fine(values, log):
     return np.geomspace(low, high, 400) if log else np.linspace(low, high, 400)
 
 
-def _span(values, log):
+def _edges(values, log):
+    """Cell edges around ``values``: midpoints (geometric when ``log``), extended half a cell."""
     if values.size < 2:
-        return values[0] - 0.5, values[0] + 0.5
+        return np.array([values[0] - 0.5, values[0] + 0.5])
     if log:
-        ratio = np.sqrt(values[1] / values[0])
-        return values[0] / ratio, values[-1] * ratio
-    step = (values[1] - values[0]) / 2
-    return values[0] - step, values[-1] + step
+        return np.exp(_edges(np.log(values), False))
+    mid = (values[1:] + values[:-1]) / 2
+    return np.concatenate([[2 * values[0] - mid[0]], mid, [2 * values[-1] - mid[-1]]])
+
+
+def _span(values, log):
+    edges = _edges(values, log)
+    return edges[0], edges[-1]

@@ -1,0 +1,58 @@
+"""Regenerate every figure: ``python figures/make_figures.py [--force] [--only STEM ...]``.
+
+1. The paper's planned unicycle figure (``figures/paper_unicycle.py``) → ``figures/unicycle_paper.png``.
+2. For every spec ``sweeps/STEM.toml``: run the sweep with ``stabjax.sweep`` into
+   ``results/STEM.nc`` (kept and reused unless ``--force``), then draw it into
+   ``figures/STEM.png`` with the plot kind chosen from the dataset's dimensions
+   (``stabjax.plots.choose_kind``); a grid of initial states with swept parameters also
+   gets its basin map (``figures/STEM_basin.png``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from stabjax import plots  # noqa: E402
+
+
+def sweep_figures(spec_path: Path, force: bool) -> list[Path]:
+    from stabjax.sweep import open_result, sweep_to_file
+
+    stem = spec_path.stem
+    result = ROOT / "results" / f"{stem}.nc"
+    result.parent.mkdir(exist_ok=True)
+    if force or not result.exists():
+        print(f"sweep {spec_path.name} -> {result.relative_to(ROOT)}", flush=True)
+        sweep_to_file(spec_path, result)
+    ds = open_result(result)
+    kind = plots.choose_kind(ds)
+    written = [plots.save_figure(plots.plot(ds, kind), ROOT / "figures" / f"{stem}.png")]
+    if kind != "basin" and ds.attrs.get("ic_kind") == "grid":
+        written.append(plots.save_figure(plots.basin_map(ds), ROOT / "figures" / f"{stem}_basin.png"))
+    return [Path(p) for p in written]
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--force", action="store_true", help="re-run sweeps whose results exist")
+    parser.add_argument("--only", nargs="*", default=None, help="spec stems (or 'paper') to make")
+    args = parser.parse_args(argv)
+    wanted = set(args.only) if args.only else None
+    if wanted is None or "paper" in wanted:
+        import paper_unicycle
+
+        paper_unicycle.main(["paper_unicycle", str(ROOT / "figures" / "unicycle_paper.png")])
+    for spec in sorted((ROOT / "sweeps").glob("*.toml")):
+        if wanted is not None and spec.stem not in wanted:
+            continue
+        for path in sweep_figures(spec, args.force):
+            print(f"wrote {path.relative_to(ROOT)}", flush=True)
+
+
+if __name__ == "__main__":
+    main()
