@@ -12,14 +12,17 @@ EXTREMES = np.array([5e-324, 1e-310, 1e-300, 1e-30, 1.0, 1e30, 1e300, 1.7e308])
 
 
 def test_exact_values():
-    assert float(spow(8.0, 1 / 3)) == pytest.approx(2.0, rel=1e-15)
-    assert float(spow(-8.0, 1 / 3)) == pytest.approx(-2.0, rel=1e-15)
-    assert float(spow(-2.0, 2.0)) == -4.0
-    assert float(spow(-3.0, 1.0)) == -3.0
+    # powers are evaluated as exp(a log|x|) (vectorized on XLA CPU): exact to a few ulp
+    cases = [
+        (spow, 8.0, 1 / 3, 2.0), (spow, -8.0, 1 / 3, -2.0), (spow, -2.0, 2.0, -4.0), (spow, -3.0, 1.0, -3.0),
+        (spow, -0.25, 0.5, -0.5), (spow, 1e-6, 0.5, 1e-3), (abspow, -8.0, 2 / 3, 4.0), (abspow, -2.0, 3.0, 8.0),
+        (abspow, 1e4, 1.5, 1e6),
+    ]
+    for f, x, a, expected in cases:
+        assert float(f(x, a)) == pytest.approx(expected, rel=4e-15, abs=0), (f.__name__, x, a)
+        assert np.sign(float(f(x, a))) == np.sign(expected)
+    # exponent 0: exp(0) = 1 exactly
     assert float(spow(3.0, 0.0)) == 1.0 and float(spow(-3.0, 0.0)) == -1.0
-    assert float(spow(-0.25, 0.5)) == -0.5
-    assert float(abspow(-8.0, 2 / 3)) == pytest.approx(4.0, rel=1e-15)
-    assert float(abspow(-2.0, 3.0)) == 8.0
     assert float(abspow(-5.0, 0.0)) == 1.0
 
 
