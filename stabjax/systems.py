@@ -154,6 +154,7 @@ def slider_approx() -> ControlSystem:
 
 SYSTEMS = {
     "integrator": integrator,
+    "chain_of_integrators": chain_of_integrators,
     "double_integrator": double_integrator,
     "modified_double_integrator": modified_double_integrator,
     "unicycle": unicycle,
