@@ -1,0 +1,86 @@
+"""Basin measures and initial-condition generators against independent computations."""
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from stabjax.sweep import basin
+from stabjax.sweep.initial_conditions import (
+    dilate, homogeneous_norm, rays, slice_grid, uniform_homogeneous_ball, unit_directions,
+)
+
+
+@pytest.mark.parametrize("k, n", [(0, 10), (3, 10), (10, 10), (37, 441), (440, 441)])
+def test_wilson_interval_matches_scipy(k, n):
+    lower, upper = basin.wilson_interval(k, n)
+    expected = stats.binomtest(k, n).proportion_ci(confidence_level=0.95, method="wilson")
+    assert lower == pytest.approx(expected.low, abs=1e-12)
+    assert upper == pytest.approx(expected.high, abs=1e-12)
+
+
+def test_basin_fraction_reduces_trailing_axes():
+    converged = np.zeros((2, 4, 5), bool)
+    converged[0, :2] = True  # 10 of 20
+    fraction, lower, upper = basin.basin_fraction(converged, n_ic_axes=2)
+    np.testing.assert_allclose(fraction, [0.5, 0.0])
+    assert lower[0] < 0.5 < upper[0] and lower[1] == 0.0 and upper[1] > 0
+
+
+def test_settled_by_fraction_and_quantiles():
+    times = np.array([[0.5, 1.5, 2.5, np.inf]])
+    converged = np.isfinite(times)
+    assert basin.settled_by_fraction(times, converged, np.array([2.0]), 1)[0] == pytest.approx(0.5)
+    q = basin.settling_time_quantiles(times, converged, [0.5], 1)
+    assert q[0, 0] == pytest.approx(1.5)
+    none = basin.settling_time_quantiles(np.full((1, 3), np.inf), np.zeros((1, 3), bool), [0.5], 1)
+    assert np.isnan(none[0, 0])
+
+
+def test_basin_radius_from_grid_and_bisection():
+    radii = np.array([0.1, 0.2, 0.3, 0.4])
+    converged = np.array([[1, 1, 0, 1], [1, 1, 1, 1], [0, 1, 1, 1]], bool)
+    lower, upper = basin.basin_radius_from_grid(converged, radii)
+    np.testing.assert_allclose(lower, [0.2, 0.4, 0.0])
+    np.testing.assert_allclose(upper, [0.3, np.inf, 0.1])
+    # bisection on a known threshold 0.237 converges to it from below
+    lo, hi = lower[:1], upper[:1]
+    for _ in range(30):
+        lo, hi = basin.bisection_step(lo, hi, 0.5 * (lo + hi) < 0.237)
+    assert lo[0] == pytest.approx(0.237, abs=1e-8) and lo[0] <= 0.237 <= hi[0]
+
+
+def test_homogeneous_norm_scales_under_dilation():
+    weights = (0.6, 1.0, 0.4)
+    x = np.array([0.3, -0.2, 0.05])
+    assert homogeneous_norm(x, weights) == pytest.approx(0.3 ** (1 / 0.6) + 0.2 + 0.05 ** (1 / 0.4))
+    assert homogeneous_norm(dilate(2.5, x, weights), weights) == pytest.approx(2.5 * homogeneous_norm(x, weights))
+
+
+def test_ball_samples_are_uniform_in_the_homogeneous_ball():
+    weights = np.array([1.0, 2.0, 1.0])
+    ics = uniform_homogeneous_ball(("x1", "x2", "x3"), 0.5, weights, 40000, seed=1)
+    rho = homogeneous_norm(ics.x0, weights)
+    assert rho.max() <= 0.5 + 1e-12
+    # Lebesgue volume of {ρ̄ <= λR} is λ^{Σ r_i} times that of {ρ̄ <= R}
+    share = np.mean(rho <= 0.25)
+    assert share == pytest.approx(0.5 ** weights.sum(), abs=4 * np.sqrt(0.0625 / 40000))
+    # symmetric: each coordinate has mean zero
+    assert np.all(np.abs(ics.x0.mean(axis=0)) < 4 * ics.x0.std(axis=0) / np.sqrt(40000))
+
+
+def test_rays_have_the_requested_homogeneous_radius():
+    weights = (1.0, 2.0, 1.0)
+    ics = rays(("x1", "x2", "x3"), weights, 5, [0.1, 0.3], seed=0)
+    rho = homogeneous_norm(ics.grid_shaped, weights)
+    np.testing.assert_allclose(rho, np.broadcast_to([0.1, 0.3], (5, 2)))
+    explicit = unit_directions(weights, [[1.0, 0.0, 0.0], [0.0, 4.0, 0.0]], 0)
+    np.testing.assert_allclose(explicit, [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+
+
+def test_slice_grid_layout():
+    ics = slice_grid(("x1", "x2", "x3"), ("x3", "x1"), ((-1, 1), (0, 2)), (3, 2), fixed={"x2": 0.7})
+    assert ics.dims == ("x3", "x1") and ics.shape == (3, 2)
+    grid = ics.grid_shaped
+    np.testing.assert_allclose(grid[..., 1], 0.7)
+    np.testing.assert_allclose(grid[:, 0, 2], [-1, 0, 1])
+    np.testing.assert_allclose(grid[0, :, 0], [0, 2])

@@ -1,0 +1,108 @@
+"""End to end: ``stabjax sweep`` with the real simulator."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+import xarray as xr
+from click.testing import CliRunner
+
+import stabjax
+from stabjax.cli import main
+from stabjax.sweep import open_result, partial_path
+
+from test_sweep_spec import write
+
+TINY = """
+title = "tiny integrator sweep"
+system = "integrator"
+law = "integrator_power"
+[parameters]
+kappa = -0.5
+[sweep]
+k = [0.5, 1.0, 2.0]
+[initial_conditions]
+kind = "box"
+low = [-1.0]
+high = [1.0]
+count = 40
+seed = 7
+[integration]
+method = "rk4"
+dt = 0.005
+t1 = 3.0
+tol = 1e-3
+"""
+
+
+def test_cli_round_trip_and_agreement_with_simulate(tmp_path):
+    spec = write(tmp_path, TINY)
+    out = tmp_path / "tiny.nc"
+    result = CliRunner().invoke(main, ["sweep", str(spec), "-o", str(out), "-q"])
+    assert result.exit_code == 0, result.output
+    ds = open_result(out)
+    assert ds["settling_time"].dims == ("k", "sample")
+    x0 = ds["initial_state"].values
+    # exact settling time of ẋ = -k{x}^{1/2}: 2|x0|^{1/2}/k (READING.md, scalar check)
+    exact = 2 * np.sqrt(np.abs(x0[:, 0]))[None, :] / ds.k.values[:, None]
+    # away from the horizon, and from the origin where the settling ladder has few levels
+    settles = (exact < 3.0 - 0.1) & (np.abs(x0[:, 0]) > 0.2)[None, :]
+    np.testing.assert_array_equal(ds["converged"].values.astype(bool)[settles], True)
+    np.testing.assert_allclose(ds["settling_time"].values[settles], exact[settles], rtol=2e-2, atol=1e-2)
+    assert ds["basin_fraction"].values == pytest.approx(ds["converged"].values.mean(-1))
+    # the same points simulated directly
+    law = stabjax.laws.integrator_power(kappa=-0.5, k=ds.k.values)
+    direct = stabjax.simulate(stabjax.systems.integrator(), law, x0, t1=3.0, dt=0.005, tol=1e-3)
+    np.testing.assert_array_equal(ds["settling_time"].values, direct.settling_time)
+    np.testing.assert_array_equal(ds["status"].values, direct.status)
+
+
+def _spec_for_kill(tmp_path):
+    text = TINY.replace("count = 40", "count = 400").replace("tol = 1e-3", "tol = 1e-3\nchunk_size = 50")
+    text = text.replace("k = [0.5, 1.0, 2.0]", "k = [0.5, 1.0, 2.0, 4.0]")
+    return write(tmp_path, text, "kill.toml")
+
+
+@pytest.mark.slow
+def test_kill_9_then_resume_gives_identical_file(tmp_path):
+    spec = _spec_for_kill(tmp_path)
+    env = dict(os.environ)
+    command = [sys.executable, "-m", "stabjax", "sweep", str(spec), "-q", "-o"]
+    whole, out = tmp_path / "whole.nc", tmp_path / "out.nc"
+    subprocess.run(command + [str(whole)], check=True, env=env)
+    process = subprocess.Popen(command + [str(out)], env=env)
+    partial = partial_path(out)
+    deadline = time.time() + 120
+    while time.time() < deadline and len(list(partial.glob("L0_*.npz"))) < 3:
+        time.sleep(0.05)
+    os.kill(process.pid, signal.SIGKILL)
+    process.wait()
+    assert not out.exists()
+    done_before = len(list(partial.glob("L0_*.npz")))
+    assert done_before >= 3
+    subprocess.run(command + [str(out)], check=True, env=env)
+    # identical up to the start time (a fresh run started later; bytes are compared in
+    # test_sweep_runner with a fixed clock)
+    resumed, fresh = open_result(out), open_result(whole)
+    for ds in (resumed, fresh):
+        del ds.attrs["created"], ds.attrs["history"]
+    xr.testing.assert_identical(resumed, fresh)
+
+
+@pytest.mark.slow
+def test_two_devices_match_one(tmp_path):
+    spec = write(tmp_path, TINY)
+    outputs = []
+    for count in (1, 2):
+        out = tmp_path / f"dev{count}.nc"
+        env = {**os.environ, "XLA_FLAGS": f"--xla_force_host_platform_device_count={count}"}
+        subprocess.run([sys.executable, "-m", "stabjax", "sweep", str(spec), "-q", "-o", str(out)],
+                       check=True, env=env)
+        outputs.append(open_result(out))
+    assert outputs[1].attrs["device"] == "cpu x2" and outputs[0].attrs["device"] == "cpu x1"
+    for name in ("settling_time", "status", "max_norm", "final_norm"):
+        np.testing.assert_array_equal(outputs[0][name].values, outputs[1][name].values)

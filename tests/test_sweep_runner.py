@@ -1,0 +1,146 @@
+"""Chunked runs: resuming after an interruption gives the file of an uninterrupted run."""
+
+import json
+
+import numpy as np
+import pytest
+import xarray as xr
+
+from stabjax.sweep import SpecError, load_spec, open_result, partial_path, run_sweep, sweep_to_file
+from stabjax.sweep import runner
+
+from _sweep_fakes import fake_simulate
+from test_sweep_spec import GOOD, write
+
+SMALL_CHUNKS = GOOD.replace("periods = 1", "periods = 1\nchunk_size = 10")
+
+
+class Interrupt(Exception):
+    pass
+
+
+def interrupt_after(k):
+    def hook(computed):
+        if computed >= k:
+            raise Interrupt
+    return hook
+
+
+@pytest.fixture
+def fixed_clock(monkeypatch):
+    monkeypatch.setattr(runner, "_now", lambda: "2026-01-01T00:00:00+00:00")
+
+
+def test_resume_gives_identical_file(tmp_path, fixed_clock):
+    spec = write(tmp_path, SMALL_CHUNKS)
+    plan = runner.plan_sweep(load_spec(spec))
+    assert len(plan.chunks) > 3
+    whole = tmp_path / "whole.nc"
+    sweep_to_file(spec, whole, simulate=fake_simulate)
+
+    out = tmp_path / "resumed.nc"
+    with pytest.raises(Interrupt):
+        sweep_to_file(spec, out, simulate=fake_simulate, after_chunk=interrupt_after(2))
+    assert not out.exists()  # a partial output never looks complete
+    assert len(list(partial_path(out).glob("L0_*.npz"))) == 2
+    calls = []
+
+    def counting(*args, **kwargs):
+        calls.append(1)
+        return fake_simulate(*args, **kwargs)
+
+    sweep_to_file(spec, out, simulate=counting)
+    assert len(calls) == len(plan.chunks) - 2  # finished chunks are not recomputed
+    assert not partial_path(out).exists()
+    assert out.read_bytes() == whole.read_bytes()
+
+
+def test_created_comes_from_the_first_start(tmp_path, monkeypatch):
+    spec = write(tmp_path, SMALL_CHUNKS)
+    out = tmp_path / "out.nc"
+    monkeypatch.setattr(runner, "_now", lambda: "2026-01-01T00:00:00+00:00")
+    with pytest.raises(Interrupt):
+        sweep_to_file(spec, out, simulate=fake_simulate, after_chunk=interrupt_after(1))
+    monkeypatch.setattr(runner, "_now", lambda: "2027-06-01T00:00:00+00:00")
+    dataset = sweep_to_file(spec, out, simulate=fake_simulate)
+    assert dataset.attrs["created"] == "2026-01-01T00:00:00+00:00"
+    assert open_result(out).attrs["history"].startswith("2026-01-01")
+
+
+def test_refuses_to_resume_a_different_spec(tmp_path):
+    spec = write(tmp_path, SMALL_CHUNKS)
+    out = tmp_path / "out.nc"
+    with pytest.raises(Interrupt):
+        sweep_to_file(spec, out, simulate=fake_simulate, after_chunk=interrupt_after(1))
+    other = write(tmp_path, SMALL_CHUNKS.replace("k1 = 10", "k1 = 11"), "other.toml")
+    with pytest.raises(SpecError, match="different content"):
+        sweep_to_file(other, out, simulate=fake_simulate)
+
+
+def test_chunking_does_not_change_results(tmp_path):
+    a = run_sweep(write(tmp_path, SMALL_CHUNKS), simulate=fake_simulate)
+    b = run_sweep(write(tmp_path, GOOD, "big.toml"), simulate=fake_simulate)
+    xr.testing.assert_identical(a.drop_attrs(), b.drop_attrs())
+
+
+def test_dataset_layout_and_measures(tmp_path):
+    ds = run_sweep(write(tmp_path, GOOD), simulate=fake_simulate)
+    assert ds["settling_time"].dims == ("k3", "kappa2", "x2", "x3")
+    assert ds["converged"].dtype == np.int8 and ds["status"].attrs["flag_meanings"].startswith("settled")
+    assert ds["k3"].attrs["swept"] == 1 and ds["x2"].attrs["units"] == "1"
+    assert json.loads(ds.attrs["spec"])["law"] == "unicycle" and ds.attrs["ic_kind"] == "grid"
+    # fake: converges iff (sum of parameters) * |x0|_inf < 3
+    x0 = ds["initial_state"].values
+    for i, k3 in enumerate(ds.k3.values):
+        for j, kappa2 in enumerate(ds.kappa2.values):
+            total = 2.0 + 0.5 - 0.5 + 3 + 10 + 5 + k3 + kappa2
+            expected = (total * np.abs(x0).max(-1) < 3).mean()
+            assert ds["basin_fraction"].values[i, j] == pytest.approx(expected)
+    # the sufficient condition k3 > h(l, κ2, ν, k2) (def.h), transcribed independently
+    l, nu, k2 = 3.0, 0.5, 5.0
+    s = 1 + ds.kappa2.values - nu
+    h = 2 * l * s**2 / ((l + 1) * s + ds.kappa2.values) * 2 ** ((l - 1) * ((l + 1) * s + ds.kappa2.values) / (l * s)) * k2 ** (1 / s)
+    np.testing.assert_allclose(ds["condition_k3_bound_rhs"].values[0], h)
+    np.testing.assert_array_equal(ds["condition_k3_bound"].values, ds.k3.values[:, None] > h[None, :])
+
+
+LAW_LIST = """
+law = ["di_g1", "di_desingularized"]
+[parameters]
+k1 = 1.0
+k2 = 5.0
+[sweep]
+kappa = [-0.3, -0.2]
+l = [2, 3]
+[initial_conditions]
+kind = "box"
+low = [-1, -1]
+high = [1, 1]
+count = 50
+seed = 3
+[integration]
+dt = 0.01
+t1 = 5
+"""
+
+
+def test_law_dimension(tmp_path):
+    ds = run_sweep(write(tmp_path, LAW_LIST), simulate=fake_simulate)
+    assert ds["converged"].dims == ("law", "kappa", "l", "sample")
+    # di_g1 has no l: constant along l; di_desingularized differs with l
+    g1 = ds["basin_fraction"].sel(law="di_g1").values
+    np.testing.assert_array_equal(g1[:, 0], g1[:, 1])
+    assert ds["condition_l_bound"].sel(law="di_g1").values.tolist() == [[-1, -1], [-1, -1]]
+    assert set(ds["condition_l_bound"].sel(law="di_desingularized").values.ravel()) <= {0, 1}
+
+
+def test_rays_basin_radius_by_bisection(tmp_path):
+    text = GOOD.replace(
+        'kind = "grid"\ncoordinates = ["x2", "x3"]\nranges = [[-0.5, 0.5], [-0.5, 0.5]]\nresolution = 5',
+        'kind = "rays"\ndirections = [[0, 1, 0], [1, 0, 0]]\nradii = [0.01, 0.1, 1.0]\nbisection_steps = 20')
+    ds = run_sweep(write(tmp_path, text), simulate=fake_simulate)
+    assert ds["converged"].dims == ("k3", "kappa2", "direction", "radius")
+    # weights of the last phase (1, 2, 1): direction (0, 1, 0) has x = (0, ρ², 0), (1, 0, 0) has x = (ρ, 0, 0)
+    total = 2.0 + 0.5 - 0.5 + 3 + 10 + 5 + ds.k3.values[:, None] + ds.kappa2.values[None, :]
+    np.testing.assert_allclose(ds["basin_radius"].values[..., 0], np.sqrt(3 / total), rtol=1e-5)
+    np.testing.assert_allclose(ds["basin_radius"].values[..., 1], 3 / total, rtol=1e-5)
