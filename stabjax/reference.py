@@ -85,15 +85,14 @@ def _reference_one(params, x0, horizon, tol, blowup, plan, rtol, atol, max_steps
         (jnp.arange(1, total + 1), jnp.where(finite, norms, blowup)),
     )
     carry = carry._replace(diverged=~jnp.all(finite))
-    times = settling.exit_times(carry, levels, step)
-    settling_time, error = settling.extrapolated_settling_time(times)
-    status = settling.classify(carry, times[0])
+    time_at_tol, settling_time, error = settling.settling_estimate(carry, levels, step)
+    status = settling.classify(carry, time_at_tol)
     status = jnp.where(solver_ok, status, jnp.int8(Status.NOT_SETTLED)).astype(jnp.int8)
     converged = status == Status.SETTLED
     return _Metrics(
         settling_time=jnp.where(converged, settling_time, jnp.inf),
         settling_time_error=jnp.where(converged, error, jnp.inf),
-        settling_time_at_tol=jnp.where(converged, times[0], jnp.inf),
+        settling_time_at_tol=jnp.where(converged, time_at_tol, jnp.inf),
         status=status,
         final_state=xs[-1],
         final_norm=norms[-1],

@@ -1,18 +1,27 @@
 """On-the-fly settling metrics of one trajectory, and the extrapolated settling time.
 
 The state's size is n_k = |x(t_k)|_inf. For each level ε of a geometric ladder
-ε_j = tol · 10^j (j = 0 … LEVELS-1) the simulator keeps the last step above ε, so that
-the *exit time* t(ε), after which the trajectory stays in the ε-ball until t1, is the
-linear interpolation t_{k*} + h (n_{k*} - ε)/(n_{k*} - n_{k*+1}) (inf if still outside at
-t1, 0 if never outside).
+ε_j = tol · 10^j (j = -BELOW_TOL … LEVELS_ABOVE-1, tol itself at index ``TOL_INDEX``) the
+simulator keeps the last step above ε, so that the *exit time* t(ε), after which the
+trajectory stays in the ε-ball until t1, is interpolated within that step (inf if still
+outside at t1, 0 if never outside).
 
 Why a ladder: for a closed loop that is homogeneous of degree κ < 0 near the origin, the
 time still needed from the ε-ball to the origin scales as ε^p (p = -κ/r for the
 coordinate that dominates the max-norm), so t(ε) = T - C ε^p. With κ near 0 this tail is
 not negligible even at ε = 1e-8. Three exit times at ratio 10 determine T, C and p; the
 Aitken Δ² formula gives T = t0 + (t0 - t1) ρ/(1 - ρ) with ρ = (t0 - t1)/(t1 - t2). A second
-estimate from levels (1, 2, 3) measures how far the trajectory is from that asymptotic
-regime; their difference is the reported error estimate.
+estimate from the next three levels measures how far the trajectory is from that
+asymptotic regime; their difference is the reported error estimate.
+
+The ladder reaches below tol: the classification (settled or not) uses tol, but the
+extrapolation uses the lowest three consecutive levels that lie well above the residual
+floor the integrator leaves (``FLOOR_MARGIN`` times the peak norm over the final window)
+and above rounding, and whose exit times are at least ``GAP_STEPS`` steps apart (a level
+crossed within a few steps of the next one says more about the step than the tail). Deeper levels leave a shorter tail to extrapolate, which matters when
+the trajectory spirals into the origin (the double integrator laws of ``thmG1``): then
+t(ε) is a staircase (T - t(ε) = ε^p P(log ε), P log-periodic), Aitken is not exact, and
+its error is a fraction of the remaining tail T - t(ε).
 """
 
 from __future__ import annotations
@@ -22,8 +31,22 @@ from typing import NamedTuple
 
 import jax.numpy as jnp
 
-LEVELS = 4
+LEVELS_ABOVE = 4  # tol, 10 tol, 100 tol, 1000 tol
+BELOW_TOL = 4  # tol/10 … tol/10^4, used by the extrapolation only
+LEVELS = LEVELS_ABOVE + BELOW_TOL
+TOL_INDEX = BELOW_TOL
 LEVEL_RATIO = 10.0
+#: a level takes part in the extrapolation only if it is this many times above the floor
+FLOOR_MARGIN = 100.0
+#: … and this many machine epsilons (relative to the peak norm) above rounding
+ROUNDING_MARGIN = 1e4
+#: … and the lowest gap of an Aitken triple, t(ε_j) - t(ε_{j+1}), must span this many steps
+#: (deep levels crossed within a few steps carry interpolation and step errors, not the tail)
+GAP_STEPS = 10
+#: the error estimate is this times the disagreement of two neighbouring Aitken estimates
+ERROR_SAFETY = 2.0
+#: decay exponents p used by the power-law interpolation are clipped to this range
+MIN_EXPONENT, MAX_EXPONENT = 0.01, 4.0
 
 
 class Status(enum.IntEnum):
@@ -50,7 +73,8 @@ class SettlingCarry(NamedTuple):
 
 
 def levels_for(tol):
-    return tol * LEVEL_RATIO ** jnp.arange(LEVELS, dtype=jnp.result_type(tol))
+    """The ladder tol·10^j, j = -BELOW_TOL … LEVELS_ABOVE-1 (tol at index TOL_INDEX)."""
+    return tol * LEVEL_RATIO ** (jnp.arange(LEVELS, dtype=jnp.result_type(tol)) - BELOW_TOL)
 
 
 def init_carry(norm0, levels):
@@ -85,10 +109,17 @@ def update_carry(carry: SettlingCarry, t, norm, levels, in_first_half, in_second
     )
 
 
-def exit_times(carry: SettlingCarry, levels, h):
-    """t(ε_j) for every level: inf while outside at t1, 0 if never outside."""
-    drop = jnp.maximum(carry.n_above - carry.n_after, jnp.finfo(levels.dtype).tiny)
-    fraction = jnp.clip((carry.n_above - levels) / drop, 0.0, 1.0)
+def exit_times(carry: SettlingCarry, levels, h, power=1.0):
+    """t(ε_j) for every level: inf while outside at t1, 0 if never outside.
+
+    Within the crossing step, n^power is interpolated linearly in t (power = 1: the norm
+    itself). Near a finite-time settling the norm decays as (T - t)^{1/p}, so with
+    power = p the interpolation is exact for that decay (see :func:`settling_estimate`).
+    """
+    power = jnp.asarray(power, levels.dtype)
+    above, after, level = carry.n_above**power, carry.n_after**power, levels**power
+    drop = jnp.maximum(above - after, jnp.finfo(levels.dtype).tiny)
+    fraction = jnp.clip((above - level) / drop, 0.0, 1.0)
     crossing = carry.t_above + h * fraction
     return jnp.where(carry.pending, jnp.inf, jnp.where(carry.ever_above, crossing, 0.0))
 
@@ -97,28 +128,99 @@ def _aitken(t0, t1, t2):
     """T = t0 + (t0-t1) ρ/(1-ρ), ρ = (t0-t1)/(t1-t2); valid when 0 < ρ < 1."""
     d01, d12 = t0 - t1, t1 - t2
     ratio = d01 / jnp.where(d12 > 0, d12, 1.0)
-    valid = (d12 > 0) & (d01 > 0) & (ratio < 1.0) & jnp.isfinite(t2)
+    valid = (d12 > 0) & (d01 > 0) & (ratio < 1.0) & jnp.isfinite(t0) & jnp.isfinite(t2)
     safe_ratio = jnp.where(valid, ratio, 0.0)
     return jnp.where(valid, t0 + d01 * safe_ratio / (1.0 - safe_ratio), t0), valid
 
 
-def extrapolated_settling_time(times):
+def usable_levels(carry: SettlingCarry, levels):
+    """Which levels the extrapolation may use: above the floor and rounding, crossed once."""
+    eps = jnp.finfo(levels.dtype).eps
+    above_floor = levels > FLOOR_MARGIN * carry.window_second
+    above_rounding = levels > ROUNDING_MARGIN * eps * carry.max_norm
+    return above_floor & above_rounding & carry.ever_above
+
+
+def _lowest_usable(usable, start_ok):
+    """Index of the lowest level j with usable[j … j+2] (and start_ok[j]); TOL_INDEX if none."""
+    count = usable.shape[0]
+    run = usable[:-2] & usable[1:-1] & usable[2:] & start_ok[:-2]
+    index = jnp.arange(count - 2)
+    return jnp.min(jnp.where(run, index, count)), jnp.any(run)
+
+
+def _triple_ok(times, min_gap):
+    """Valid Aitken triple at j (gaps decrease geometrically) whose lowest gap spans min_gap."""
+    _, valid_all = _aitken(times[:-2], times[1:-1], times[2:])
+    ok = valid_all & (times[:-2] - times[1:-1] >= min_gap)
+    return jnp.concatenate([ok, jnp.zeros(2, bool)])
+
+
+def extrapolated_settling_time(times, usable=None, min_gap=0.0):
     """Extrapolate exit times t(ε_j) to ε → 0: (settling time, error estimate).
 
-    Falls back to the exit time at tolerance, with error |t(tol) - t(10 tol)|, where the
-    ladder is not in the asymptotic regime (the Aitken ratio is outside (0, 1)).
+    Every usable window of four consecutive levels j … j+3 gives two Aitken estimates,
+    A_j from levels j … j+2 and A_{j+1} from j+1 … j+3; the window where they agree best
+    is chosen, the settling time is A_j and the error estimate ``ERROR_SAFETY`` |A_j - A_{j+1}|.
+    Choosing by agreement (rather than always the deepest levels) keeps the monotone tails,
+    where the ladder is geometric to many digits, on their best levels, and the spiralling
+    ones (a staircase t(ε)) on the levels where the staircase happens to look geometric.
+    Without such a window: the lowest valid triple with its whole Aitken correction as the
+    error, else the exit time at tolerance with error |t(tol) - t(10 tol)|.
     """
-    t0, t1, t2, t3 = times[0], times[1], times[2], times[3]
-    first, first_valid = _aitken(t0, t1, t2)
-    second, second_valid = _aitken(t1, t2, t3)
-    fallback_error = jnp.abs(t0 - t1)
+    count = times.shape[0]
+    if usable is None:
+        usable = jnp.ones(count, bool)
+    usable = usable & jnp.isfinite(times) & (times > 0)
+    aitken_all, _ = _aitken(times[:-2], times[1:-1], times[2:])
+    triple = _triple_ok(times, min_gap)[:-2] & usable[:-2] & usable[1:-1] & usable[2:]
+    window = triple[:-1] & triple[1:]
+    disagreement = jnp.abs(aitken_all[:-1] - aitken_all[1:])
+    best = jnp.argmin(jnp.where(window, disagreement, jnp.inf))
+    has_window = jnp.any(window)
+    lowest = jnp.argmax(triple)
+    has_triple = jnp.any(triple)
+    t0, t1 = times[TOL_INDEX], times[TOL_INDEX + 1]
+    estimate = jnp.where(has_window, aitken_all[best], jnp.where(has_triple, aitken_all[lowest], t0))
     error = jnp.where(
-        first_valid & second_valid,
-        jnp.abs(first - second),
-        jnp.where(first_valid, jnp.abs(first - t0), fallback_error),
+        has_window,
+        ERROR_SAFETY * disagreement[best],
+        jnp.where(has_triple, jnp.abs(aitken_all[lowest] - times[lowest]), jnp.abs(t0 - t1)),
     )
     settled = jnp.isfinite(t0)
-    return jnp.where(settled, first, jnp.inf), jnp.where(settled, error, jnp.inf)
+    return jnp.where(settled, estimate, jnp.inf), jnp.where(settled, error, jnp.inf)
+
+
+def decay_exponent(times, usable, min_gap=0.0, default=1.0):
+    """p in t(ε) = T - C ε^p, from the ratio of successive exit-time gaps (LEVEL_RATIO^{-p}).
+
+    Measured on the lowest usable triple; ``default`` where there is none.
+    """
+    usable = usable & jnp.isfinite(times) & (times > 0)
+    start, found = _lowest_usable(usable, _triple_ok(times, min_gap))
+    start = jnp.minimum(start, times.shape[0] - 3)
+    d01 = times[start] - times[start + 1]
+    d12 = times[start + 1] - times[start + 2]
+    ratio = d01 / jnp.where(d12 > 0, d12, 1.0)
+    exponent = -jnp.log(jnp.where(found, ratio, 0.5)) / jnp.log(LEVEL_RATIO)
+    return jnp.where(found, jnp.clip(exponent, MIN_EXPONENT, MAX_EXPONENT), default)
+
+
+def settling_estimate(carry: SettlingCarry, levels, h, passes=2):
+    """(time at tol, extrapolated settling time, its error estimate) of one trajectory.
+
+    The first pass interpolates the norm linearly within the crossing step; its ladder
+    gives the decay exponent p, and the later passes interpolate n^p instead, which removes
+    the O(h²) interpolation bias the linear pass leaves at the lowest levels (where the
+    curve n(t) ~ (T-t)^{1/p} is most curved relative to the step).
+    """
+    usable = usable_levels(carry, levels)
+    times = exit_times(carry, levels, h)
+    time_at_tol = times[TOL_INDEX]
+    for _ in range(passes - 1):
+        times = exit_times(carry, levels, h, decay_exponent(times, usable, GAP_STEPS * h))
+    settling_time, error = extrapolated_settling_time(times, usable, GAP_STEPS * h)
+    return time_at_tol, settling_time, error
 
 
 def classify(carry: SettlingCarry, time_at_tol, chatter_ratio=0.1, decrease_ratio=0.5):

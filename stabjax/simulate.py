@@ -221,14 +221,13 @@ def _simulate_one(params, x0, step, tol, blowup, plan: StepPlan, method: str):
         _phase_fields(system, law), stepper, x0, step, plan, blowup, carry0, observe
     )
     carry = carry._replace(diverged=carry.diverged | diverged)
-    times = settling.exit_times(carry, levels, step)
-    settling_time, error = settling.extrapolated_settling_time(times)
-    status = settling.classify(carry, times[0])
+    time_at_tol, settling_time, error = settling.settling_estimate(carry, levels, step)
+    status = settling.classify(carry, time_at_tol)
     converged = status == Status.SETTLED
     return _Metrics(
         settling_time=jnp.where(converged, settling_time, jnp.inf),
         settling_time_error=jnp.where(converged, error, jnp.inf),
-        settling_time_at_tol=jnp.where(converged, times[0], jnp.inf),
+        settling_time_at_tol=jnp.where(converged, time_at_tol, jnp.inf),
         status=status,
         final_state=x_final,
         final_norm=jnp.max(jnp.abs(x_final)),
@@ -365,8 +364,11 @@ class SimulationResult:
             "method": self.method,
             "dtype": self.dtype,
             "steps": self.steps,
-            "settling_levels": f"tol*10**j, j=0..{settling.LEVELS - 1}",
-            "settling_extrapolation": "Aitken delta-squared over exit times of the level ladder",
+            "settling_levels": f"tol*10**j, j=-{settling.BELOW_TOL}..{settling.LEVELS_ABOVE - 1}",
+            "settling_extrapolation": (
+                "Aitken delta-squared over the exit times of the lowest three ladder levels "
+                f"above {settling.FLOOR_MARGIN:g} x floor, power-law interpolation within the step"
+            ),
         }
         if self.steps_per_half_period is not None:
             attrs["steps_per_half_period"] = self.steps_per_half_period
