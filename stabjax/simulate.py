@@ -464,7 +464,7 @@ def simulate(
             to 10x the a priori residual estimate when that is larger).
         certify: re-run at dt/2 — ``True`` for every trajectory, an int for a random sample of
             that many, ``False`` for none — and report whether status and settling time agree
-            (relative ``certify_rtol``, or within two steps).
+            (relative ``certify_rtol``, or within half a coarse step).
         chunk_size: trajectories per compiled call; memory is bounded by it, independent of
             the number of steps.
         blowup: |x|_inf beyond this counts as divergence.
@@ -590,7 +590,7 @@ def _certify(run, plan, metrics, certify, rtol, seed, pair_param, pair_state, dt
     time_gap = np.abs(coarse_time - refined.settling_time)
     time_ok = np.where(
         both_settled,
-        time_gap <= np.maximum(rtol * np.abs(refined.settling_time), 2 * h),
+        time_gap <= np.maximum(rtol * np.abs(refined.settling_time), 0.5 * h),
         True,
     )
     certified = np.full(total, -1, dtype=np.int8)
