@@ -39,7 +39,7 @@ LEVEL_RATIO = 10.0
 #: a level takes part in the extrapolation only if it is this many times above the floor
 FLOOR_MARGIN = 100.0
 #: … and this many machine epsilons (relative to the peak norm) above rounding
-ROUNDING_MARGIN = 1e4
+ROUNDING_MARGIN = 1e2
 #: … and the lowest gap of an Aitken triple, t(ε_j) - t(ε_{j+1}), must span this many steps
 #: (deep levels crossed within a few steps carry interpolation and step errors, not the tail)
 GAP_STEPS = 10

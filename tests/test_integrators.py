@@ -1,0 +1,61 @@
+"""Convergence orders of the fixed-step steppers on a smooth problem with an exact solution."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from stabjax import integrators, systems
+
+
+def _field(x):
+    # ẋ1 = x2, ẋ2 = -x1 (harmonic oscillator): x(t) = (cos t, -sin t) from (1, 0)
+    return jnp.stack([x[1], -x[0]])
+
+
+def _error(stepper, steps, t1=1.0):
+    final = _integrate(stepper, jnp.asarray(steps), jnp.asarray(t1 / steps))
+    return float(jnp.max(jnp.abs(final - jnp.array([np.cos(t1), -np.sin(t1)]))))
+
+
+@jax.jit(static_argnums=0)
+def _integrate(stepper, steps, h):
+    return jax.lax.fori_loop(0, steps, lambda _, y: stepper(_field, y, h), jnp.array([1.0, 0.0]))
+
+
+@pytest.mark.parametrize("name, order", [("euler", 1), ("heun", 2), ("rk4", 4)])
+def test_explicit_orders(name, order):
+    stepper = integrators.stepper_for(name, systems.double_integrator())
+    errors = [_error(stepper, n) for n in (20, 40, 80)]
+    observed = np.log2(np.array(errors[:-1]) / np.array(errors[1:]))
+    assert np.allclose(observed, order, atol=0.15), observed
+
+
+def test_semi_implicit_euler_first_order_and_contracts_without_cycle():
+    stepper = integrators.stepper_for("semi_implicit_euler", systems.double_integrator())
+    errors = [_error(stepper, n) for n in (40, 80, 160)]
+    observed = np.log2(np.array(errors[:-1]) / np.array(errors[1:]))
+    assert np.allclose(observed, 1.0, atol=0.15), observed
+
+    # ẏ = -{y}^{1/3}: explicit Euler leaves a 2-cycle, implicit Euler reaches 0 monotonically
+    def field(y):
+        return -jnp.sign(y) * jnp.abs(y) ** (1 / 3)
+
+    implicit = integrators.make_semi_implicit_euler([0])
+    y_implicit = y_explicit = jnp.array([1.0])
+    for _ in range(400):
+        y_implicit = implicit(field, y_implicit, 0.01)
+        y_explicit = integrators.euler(field, y_explicit, 0.01)
+    # Euler's 2-cycle of ẏ = -{y}^β has amplitude (h/2)^{1/(1-β)} (READING.md)
+    assert abs(float(y_explicit[0])) == pytest.approx((0.01 / 2) ** 1.5, rel=1e-6)
+    assert abs(float(y_implicit[0])) < 1e-12
+
+
+def test_field_evaluation_counts_and_unknown_method():
+    system = systems.unicycle()
+    assert [integrators.field_evaluations_per_step(m, system) for m in ("euler", "heun", "rk4")] == [1, 2, 4]
+    assert integrators.field_evaluations_per_step("semi_implicit_euler", system) == 1 + 2 * (
+        2 + integrators.BISECTION_STEPS
+    )
+    with pytest.raises(ValueError, match="method"):
+        integrators.stepper_for("leapfrog", system)

@@ -1,0 +1,124 @@
+"""Settling times against exact answers and an independent DOP853 reference."""
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from stabjax import laws, simulate, systems
+from stabjax.laws import DEFAULT_PARAMETERS
+
+
+def np_spow(x, a):
+    return np.sign(x) * np.abs(x) ** a
+
+
+@pytest.mark.parametrize("a, k", [(0.5, 1.0), (0.8, 2.0), (0.95, 1.0), (0.3, 0.7)])
+def test_scalar_law_exact_settling_time(a, k):
+    x0 = np.array([[1.0], [-0.3], [2.5]])
+    exact = np.abs(x0[:, 0]) ** (1 - a) / (k * (1 - a))  # READING.md, scalar check
+    law = laws.integrator_power(kappa=a - 1, k=k)
+    result = simulate(systems.integrator(), law, x0, t1=float(np.ceil(1.5 * exact.max())), dt=1e-3)
+    assert np.all(result.converged)
+    error = np.abs(result.settling_time - exact)
+    assert np.all(error <= 1e-6 * exact), error / exact
+    # the estimate bounds the extrapolation error; the step's own error (~1e-8 T here) is certify's job
+    assert np.all(error <= result.settling_time_error + 1e-7 * exact)
+
+
+def test_near_zero_degree_tail_bias_is_removed_and_error_is_honest():
+    # κ = -0.05: from the tol ball the time to go is tol^{0.05}/0.05 ≈ 10 out of 20
+    a, k = 0.95, 1.0
+    x0 = np.array([[1.0], [0.5], [-2.0]])
+    exact = np.abs(x0[:, 0]) ** (1 - a) / (k * (1 - a))
+    result = simulate(systems.integrator(), laws.integrator_power(kappa=a - 1, k=k), x0, t1=32.0, dt=2e-3)
+    tail = exact - result.settling_time_at_tol
+    assert np.allclose(tail, result.tol ** (1 - a) / (k * (1 - a)), rtol=1e-3)  # the bias is real
+    error = np.abs(result.settling_time - exact)
+    assert np.all(error < 1e-8 * exact)
+    # honest up to rounding of t (1e-10 of T), and not pessimistic by more than 100x
+    assert np.all(error <= result.settling_time_error + 1e-10 * exact)
+    assert np.all(result.settling_time_error <= 100 * np.maximum(error, 1e-10 * exact))
+
+
+def test_near_zero_degree_double_integrator_error_bars_are_honest():
+    # κ = -0.05 on di_g2 (monotone): compare with the same law at h/2 and the exact scaling
+    law = laws.di_g2(kappa=-0.05, k1=1.0, k2=3.0)
+    x0 = np.array([[1.0, 0.0], [0.5 ** (1 / 1), 0.0]])  # dilation λ = 0.5 of the first state (r1 = 1)
+    result = simulate(systems.double_integrator(), law, x0, t1=40.0, dt=2e-3)
+    assert np.all(result.converged)
+    # T(Λ(λ,x)) = λ^{-κ} T(x) (homogeneity): the extrapolated times obey it, the at-tol ones do not
+    # here the ladder is far from geometric (error bars of 1-20%): check the bars are honest
+    t_big, t_small = result.settling_time
+    e_big, e_small = result.settling_time_error
+    assert abs(t_small - 0.5**0.05 * t_big) <= e_small + 0.5**0.05 * e_big
+    # and the extrapolation removes most of the tail that the at-tol times miss
+    assert np.all(result.settling_time - result.settling_time_at_tol > 1.0)
+
+
+def _di_fields():
+    """Independent numpy transcriptions of FLDIBP, FLDIH, FLDI/FLDI1: field, weights, degree."""
+
+    def g1(kappa, k1, k2):
+        return lambda x: np.array([x[1], -k1 * np_spow(x[0], 1 + 2 * kappa) - k2 * np_spow(x[1], (1 + 2 * kappa) / (1 + kappa))])
+
+    def g2(kappa, k1, k2):
+        return lambda x: np.array([x[1], -k2 * np_spow(np_spow(x[1], (1 - kappa) / (1 + kappa)) + k1 ** ((1 - kappa) / (1 + kappa)) * np_spow(x[0], 1 - kappa), (1 + 2 * kappa) / (1 - kappa))])
+
+    def desing(kappa, l, k1, k2):
+        return lambda x: np.array([x[1], -k2 * np_spow(np_spow(x[1], l) - np_spow(-k1 * np_spow(x[0], 1 + kappa), l), (1 + 2 * kappa) / (l * (1 + kappa)))])
+
+    return {"di_g1": g1, "di_g2": g2, "di_desingularized": desing}
+
+
+def reference_settling_time(field, weights, kappa, x0, shrink=1e-3):
+    """T(x0) by DOP853 (rtol 1e-11) and homogeneity: integrate until the homogeneous norm
+    ρ̄ = Σ|x_i|^{1/r_i} has shrunk by ``shrink`` (event), dilate the state back by 1/shrink
+    (time scales by shrink^{-κ}), repeat: T = Σ_j shrink^{-κ j} τ_j."""
+    r = np.asarray(weights)
+    rho = lambda x: np.sum(np.abs(x) ** (1 / r))
+    x, total, scale = np.asarray(x0, float), 0.0, 1.0
+    for _ in range(200):
+        target = shrink * rho(x)
+        event = lambda t, y: rho(y) - target
+        event.terminal, event.direction = True, -1
+        sol = solve_ivp(lambda t, y: field(y), (0, 1e4), x, method="DOP853", rtol=1e-11, atol=1e-13 * rho(x), events=event)
+        tau = sol.t_events[0][0]
+        total += scale * tau
+        x, scale = shrink ** (-r) * sol.y_events[0][0], scale * shrink ** (-kappa)
+        if scale * tau < 1e-13 * total:
+            return total
+    raise AssertionError("reference did not converge")
+
+
+def _check_against_reference(name, x0):
+    params = DEFAULT_PARAMETERS[name]
+    kappa = params["kappa"]
+    field = _di_fields()[name](**params)
+    reference = np.array([reference_settling_time(field, (1.0, 1 + kappa), kappa, x) for x in x0])
+    result = simulate(systems.double_integrator(), laws.LAWS[name](**params), x0,
+                      t1=float(np.ceil(1.5 * reference.max())), dt=1e-3)
+    relative = np.abs(result.settling_time - reference) / reference
+    assert np.all(relative < 5e-3), relative
+    assert np.all(np.abs(result.settling_time - reference) <= result.settling_time_error), relative
+
+
+def test_di_g2_against_dop853_reference():
+    _check_against_reference("di_g2", np.array([[1.0, 0.0]]))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["di_g1", "di_g2", "di_desingularized"])
+def test_di_laws_against_dop853_reference(name):
+    _check_against_reference(name, np.array([[1.0, 0.0], [0.3, 1.0], [-0.5, 0.8]]))
+
+
+@pytest.mark.slow
+def test_di_modified_against_diffrax_reference():
+    # (DOP853 is very slow on ẋ1 = |x1|^ν x2 at tight tolerance; use the diffrax reference)
+    params = DEFAULT_PARAMETERS["di_modified"]
+    law, system = laws.di_modified(**params), systems.modified_double_integrator(params["nu"])
+    x0 = np.array([[1.0, 0.0], [0.3, 1.0], [-0.5, 0.8]])
+    fixed = simulate(system, law, x0, t1=8.0, dt=1e-3)
+    reference = simulate(system, law, x0, t1=8.0, dt=1e-3, method="reference")
+    relative = np.abs(fixed.settling_time - reference.settling_time) / reference.settling_time
+    assert np.all(relative < 5e-3), relative
