@@ -1,6 +1,7 @@
 """Chunked runs: resuming after an interruption gives the file of an uninterrupted run."""
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -75,6 +76,50 @@ def test_refuses_to_resume_a_different_spec(tmp_path):
     other = write(tmp_path, SMALL_CHUNKS.replace("k1 = 10", "k1 = 11"), "other.toml")
     with pytest.raises(SpecError, match="different content"):
         sweep_to_file(other, out, simulate=fake_simulate)
+
+
+def test_refuses_to_resume_chunks_of_another_stabjax_source(tmp_path, monkeypatch):
+    spec = write(tmp_path, SMALL_CHUNKS)
+    out = tmp_path / "out.nc"
+    with pytest.raises(Interrupt):
+        sweep_to_file(spec, out, simulate=fake_simulate, after_chunk=interrupt_after(1))
+    manifest = json.loads((partial_path(out) / runner.MANIFEST).read_text())
+    assert manifest["source_digest"] == runner.source_digest()
+    monkeypatch.setattr(runner, "source_digest", lambda: "0" * 64)  # as if a .py file had changed
+    with pytest.raises(SpecError, match="stabjax source.*--restart"):
+        sweep_to_file(spec, out, simulate=fake_simulate)
+    calls = []
+
+    def counting(*args, **kwargs):
+        calls.append(1)
+        return fake_simulate(*args, **kwargs)
+
+    sweep_to_file(spec, out, simulate=counting, restart=True)
+    assert len(calls) == len(runner.plan_sweep(load_spec(spec)).chunks)  # nothing reused
+
+
+def test_source_digest_follows_the_python_files_only(tmp_path):
+    package = tmp_path / "pkg"
+    (package / "sub").mkdir(parents=True)
+    (package / "a.py").write_text("x = 1\n")
+    (package / "sub" / "b.py").write_text("y = 2\n")
+    first = runner.source_digest(package)
+    (package / "notes.txt").write_text("not source")
+    (package / "sub" / "__pycache__").mkdir()
+    (package / "sub" / "__pycache__" / "b.cpython-312.py").write_text("cache")
+    assert runner.source_digest(package) == first
+    (package / "sub" / "b.py").write_text("y = 3\n")
+    assert runner.source_digest(package) != first
+    (package / "sub" / "b.py").write_text("y = 2\n")
+    assert runner.source_digest(package) == first
+    (package / "sub" / "b.py").rename(package / "b.py")  # same bytes, another module
+    assert runner.source_digest(package) != first
+    # the default is the installed package, whose simulator is among the hashed files
+    import stabjax
+
+    installed = Path(stabjax.__file__).parent
+    assert runner.source_digest() == runner.source_digest(installed)
+    assert runner.source_digest(installed) != runner.source_digest(installed / "sweep")
 
 
 def test_chunking_does_not_change_results(tmp_path):

@@ -16,7 +16,8 @@ from ._errors import translate_errors
 @click.option("-o", "--output", "output", type=click.Path(), default=None,
               help="Output file: NetCDF (default, results/<spec name>.nc) or Zarr when it ends in .zarr.")
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar and no summary.")
-@click.option("--restart", is_flag=True, help="Discard an unfinished run in OUT.partial/ instead of resuming it.")
+@click.option("--restart", is_flag=True, help="Discard an unfinished run in OUT.partial/ instead of resuming it (needed when the "
+                   "spec or the stabjax source changed since it started).")
 @click.option("--check", is_flag=True, help="Only validate the spec and print the plan.")
 @translate_errors
 def command(spec, output, quiet, restart, check):

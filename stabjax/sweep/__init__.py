@@ -19,7 +19,7 @@ from .basin import (
 )
 from .dataset import build_dataset, open_result, write_dataset
 from .initial_conditions import dilate, homogeneous_norm
-from .runner import execute, plan_sweep
+from .runner import execute, plan_sweep, source_digest
 from .spec import Spec, SpecError, load_spec, parse_spec
 
 
@@ -41,13 +41,17 @@ def partial_path(out) -> Path:
     return out.with_name(out.name.rstrip("/") + ".partial")
 
 
-def sweep_to_file(spec, out, *, simulate=None, progress=None, after_chunk=None):
+def sweep_to_file(spec, out, *, simulate=None, progress=None, after_chunk=None, restart=False):
     """Run (or resume) a sweep and write it to ``out``; returns the Dataset.
 
     Finished chunks live in ``OUT.partial/`` until the final file has been written
     (to a temporary name, then renamed), so an interrupted run resumes where it stopped.
+    A partial run from another spec or another stabjax source raises :class:`SpecError`;
+    ``restart=True`` discards it first.
     """
     partial = partial_path(out)
+    if restart:
+        shutil.rmtree(partial, ignore_errors=True)
     dataset = run_sweep(spec, simulate=simulate, partial_dir=partial, progress=progress,
                         after_chunk=after_chunk)
     write_dataset(dataset, out)
@@ -72,6 +76,7 @@ __all__ = [
     "run_sweep",
     "settled_by_fraction",
     "settling_time_quantiles",
+    "source_digest",
     "sweep_to_file",
     "wilson_interval",
     "write_dataset",

@@ -4,14 +4,16 @@ The work is cut into chunks (a block of parameter points × a block of initial
 conditions, at most ``integration.chunk_size`` trajectories, padded to one shape so one
 compiled function serves them all). With a ``partial_dir`` every finished chunk is saved
 there as an ``.npz`` file (written to a temporary name, then renamed) next to a
-``manifest.json`` holding the spec digest and the time the run first started; a rerun
-loads the finished chunks instead of recomputing them.
+``manifest.json`` holding the spec digest, a digest of the stabjax source and the time the
+run first started; a rerun loads the finished chunks instead of recomputing them, and
+refuses chunks written from another spec or by another stabjax source (``--restart``).
 """
 
 from __future__ import annotations
 
 import dataclasses
 import datetime
+import hashlib
 import inspect
 import json
 import os
@@ -31,6 +33,26 @@ FIELDS = ("settling_time", "settling_time_error", "settling_time_at_tol", "conve
 CERTIFY_FIELDS = ("certified", "settling_time_refined", "status_refined")
 MANIFEST = "manifest.json"
 FORMAT_VERSION = 1
+
+
+def source_digest(package_dir=None) -> str:
+    """SHA-256 over the ``.py`` files of the stabjax package (relative path and bytes, in order).
+
+    Chunks computed by one version of the simulator must not be mixed with chunks of
+    another, even at the same ``__version__`` (an edited checkout), so the resume check
+    hashes the source itself. ``package_dir`` defaults to the installed ``stabjax``.
+    """
+    if package_dir is None:
+        package_dir = Path(__file__).resolve().parent.parent
+    package_dir = Path(package_dir)
+    digest = hashlib.sha256()
+    for path in sorted(package_dir.rglob("*.py")):
+        relative = path.relative_to(package_dir).as_posix()
+        if "__pycache__" in relative:
+            continue
+        digest.update(relative.encode() + b"\0")
+        digest.update(hashlib.sha256(path.read_bytes()).digest())
+    return digest.hexdigest()
 
 
 @dataclasses.dataclass(frozen=True)
@@ -235,22 +257,38 @@ def _load_npz(path: Path):
 
 
 def open_partial(partial_dir: Path, spec: Spec) -> dict:
-    """Create or check the partial-results directory; returns its manifest."""
+    """Create or check the partial-results directory; returns its manifest.
+
+    Raises :class:`SpecError` when the unfinished run there was started from another spec,
+    another manifest format or another stabjax source (``source_digest``).
+    """
+    from .. import __version__
+
     partial_dir = Path(partial_dir)
     manifest_path = partial_dir / MANIFEST
+    source = source_digest()
     if manifest_path.exists():
         manifest = json.loads(manifest_path.read_text())
+        discard = (f"run again with --restart (library: sweep_to_file(..., restart=True)) to discard "
+                   f"{partial_dir}, or write to another output")
         if manifest.get("spec_digest") != spec.digest() or manifest.get("format") != FORMAT_VERSION:
             raise SpecError(
                 spec.source, "(resume)",
                 f"a spec matching the unfinished run in {partial_dir} (it was started from "
-                f"{manifest.get('spec_file')!r} with a different content); remove {partial_dir} "
-                "to start over, or write to another output",
+                f"{manifest.get('spec_file')!r} with a different content); {discard}",
+            )
+        if manifest.get("source_digest") != source:
+            raise SpecError(
+                spec.source, "(resume)",
+                f"the stabjax source that wrote the unfinished run in {partial_dir} (started "
+                f"{manifest.get('created')} by stabjax {manifest.get('stabjax_version', '?')}, source "
+                f"{str(manifest.get('source_digest'))[:12]}; this one is {__version__}, source "
+                f"{source[:12]}): its chunks may have been computed by a different simulator; {discard}",
             )
         return manifest
     partial_dir.mkdir(parents=True, exist_ok=True)
     manifest = {"format": FORMAT_VERSION, "spec_digest": spec.digest(), "spec_file": spec.source,
-                "created": _now()}
+                "stabjax_version": __version__, "source_digest": source, "created": _now()}
     tmp = manifest_path.with_name(MANIFEST + ".tmp")
     tmp.write_text(json.dumps(manifest, indent=1))
     os.replace(tmp, manifest_path)
