@@ -1,0 +1,43 @@
+"""Stiff gains and chattering: the issue's unicycle example (k3 = 1200 > h ≈ 1126)."""
+
+import warnings
+
+import numpy as np
+
+from stabjax import Status, laws, simulate, systems
+
+STIFF = dict(T=2.0, nu=0.5, kappa1=-0.5, kappa2=-0.2, l=4.0, k1=10.0, k2=5.0, k3=1200.0)
+
+
+def _run(dt, method):
+    law = laws.unicycle(**STIFF)
+    assert bool(law.theory().holds)
+    # x2 = 0: phase 1 reduces to ẋ3 = -k3 {x3}^{1/3}, which reaches 0 at 1.5 x3^{2/3}/k3 ≈ 4e-4
+    x0 = np.array([[0.0, 0.0, 0.1], [0.0, 0.0, -0.4]])
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        result = simulate(systems.unicycle_approx(), law, x0, periods=1, dt=dt, method=method)
+    # the chattering warning comes exactly when some trajectory is CHATTERING
+    assert any("stalled on a floor" in str(w.message) for w in caught) == bool(np.any(result.status == Status.CHATTERING))
+    return result
+
+
+def test_rk4_two_cycle_amplitude_and_chattering_status():
+    coarse, fine = _run(1e-4, "rk4"), _run(2.5e-5, "rk4")
+    # issue: about 4e-3 at h = 1e-4 and 5e-4 at h = 2.5e-5
+    assert np.allclose(coarse.floor, 4e-3, rtol=0.05)
+    assert np.allclose(fine.floor, 5e-4, rtol=0.05)
+    # a 2-cycle of ẏ = -k{y}^β scales as (k h)^{1/(1-β)}: ratio 4^{1.5} = 8 for h/4
+    assert np.allclose(coarse.floor / fine.floor, 4**1.5, rtol=0.01)
+    assert np.all(coarse.status == Status.CHATTERING) and np.all(fine.status == Status.CHATTERING)
+    assert not np.any(coarse.converged)
+    assert np.allclose(np.abs(coarse.final_state[:, 2]), coarse.floor)
+
+
+def test_semi_implicit_euler_settles_where_rk4_chatters():
+    result = _run(1e-4, "semi_implicit_euler")
+    assert np.all(result.status == Status.SETTLED)
+    assert np.all(result.floor < 1e-12)
+    exact = 1.5 * np.abs([0.1, -0.4]) ** (2 / 3) / STIFF["k3"]  # |x3|^{1-β}/(k3 (1-β)), β = 1/3
+    # implicit Euler is first order: within a few steps of the exact time
+    assert np.all(np.abs(result.settling_time - exact) < 3e-4)
