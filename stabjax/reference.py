@@ -48,8 +48,8 @@ def _solve_interval(field, x_start, t_start, step, n_steps, rtol, atol, max_step
     return solution.ys, ok
 
 
-def _reference_one(params, x0, horizon, tol, blowup, plan, rtol, atol, max_steps):
-    from .simulate import _Metrics, _phase_fields, _step_size
+def _reference_one(params, x0, horizon, tol, blowup, plan, norm, rtol, atol, max_steps):
+    from .simulate import _Metrics, _phase_fields, _settling_weights, _step_size, state_size
 
     system, law = params
     fields = _phase_fields(system, law)
@@ -70,8 +70,9 @@ def _reference_one(params, x0, horizon, tol, blowup, plan, rtol, atol, max_steps
     levels = settling.levels_for(tol)
     total, window = plan.total_steps, plan.window
     first_start, second_start = total - window, total - window // 2
-    norms = jnp.max(jnp.abs(xs), axis=-1)
-    finite = jnp.isfinite(norms) & (norms <= blowup)
+    weights = _settling_weights(law, x0.dtype)
+    norms = state_size(xs, weights, norm)
+    finite = jnp.all(jnp.isfinite(xs), axis=-1) & (jnp.max(jnp.abs(xs), axis=-1) <= blowup)
 
     def observe(carry, inputs):
         k, norm = inputs
@@ -81,7 +82,7 @@ def _reference_one(params, x0, horizon, tol, blowup, plan, rtol, atol, max_steps
 
     carry, _ = jax.lax.scan(
         observe,
-        settling.init_carry(jnp.max(jnp.abs(x0)), levels),
+        settling.init_carry(state_size(x0, weights, norm), levels),
         (jnp.arange(1, total + 1), jnp.where(finite, norms, blowup)),
     )
     carry = carry._replace(diverged=~jnp.all(finite))
@@ -102,8 +103,8 @@ def _reference_one(params, x0, horizon, tol, blowup, plan, rtol, atol, max_steps
 
 
 @eqx.filter_jit
-def reference_chunk(params, x0, *, plan, horizon, tol, blowup, rtol=DEFAULT_RTOL, atol=DEFAULT_ATOL, max_steps=DEFAULT_MAX_STEPS):
+def reference_chunk(params, x0, *, plan, horizon, tol, blowup, norm="homogeneous", rtol=DEFAULT_RTOL, atol=DEFAULT_ATOL, max_steps=DEFAULT_MAX_STEPS):
     """vmap of the reference solve over (parameter point, initial state) pairs."""
     return jax.vmap(
-        lambda p, x: _reference_one(p, x, horizon, tol, blowup, plan, rtol, atol, max_steps)
+        lambda p, x: _reference_one(p, x, horizon, tol, blowup, plan, norm, rtol, atol, max_steps)
     )(params, x0)

@@ -45,6 +45,8 @@ ROUNDING_MARGIN = 1e2
 GAP_STEPS = 10
 #: the error estimate is this times the disagreement of two neighbouring Aitken estimates
 ERROR_SAFETY = 2.0
+#: smallest error estimate, in steps h (see :func:`settling_estimate`)
+STEP_ERROR = 0.01
 #: decay exponents p used by the power-law interpolation are clipped to this range
 MIN_EXPONENT, MAX_EXPONENT = 0.01, 4.0
 
@@ -220,7 +222,10 @@ def settling_estimate(carry: SettlingCarry, levels, h, passes=2):
     for _ in range(passes - 1):
         times = exit_times(carry, levels, h, decay_exponent(times, usable, GAP_STEPS * h))
     settling_time, error = extrapolated_settling_time(times, usable, GAP_STEPS * h)
-    return time_at_tol, settling_time, error
+    # the ladder measures the tail, not the integrator's own error; a floor of STEP_ERROR
+    # steps keeps the estimate honest where the ladder is geometric to many digits (the DI
+    # laws in the homogeneous norm: ladder 1.7e-7, actual RK4 error 9.4e-7 at h = 1e-3)
+    return time_at_tol, settling_time, jnp.maximum(error, STEP_ERROR * h)
 
 
 def classify(carry: SettlingCarry, time_at_tol, chatter_ratio=0.1, decrease_ratio=0.5):

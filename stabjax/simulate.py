@@ -27,10 +27,27 @@ from ._config import x64_enabled
 from .integrators import METHODS, field_evaluations_per_step, stepper_for
 from .laws._base import FeedbackLaw
 from .settling import Status
+from .signed_power import abspow
 from .systems import ControlSystem
 
 DEFAULT_TOL = {"float64": 1e-6, "float32": 1e-3}
-NORM = "max"  # |x|_inf
+#: "homogeneous": ρ̄(x) = Σ|x_i|^{1/r_i} (``defrhobar``) with ``law.settling_weights()``;
+#: "max": |x|_inf. The homogeneous norm is the default because an explicit scheme's residual
+#: is c_i h^{r_i/(-κ)} in coordinate i (READING.md), i.e. about h^{1/(-κ)} in ρ̄ for every
+#: coordinate: one tolerance sits above all of them, whereas in the max-norm the coordinates
+#: of small weight (x3 of the unicycle, r3 = 1+κ2-ν) dominate with a floor far above the others.
+NORMS = ("homogeneous", "max")
+NORM_DESCRIPTIONS = {
+    "homogeneous": "rho_bar(x) = sum_i |x_i|^(1/r_i) (defrhobar), r = law.settling_weights()",
+    "max": "max_i |x_i|",
+}
+
+
+def state_size(x, weights, norm: str):
+    """The size of a state used for settling: ρ̄(x) (``defrhobar``) or |x|_inf."""
+    if norm == "max":
+        return jnp.max(jnp.abs(x), axis=-1)
+    return jnp.sum(abspow(x, 1.0 / weights), axis=-1)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -199,11 +216,16 @@ class _Metrics(NamedTuple):
     floor: jnp.ndarray
 
 
-def _simulate_one(params, x0, step, tol, blowup, plan: StepPlan, method: str):
+def _settling_weights(law, dtype):
+    return jnp.stack([jnp.asarray(w, dtype) for w in law.settling_weights()])
+
+
+def _simulate_one(params, x0, step, tol, blowup, plan: StepPlan, method: str, norm: str):
     system, law = params
     stepper = stepper_for(method, system)
     levels = settling.levels_for(tol)
-    norm0 = jnp.max(jnp.abs(x0))
+    weights = _settling_weights(law, x0.dtype)
+    norm0 = state_size(x0, weights, norm)
     carry0 = settling.init_carry(norm0, levels)
     total, window = plan.total_steps, plan.window
     first_start, second_start = total - window, total - window // 2
@@ -211,9 +233,8 @@ def _simulate_one(params, x0, step, tol, blowup, plan: StepPlan, method: str):
     def observe(carry, k, x, phase):
         del phase
         t = k.astype(step.dtype) * step
-        norm = jnp.max(jnp.abs(x))
         carry = settling.update_carry(
-            carry, t, norm, levels, (k > first_start) & (k <= second_start), k > second_start
+            carry, t, state_size(x, weights, norm), levels, (k > first_start) & (k <= second_start), k > second_start
         )
         return carry, None
 
@@ -230,7 +251,7 @@ def _simulate_one(params, x0, step, tol, blowup, plan: StepPlan, method: str):
         settling_time_at_tol=jnp.where(converged, time_at_tol, jnp.inf),
         status=status,
         final_state=x_final,
-        final_norm=jnp.max(jnp.abs(x_final)),
+        final_norm=state_size(x_final, weights, norm),
         max_norm=carry.max_norm,
         floor=carry.window_second,
     )
@@ -244,12 +265,12 @@ def _step_size(params, plan: StepPlan, horizon):
 
 
 @eqx.filter_jit
-def _simulate_chunk(params, x0, horizon, tol, blowup, plan: StepPlan, method: str):
+def _simulate_chunk(params, x0, horizon, tol, blowup, plan: StepPlan, method: str, norm: str):
     """vmap of the single-trajectory simulation over (parameter point, initial state) pairs."""
 
     def one(p, x):
         step = _step_size(p, plan, horizon)
-        return _simulate_one(p, x, step, tol, blowup, plan, method)
+        return _simulate_one(p, x, step, tol, blowup, plan, method, norm)
 
     return jax.vmap(one)(params, x0)
 
@@ -348,6 +369,7 @@ class SimulationResult:
     floor_refined: np.ndarray | None
     tol: float
     norm: str
+    norm_weights: np.ndarray
     dt: np.ndarray
     method: str
     t1: np.ndarray
@@ -360,7 +382,7 @@ class SimulationResult:
         """The numerical settings, as flat attributes for a labelled results file."""
         attrs = {
             "tol": self.tol,
-            "norm": self.norm,
+            "norm": NORM_DESCRIPTIONS[self.norm],
             "method": self.method,
             "dtype": self.dtype,
             "steps": self.steps,
@@ -375,6 +397,9 @@ class SimulationResult:
         dt = np.unique(self.dt)
         if dt.size == 1:
             attrs["dt"] = float(dt[0])
+        weights = np.unique(self.norm_weights.reshape(-1, self.norm_weights.shape[-1]), axis=0)
+        if self.norm == "homogeneous" and weights.shape[0] == 1:
+            attrs["norm_weights"] = weights[0].tolist()
         return attrs
 
     def to_dict(self) -> dict:
@@ -413,19 +438,27 @@ def _check_inputs(system, law, x0, dtype):
     return x0
 
 
-def residual_estimate(law: FeedbackLaw, dt) -> float:
-    """A priori size of the residual an explicit scheme leaves near the origin: max over
-    phases and coordinates of h^{r_i/(-κ)} (READING.md; the constant in front, often large
-    for stiff gains, is not known in advance: compare with the measured ``floor``)."""
-    estimate = 0.0
+def residual_estimate(law: FeedbackLaw, dt, norm: str = "homogeneous") -> float:
+    """A priori size, in the settling norm, of the residual an explicit scheme leaves near the origin.
+
+    Coordinate i is left at about c_i h^{r_i/(-κ)} (READING.md), taken over the phases of
+    negative degree with c_i = 1; the constant, often large for stiff gains, is not known in
+    advance: compare with the measured ``floor``. In ρ̄ the coordinates' residuals add up as
+    Σ_i (h^{r_i/(-κ)})^{1/s_i}, with s the settling weights; in the max-norm, max_i.
+    """
     h = float(np.max(dt))
+    n = len(law.settling_weights())
+    per_coordinate = np.zeros(n)
     for phase in law.homogeneity():
         degree = np.asarray(phase.degree, dtype=float)
         if np.all(degree < 0):
-            for weight in phase.weights:
+            for i, weight in enumerate(phase.weights):
                 exponent = np.min(np.asarray(weight, dtype=float) / -degree)
-                estimate = max(estimate, h**exponent)
-    return estimate
+                per_coordinate[i] = max(per_coordinate[i], h**exponent)
+    if norm == "max":
+        return float(per_coordinate.max())
+    settle = [np.min(np.asarray(w, dtype=float)) for w in law.settling_weights()]
+    return float(sum(c ** (1.0 / w) for c, w in zip(per_coordinate, settle)))
 
 
 def simulate(
@@ -440,6 +473,7 @@ def simulate(
     steps=None,
     method: str = "rk4",
     tol: float | None = None,
+    norm: str = "homogeneous",
     dtype: str = "float64",
     certify=False,
     certify_rtol: float = 0.01,
@@ -460,11 +494,14 @@ def simulate(
             half period so that no step straddles kT or kT + T/2.
         method: ``"euler"``, ``"heun"``, ``"rk4"``, ``"semi_implicit_euler"`` or
             ``"reference"`` (diffrax Tsit5 with a PID controller, see ``stabjax.reference``).
-        tol: settling tolerance on |x|_inf (default 1e-6 in float64, 1e-3 in float32, raised
-            to 10x the a priori residual estimate when that is larger).
+        tol: settling tolerance on the settling norm (default 1e-6 in float64, 1e-3 in
+            float32, raised to 10x the a priori residual estimate when that is larger).
+        norm: ``"homogeneous"`` (default): ρ̄(x) = Σ|x_i|^{1/r_i} (``defrhobar``) with
+            ``law.settling_weights()``; ``"max"``: |x|_inf.
         certify: re-run at dt/2 — ``True`` for every trajectory, an int for a random sample of
             that many, ``False`` for none — and report whether status and settling time agree
-            (relative ``certify_rtol``, or within half a coarse step).
+            (relative ``certify_rtol``, or within half a coarse step) and both runs' settling
+            time error estimates are within that bound too.
         chunk_size: trajectories per compiled call; memory is bounded by it, independent of
             the number of steps.
         blowup: |x|_inf beyond this counts as divergence.
@@ -474,13 +511,15 @@ def simulate(
     """
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+    if norm not in NORMS:
+        raise ValueError(f"norm must be one of {NORMS}, got {norm!r}")
     x0 = _check_inputs(system, law, x0, dtype)
     if not (isinstance(chunk_size, int) and chunk_size >= 1):
         raise ValueError(f"chunk_size must be a positive integer, got {chunk_size!r}")
     plan, dt_values, horizon = plan_steps(
         law, t1=t1, periods=periods, dt=dt, steps_per_half_period=steps_per_half_period, steps=steps
     )
-    residual = residual_estimate(law, dt_values)
+    residual = residual_estimate(law, dt_values, norm)
     if tol is None:
         tol = max(DEFAULT_TOL[dtype], 10.0 * residual)
     tol = float(tol)
@@ -488,7 +527,7 @@ def simulate(
         raise ValueError(f"tol must be a finite positive number, got {tol}")
     if method != "reference" and tol < residual:
         warnings.warn(
-            f"tol = {tol:.3g} is below the a priori residual h^(r_i/-κ) = {residual:.3g} that {method} leaves "
+            f"tol = {tol:.3g} is below the a priori residual (h^(r_i/-κ) per coordinate) = {residual:.3g} that {method} leaves "
             "near the origin at this step: trajectories may never settle numerically",
             stacklevel=2,
         )
@@ -512,10 +551,10 @@ def simulate(
             from .reference import reference_chunk
 
             def chunk_fn(p, x):
-                return reference_chunk(p, x, plan=plan_, **scalars, **(reference_options or {}))
+                return reference_chunk(p, x, plan=plan_, norm=norm, **scalars, **(reference_options or {}))
         else:
             def chunk_fn(p, x):
-                return _simulate_chunk(p, x, plan=plan_, method=method, **scalars)
+                return _simulate_chunk(p, x, plan=plan_, method=method, norm=norm, **scalars)
         return _run_pairs(chunk_fn, params_flat, x0_device, pairs[0], pairs[1], chunk_size, report)
 
     if method == "reference":
@@ -559,7 +598,11 @@ def simulate(
         status_refined=refined_status,
         floor_refined=refined_floor,
         tol=tol,
-        norm=NORM,
+        norm=norm,
+        norm_weights=np.broadcast_to(
+            np.stack([np.asarray(w, dtype=float) for w in law.settling_weights()], -1),
+            batch_shape + (system.n_states,),
+        ).copy(),
         dt=np.asarray(dt_values, dtype=float).reshape(np.shape(dt_values)),
         method=method,
         t1=np.asarray(horizon, dtype=float),
@@ -588,11 +631,12 @@ def _certify(run, plan, metrics, certify, rtol, seed, pair_param, pair_state, dt
     same_status = coarse_status == refined.status
     both_settled = np.isfinite(coarse_time) & np.isfinite(refined.settling_time)
     time_gap = np.abs(coarse_time - refined.settling_time)
-    time_ok = np.where(
-        both_settled,
-        time_gap <= np.maximum(rtol * np.abs(refined.settling_time), 0.5 * h),
-        True,
-    )
+    allowed = np.maximum(rtol * np.abs(refined.settling_time), 0.5 * h)
+    # agreement is not enough: where the ladder could not extrapolate (error estimate as large
+    # as the tail) both runs report nearly the same exit time, and the shared bias goes unseen
+    coarse_error = np.asarray(metrics.settling_time_error)[chosen]
+    resolved = (coarse_error <= allowed) & (refined.settling_time_error <= allowed)
+    time_ok = np.where(both_settled, (time_gap <= allowed) & resolved, True)
     certified = np.full(total, -1, dtype=np.int8)
     certified[chosen] = (same_status & time_ok).astype(np.int8)
     refined_time = np.full(total, np.nan)

@@ -87,6 +87,15 @@ class FeedbackLaw(eqx.Module):
         """Weights and degree of the closed loop on each phase."""
         raise NotImplementedError
 
+    def settling_weights(self):
+        """Weights of the homogeneous norm ρ̄ (``defrhobar``) in which settling is measured.
+
+        Those of the first phase: for the periodic laws the phase that steers the
+        underactuated part (its coordinates of small weight are the ones whose numerical
+        floor a max-norm would magnify); for autonomous laws, the closed loop's weights.
+        """
+        return self.homogeneity()[0].weights
+
     @property
     def degree(self):
         """The homogeneity degree κ of the closed loop on the last phase (where it settles)."""
