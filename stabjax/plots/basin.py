@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import textwrap
+
 import numpy as np
 from matplotlib.colors import ListedColormap
 from matplotlib.lines import Line2D
@@ -110,7 +112,7 @@ def basin_map(ds, *, x=None, y=None, sel=None, fig=None):
     n_settled = int((present == 0).sum())
     title = ds.attrs.get("title") or f"{ds.attrs.get('law', '')} basin map"
     subtitle = f"settled {n_settled}/{present.size}" + (f"; at {chosen}" if chosen else "")
-    ax.set_title(f"{title}\n{subtitle}", fontsize="medium")
+    ax.set_title(f"{textwrap.fill(title, 70)}\n{subtitle}", fontsize="medium")
     return fig
 
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import textwrap
+
 import numpy as np
 from matplotlib.lines import Line2D
 
@@ -73,7 +75,7 @@ def basin_fraction_map(ds, *, x=None, y=None, sel=None, annotate=None, fig=None)
         ax_fraction.legend(handles=handles, fontsize="small", loc="upper left", framealpha=0.85)
     n_ic = int(np.prod([ds.sizes[d] for d in _data.ic_dims(ds)]))
     title = ds.attrs.get("title") or f"{ds.attrs.get('law', '')} basin fraction"
-    fig.suptitle(f"{title}: basin fraction over {n_ic} initial states per cell"
+    fig.suptitle(textwrap.fill(f"{title}: basin fraction over {n_ic} initial states per cell", 110)
                  + (f"\nat {chosen}" if chosen else ""), fontsize="medium")
     ax_fraction.set_title("basin fraction", fontsize="small")
     ax_width.set_title("confidence: 95% interval width", fontsize="small")

@@ -170,4 +170,10 @@ def _is_log_spaced(values):
     if values.size < 3 or np.any(values <= 0):
         return False
     ratios = values[1:] / values[:-1]
-    return bool(np.allclose(ratios, ratios[0], rtol=1e-3) and ratios[0] > 1.2)
+    if np.allclose(ratios, ratios[0], rtol=1e-3) and ratios[0] > 1.2:
+        return True
+    # hand-picked values spanning decades (k3 = 5, 50, 250, 1000) read better on a log axis,
+    # unless they are evenly spaced
+    steps = np.diff(values)
+    evenly = np.allclose(steps, steps[0], rtol=1e-3)
+    return bool(not evenly and np.all(ratios > 1) and values[-1] / values[0] >= 10)
