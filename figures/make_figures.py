@@ -1,6 +1,6 @@
 """Regenerate every figure: ``python figures/make_figures.py [--force] [--only STEM ...]``.
 
-1. The paper's planned unicycle figure (``figures/paper_unicycle.py``) → ``figures/unicycle_paper.png``.
+1. The paper's planned unicycle figure (``figures/paper_unicycle.py``) → ``figures/paper_unicycle.png``.
 2. For every spec ``sweeps/STEM.toml``: run the sweep with ``stabjax.sweep`` into
    ``results/STEM.nc`` (kept and reused unless ``--force``), then draw it into
    ``figures/STEM.png`` with the plot kind chosen from the dataset's dimensions
@@ -19,6 +19,19 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from stabjax import plots  # noqa: E402
 
+#: which parameter point the basin map of a spec shows (default: the first values)
+BASIN_SELECTION = {
+    "unicycle_paper": {"k3": 5.0, "kappa2": -0.1},  # the paper's figure gains
+    "double_integrator": {"law": "di_g1", "kappa": -0.2, "k2": 5.0},  # where di_g1 does not settle
+}
+
+#: specs with three swept dimensions: one gain-plane figure per value of the first, (x, y) the others
+FACETS = {
+    "unicycle_gains": ("T", "k3", "k2"),
+    "double_integrator": ("law", "kappa", "k2"),
+    "slider": ("law", "k6", "T"),
+}
+
 
 def sweep_figures(spec_path: Path, force: bool) -> list[Path]:
     from stabjax.sweep import open_result, sweep_to_file
@@ -31,10 +44,22 @@ def sweep_figures(spec_path: Path, force: bool) -> list[Path]:
         sweep_to_file(spec_path, result)
     ds = open_result(result)
     kind = plots.choose_kind(ds)
-    written = [plots.save_figure(plots.plot(ds, kind), ROOT / "figures" / f"{stem}.png")]
+    if stem in FACETS:
+        facet, x, y = FACETS[stem]
+        written = [
+            plots.save_figure(plots.basin_fraction_map(ds, x=x, y=y, sel={facet: value}),
+                              ROOT / "figures" / f"{stem}_{facet}{_label(value)}.png")
+            for value in ds[facet].values.tolist()
+        ]
+    else:
+        written = [plots.save_figure(plots.plot(ds, kind), ROOT / "figures" / f"{stem}.png")]
     if kind != "basin" and ds.attrs.get("ic_kind") == "grid":
-        written.append(plots.save_figure(plots.basin_map(ds), ROOT / "figures" / f"{stem}_basin.png"))
+        written.append(plots.save_figure(plots.basin_map(ds, sel=BASIN_SELECTION.get(stem)), ROOT / "figures" / f"{stem}_basin.png"))
     return [Path(p) for p in written]
+
+
+def _label(value) -> str:
+    return f"{value:g}" if isinstance(value, float) else str(value)
 
 
 def main(argv=None):
@@ -46,7 +71,7 @@ def main(argv=None):
     if wanted is None or "paper" in wanted:
         import paper_unicycle
 
-        paper_unicycle.main(["paper_unicycle", str(ROOT / "figures" / "unicycle_paper.png")])
+        paper_unicycle.main(["paper_unicycle", str(ROOT / "figures" / "paper_unicycle.png")])
     for spec in sorted((ROOT / "sweeps").glob("*.toml")):
         if wanted is not None and spec.stem not in wanted:
             continue

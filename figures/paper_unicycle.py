@@ -42,7 +42,7 @@ def settling_table(law, systems):
     return rows
 
 
-def make(out="figures/unicycle_paper.png"):
+def make(out="figures/paper_unicycle.png"):
     law = LAWS["unicycle"](**PARAMETERS)
     systems = ("unicycle", "unicycle_approx")
     runs = {
@@ -67,7 +67,7 @@ def make(out="figures/unicycle_paper.png"):
 
 
 def main(argv):
-    out = argv[1] if len(argv) > 1 else "figures/unicycle_paper.png"
+    out = argv[1] if len(argv) > 1 else "figures/paper_unicycle.png"
     table, bound = make(out)
     print(f"h(l, κ2, ν, k2) = {bound:.4f}")
     for name, (settling, status) in table.items():
