@@ -46,9 +46,18 @@ def stabjax_run(workload: Workload, x0: np.ndarray) -> Metrics:
         result = stabjax.simulate(
             stabjax.systems.unicycle(), law, x0,
             periods=workload.periods, steps_per_half_period=workload.steps_per_half_period,
-            method="rk4", tol=workload.tol, chunk_size=max(16384, x0.shape[0]),
+            method="rk4", tol=workload.tol, chunk_size=max(16384, x0.shape[0]), **_max_norm_option(),
         )
     return Metrics(result.settling_time_at_tol, result.final_state, result.max_norm)
+
+
+def _max_norm_option() -> dict:
+    """``norm="max"`` where ``simulate`` has a norm option: the workload settles in |x|_inf."""
+    import inspect
+
+    import stabjax
+
+    return {"norm": "max"} if "norm" in inspect.signature(stabjax.simulate).parameters else {}
 
 
 def _runners(diffrax_chunk: int) -> dict[str, tuple[Callable, str]]:
@@ -108,6 +117,8 @@ def compare(a: Metrics, b: Metrics, rtol: float = RTOL) -> dict:
     """How far two results are apart (relative differences; inf must match inf)."""
     settling = relative_difference(a.settling_time_at_tol, b.settling_time_at_tol)
     final = relative_difference(a.final_state, b.final_state).max(axis=-1)
+    # normwise: |Δx|_inf against the trajectory's size (components near 0 make the componentwise test ill-posed)
+    final_normwise = np.abs(a.final_state - b.final_state).max(axis=-1) / np.maximum(a.max_norm, b.max_norm)
     peak = relative_difference(a.max_norm, b.max_norm)
     return {
         "n": int(settling.size),
@@ -116,6 +127,7 @@ def compare(a: Metrics, b: Metrics, rtol: float = RTOL) -> dict:
         "settling_max_rel": float(settling.max()),
         "settling_within_rtol": bool(np.all(settling <= rtol)),
         "final_state_frac_within_rtol": float(np.mean(final <= rtol)),
+        "final_state_frac_normwise_within_rtol": float(np.mean(final_normwise <= rtol)),
         "final_state_max_abs": float(np.abs(a.final_state - b.final_state).max()),
         "max_norm_max_rel": float(peak.max()),
     }
@@ -265,8 +277,8 @@ def markdown(report: dict) -> str:
             f"{t['traj_steps_per_s'] / 1e6:.3f} | {t['stabjax_speedup']:.2f}x | {t['cpu_per_wall']:.2f} |"
         )
     lines += ["", f"Agreement with stabjax (relative, rtol = {RTOL:g}):", "",
-              "| implementation | tol | n | settled | inf mismatch | settling max rel | final states within rtol | final max abs | max_norm max rel |",
-              "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
+              "| implementation | tol | n | settled | inf mismatch | settling max rel | final states within rtol (componentwise) | (normwise) | final max abs | max_norm max rel |",
+              "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
     blocks = [(w["tol"], report["agreement"]), (report["check_tol"], report["check_agreement"])]
     if report.get("conditioning"):
         blocks.append((report["check_tol"], {"numba from x0(1+1e-15) vs numba": report["conditioning"]}))
@@ -276,7 +288,8 @@ def markdown(report: dict) -> str:
         for name, a in block.items():
             lines.append(
                 f"| {name} | {tol:g} | {a['n']} | {a['settled']} | {a['inf_mismatch']} | {a['settling_max_rel']:.2e} | "
-                f"{a['final_state_frac_within_rtol']:.3f} | {a['final_state_max_abs']:.2e} | {a['max_norm_max_rel']:.2e} |"
+                f"{a['final_state_frac_within_rtol']:.3f} | {a['final_state_frac_normwise_within_rtol']:.3f} | "
+                f"{a['final_state_max_abs']:.2e} | {a['max_norm_max_rel']:.2e} |"
             )
     return "\n".join(lines) + "\n"
 

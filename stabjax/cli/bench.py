@@ -11,7 +11,7 @@ import click
 
 from ._errors import translate_errors
 
-_DEVICE_FLAG = "--xla_force_host_platform_device_count"
+_DEVICE_FLAG = "xla_force_host_platform_device_count"
 
 
 def _benchmarks_package():
@@ -30,15 +30,16 @@ def _benchmarks_package():
 
 
 def _request_host_devices(count: int) -> int:
-    """Ask XLA for ``count`` CPU devices (stabjax shards a chunk over local devices).
+    """Ask JAX for ``count`` CPU devices (stabjax shards a chunk over local devices).
 
     Only possible before JAX's backend starts; returns the device count actually in use.
     """
-    flags = os.environ.get("XLA_FLAGS", "")
-    if count > 1 and _DEVICE_FLAG not in flags:
-        os.environ["XLA_FLAGS"] = f"{flags} {_DEVICE_FLAG}={count}".strip()
     import jax
 
+    from .._config import _backends_started
+
+    if not _backends_started() and _DEVICE_FLAG not in os.environ.get("XLA_FLAGS", ""):
+        jax.config.update("jax_num_cpu_devices", count)
     return jax.local_device_count()
 
 
@@ -66,7 +67,7 @@ def _request_host_devices(count: int) -> int:
 @click.option("--reference-sample", default=0, show_default=True, type=click.IntRange(0),
               help="Trajectories checked against scipy RK45 (rtol 1e-10, atol 1e-12); ~1.5 min each.")
 @click.option("--devices", default=os.cpu_count() or 1, show_default=True, type=click.IntRange(1),
-              help="XLA host devices for stabjax and diffrax (one per core; needs a fresh process).")
+              help="JAX CPU devices (stabjax shards over them; one per core). Ignored if XLA_FLAGS sets a count.")
 @click.option("--seed", default=0, show_default=True, type=int, help="Seed of the initial states.")
 @click.option("--json", "json_path", type=click.Path(dir_okay=False, writable=True), help="Write the full report here.")
 @click.option("--markdown", "markdown_path", type=click.Path(dir_okay=False, writable=True),
