@@ -158,7 +158,7 @@ def _triple_ok(times, min_gap):
     return jnp.concatenate([ok, jnp.zeros(2, bool)])
 
 
-def extrapolated_settling_time(times, usable=None, min_gap=0.0):
+def extrapolated_settling_time(times, usable=None, min_gap=0.0, lower_bound=0.0):
     """Extrapolate exit times t(ε_j) to ε → 0: (settling time, error estimate).
 
     Every usable window of four consecutive levels j … j+3 gives two Aitken estimates,
@@ -168,7 +168,8 @@ def extrapolated_settling_time(times, usable=None, min_gap=0.0):
     where the ladder is geometric to many digits, on their best levels, and the spiralling
     ones (a staircase t(ε)) on the levels where the staircase happens to look geometric.
     Without such a window: the lowest valid triple with its whole Aitken correction as the
-    error, else the exit time at tolerance with error |t(tol) - t(10 tol)|.
+    error, else the exit time at tolerance with error |t(tol) - t(10 tol)|. An estimate
+    below ``lower_bound`` (a known exit time) is raised to it, the gap added to the error.
     """
     count = times.shape[0]
     if usable is None:
@@ -189,6 +190,8 @@ def extrapolated_settling_time(times, usable=None, min_gap=0.0):
         ERROR_SAFETY * disagreement[best],
         jnp.where(has_triple, jnp.abs(aitken_all[lowest] - times[lowest]), jnp.abs(t0 - t1)),
     )
+    error = jnp.where(estimate < lower_bound, jnp.maximum(error, lower_bound - estimate), error)
+    estimate = jnp.maximum(estimate, lower_bound)
     settled = jnp.isfinite(t0)
     return jnp.where(settled, estimate, jnp.inf), jnp.where(settled, error, jnp.inf)
 
@@ -221,7 +224,14 @@ def settling_estimate(carry: SettlingCarry, levels, h, passes=2):
     time_at_tol = times[TOL_INDEX]
     for _ in range(passes - 1):
         times = exit_times(carry, levels, h, decay_exponent(times, usable, GAP_STEPS * h))
-    settling_time, error = extrapolated_settling_time(times, usable, GAP_STEPS * h)
+    # the state reaches the origin only after leaving every ball for good: the exit time at tol
+    # (the crossing that makes it settled) and at every usable level is a lower bound. A window
+    # above later exits (the unicycle's upper levels crossed in phase 1, tol only when x1
+    # reaches 0 in phase 2) is raised to it. Deeper levels are not trusted for this: near the
+    # floor a 2-cycle straddling a level, or a reference solver's own residual, delays its exit
+    trusted = usable & jnp.isfinite(times)
+    latest_exit = jnp.maximum(time_at_tol, jnp.max(jnp.where(trusted, times, 0.0)))
+    settling_time, error = extrapolated_settling_time(times, usable, GAP_STEPS * h, latest_exit)
     # the ladder measures the tail, not the integrator's own error; a floor of STEP_ERROR
     # steps keeps the estimate honest where the ladder is geometric to many digits (the DI
     # laws in the homogeneous norm: ladder 1.7e-7, actual RK4 error 9.4e-7 at h = 1e-3)

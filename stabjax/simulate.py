@@ -599,10 +599,9 @@ def simulate(
         floor_refined=refined_floor,
         tol=tol,
         norm=norm,
-        norm_weights=np.broadcast_to(
-            np.stack([np.asarray(w, dtype=float) for w in law.settling_weights()], -1),
-            batch_shape + (system.n_states,),
-        ).copy(),
+        norm_weights=np.stack(
+            [np.broadcast_to(np.asarray(w, dtype=float), batch_shape) for w in law.settling_weights()], -1
+        ),
         dt=np.asarray(dt_values, dtype=float).reshape(np.shape(dt_values)),
         method=method,
         t1=np.asarray(horizon, dtype=float),

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from stabjax import laws, simulate, systems
+from stabjax import laws, settling, simulate, systems
 from stabjax.laws import DEFAULT_PARAMETERS
 
 
@@ -37,7 +37,10 @@ def test_near_zero_degree_tail_bias_is_removed_and_error_is_honest():
     assert np.all(error < 1e-8 * exact)
     # honest up to rounding of t (1e-10 of T), and not pessimistic by more than 100x
     assert np.all(error <= result.settling_time_error + 1e-10 * exact)
-    assert np.all(result.settling_time_error <= 100 * np.maximum(error, 1e-10 * exact))
+    # not absurdly pessimistic: within 100x of the actual error, or the documented floor of
+    # settling.STEP_ERROR steps (the ladder does not see the integrator's own error)
+    floor = settling.STEP_ERROR * float(result.dt)
+    assert np.all(result.settling_time_error <= np.maximum(100 * np.maximum(error, 1e-10 * exact), floor))
 
 
 def test_near_zero_degree_double_integrator_error_bars_are_honest():
