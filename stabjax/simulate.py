@@ -37,6 +37,8 @@ DEFAULT_TOL = {"float64": 1e-6, "float32": 1e-3}
 #: coordinate: one tolerance sits above all of them, whereas in the max-norm the coordinates
 #: of small weight (x3 of the unicycle, r3 = 1+κ2-ν) dominate with a floor far above the others.
 NORMS = ("homogeneous", "max")
+#: certification also requires settling-time error estimates within this fraction of the time
+CERTIFY_ERROR_RTOL = 0.1
 NORM_DESCRIPTIONS = {
     "homogeneous": "rho_bar(x) = sum_i |x_i|^(1/r_i) (defrhobar), r = law.settling_weights()",
     "max": "max_i |x_i|",
@@ -501,7 +503,7 @@ def simulate(
         certify: re-run at dt/2 — ``True`` for every trajectory, an int for a random sample of
             that many, ``False`` for none — and report whether status and settling time agree
             (relative ``certify_rtol``, or within half a coarse step) and both runs' settling
-            time error estimates are within that bound too.
+            time error estimates are within ``CERTIFY_ERROR_RTOL`` (10 %) of the time.
         chunk_size: trajectories per compiled call; memory is bounded by it, independent of
             the number of steps.
         blowup: |x|_inf beyond this counts as divergence.
@@ -633,8 +635,10 @@ def _certify(run, plan, metrics, certify, rtol, seed, pair_param, pair_state, dt
     allowed = np.maximum(rtol * np.abs(refined.settling_time), 0.5 * h)
     # agreement is not enough: where the ladder could not extrapolate (error estimate as large
     # as the tail) both runs report nearly the same exit time, and the shared bias goes unseen
+    # (di_g2 at h = 0.25: 3.06 s at h and h/2, 4.10 s in truth, error estimate 0.81 s)
     coarse_error = np.asarray(metrics.settling_time_error)[chosen]
-    resolved = (coarse_error <= allowed) & (refined.settling_time_error <= allowed)
+    error_allowed = np.maximum(CERTIFY_ERROR_RTOL * np.abs(refined.settling_time), 0.5 * h)
+    resolved = (coarse_error <= error_allowed) & (refined.settling_time_error <= error_allowed)
     time_ok = np.where(both_settled, (time_gap <= allowed) & resolved, True)
     certified = np.full(total, -1, dtype=np.int8)
     certified[chosen] = (same_status & time_ok).astype(np.int8)
