@@ -111,6 +111,70 @@ def update_carry(carry: SettlingCarry, t, norm, levels, in_first_half, in_second
     )
 
 
+class LadderCarry(NamedTuple):
+    """The lean form of :class:`SettlingCarry` that a batched scan carries (levels first).
+
+    Only what a step can change: a level's record (the step before its latest exit and the
+    norms on both sides of that exit) is written when the norm drops through it. Whether a
+    level was ever exceeded (``max_norm`` above it) and whether the trajectory is outside it
+    at the end (the last norm above it) follow afterwards, see :func:`settling_carry`.
+    """
+
+    step_above: jnp.ndarray  # (LEVELS, ...) int32: the last step outside, before the latest exit
+    n_above: jnp.ndarray  # (LEVELS, ...) norm at that step
+    n_after: jnp.ndarray  # (LEVELS, ...) norm at the step after it
+    max_norm: jnp.ndarray
+    window_first: jnp.ndarray
+    window_second: jnp.ndarray
+
+
+def init_ladder(norm0, levels):
+    """:class:`LadderCarry` at step 0; ``levels`` broadcast against ``norm0`` (e.g. (LEVELS, 1))."""
+    above = norm0 > levels
+    zeros = jnp.zeros(above.shape, norm0.dtype)
+    return LadderCarry(
+        step_above=jnp.zeros(above.shape, jnp.int32),
+        n_above=jnp.where(above, norm0, zeros),
+        n_after=zeros,
+        max_norm=norm0,
+        window_first=jnp.zeros_like(norm0),
+        window_second=jnp.zeros_like(norm0),
+    )
+
+
+def update_ladder(carry: LadderCarry, k, previous, norm, levels, in_first_half, in_second_half):
+    """Step k: the norm went from ``previous`` to ``norm`` (the same records as :func:`update_carry`)."""
+    exited = (previous > levels) & (norm <= levels)
+    return LadderCarry(
+        step_above=jnp.where(exited, k - 1, carry.step_above),
+        n_above=jnp.where(exited, previous, carry.n_above),
+        n_after=jnp.where(exited, norm, carry.n_after),
+        max_norm=jnp.maximum(carry.max_norm, norm),
+        window_first=jnp.where(in_first_half, jnp.maximum(carry.window_first, norm), carry.window_first),
+        window_second=jnp.where(in_second_half, jnp.maximum(carry.window_second, norm), carry.window_second),
+    )
+
+
+def settling_carry(ladder: LadderCarry, last_norm, levels, h, diverged) -> SettlingCarry:
+    """The :class:`SettlingCarry` of one trajectory from its :class:`LadderCarry` and last norm.
+
+    Equal to the one :func:`update_carry` builds step by step wherever it is used: the
+    records of a level the trajectory is outside of at the end are never read (its exit
+    time is inf).
+    """
+    return SettlingCarry(
+        t_above=ladder.step_above.astype(h.dtype) * h,
+        n_above=ladder.n_above,
+        n_after=ladder.n_after,
+        ever_above=ladder.max_norm > levels,
+        pending=last_norm > levels,
+        max_norm=ladder.max_norm,
+        window_first=ladder.window_first,
+        window_second=ladder.window_second,
+        diverged=diverged,
+    )
+
+
 def exit_times(carry: SettlingCarry, levels, h, power=1.0):
     """t(ε_j) for every level: inf while outside at t1, 0 if never outside.
 

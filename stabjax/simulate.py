@@ -222,28 +222,82 @@ def _settling_weights(law, dtype):
     return jnp.stack([jnp.asarray(w, dtype) for w in law.settling_weights()])
 
 
-def _simulate_one(params, x0, step, tol, blowup, plan: StepPlan, method: str, norm: str):
-    system, law = params
+def _step_size(params, plan: StepPlan, horizon):
+    _, law = params
+    if plan.periodic:
+        return law.T / (2 * plan.steps_per_phase)
+    return horizon / plan.total_steps
+
+
+def _batched_step(method: str, system, phase: int):
+    """One step of every trajectory on states laid out as rows, shape (n, B).
+
+    The single-trajectory stepper is ``vmap``-ed over the last axis of the state (and the
+    leading axis of parameters and step sizes), so that the loop carries contiguous rows x_i
+    of length B; with the state as (B, n) every component access x[..., i] is strided.
+    """
     stepper = stepper_for(method, system)
-    levels = settling.levels_for(tol)
-    weights = _settling_weights(law, x0.dtype)
-    norm0 = state_size(x0, weights, norm)
-    carry0 = settling.init_carry(norm0, levels)
-    total, window = plan.total_steps, plan.window
-    first_start, second_start = total - window, total - window // 2
 
-    def observe(carry, k, x, phase):
-        del phase
-        t = k.astype(step.dtype) * step
-        carry = settling.update_carry(
-            carry, t, state_size(x, weights, norm), levels, (k > first_start) & (k <= second_start), k > second_start
-        )
-        return carry, None
+    def one(p, x, h):
+        system_one, law_one = p
+        return stepper(_phase_fields(system_one, law_one)[phase], x, h)
 
-    (x_final, _, carry, diverged), _ = _drive(
-        _phase_fields(system, law), stepper, x0, step, plan, blowup, carry0, observe
-    )
-    carry = carry._replace(diverged=carry.diverged | diverged)
+    return jax.vmap(one, in_axes=(0, 1, 0), out_axes=1)
+
+
+def _rows_size(x_rows, inverse_weights_rows, norm: str):
+    """``state_size`` of every column of (n, B) rows, and max_i |x_i| (the divergence test)."""
+    largest = jnp.max(jnp.abs(x_rows), axis=0)
+    if norm == "max":
+        return largest, largest
+    return jnp.sum(abspow(x_rows, inverse_weights_rows), axis=0), largest
+
+
+def _batched_drive(step_functions, x0_rows, plan: StepPlan, blowup, size, observer_init, observe):
+    """The fixed-step scan of a whole batch, states as rows (n, B).
+
+    A trajectory whose step leaves the finite states or the blow-up bound is frozen at its
+    last good state; the size the settling ladder sees is then the frozen state's, i.e.
+    the previous one, which is carried instead of being recomputed. Like :func:`_drive`,
+    each phase is its own scan, so no step straddles a switching time.
+    """
+    size0, _ = size(x0_rows)
+
+    def advance(state, phase):
+        step = step_functions[phase]
+
+        def body(state, _):
+            x, k, obs, diverged, previous_size = state
+            x_new = step(x)
+            new_size, largest = size(x_new)
+            diverged = diverged | ~jnp.isfinite(largest) | (largest > blowup)
+            x_new = jnp.where(diverged[None, :], x, x_new)  # freeze at the last finite state
+            new_size = jnp.where(diverged, previous_size, new_size)
+            k = k + 1
+            obs = observe(obs, k, previous_size, new_size)
+            return (x_new, k, obs, diverged, new_size), None
+
+        state, _ = jax.lax.scan(body, state, None, length=plan.steps_per_phase)
+        return state
+
+    state = (x0_rows, jnp.int32(0), observer_init, jnp.zeros(size0.shape, bool), size0)
+    if len(step_functions) == 1:
+        return advance(state, 0)
+    n_full, extra = divmod(plan.n_half_periods, 2)
+
+    def one_period(state, _):
+        return advance(advance(state, 0), 1), None
+
+    if n_full:
+        state, _ = jax.lax.scan(one_period, state, None, length=n_full)
+    if extra:
+        state = advance(state, 0)
+    return state
+
+
+def _finish_one(ladder, diverged, x_final, final_size, levels, step):
+    """The metrics of one trajectory from its settling ladder (vmapped over the batch)."""
+    carry = settling.settling_carry(ladder, final_size, levels, step, diverged)
     time_at_tol, settling_time, error = settling.settling_estimate(carry, levels, step)
     status = settling.classify(carry, time_at_tol)
     converged = status == Status.SETTLED
@@ -253,28 +307,52 @@ def _simulate_one(params, x0, step, tol, blowup, plan: StepPlan, method: str, no
         settling_time_at_tol=jnp.where(converged, time_at_tol, jnp.inf),
         status=status,
         final_state=x_final,
-        final_norm=state_size(x_final, weights, norm),
+        final_norm=final_size,
         max_norm=carry.max_norm,
         floor=carry.window_second,
     )
 
 
-def _step_size(params, plan: StepPlan, horizon):
-    _, law = params
-    if plan.periodic:
-        return law.T / (2 * plan.steps_per_phase)
-    return horizon / plan.total_steps
-
-
 @eqx.filter_jit
 def _simulate_chunk(params, x0, horizon, tol, blowup, plan: StepPlan, method: str, norm: str):
-    """vmap of the single-trajectory simulation over (parameter point, initial state) pairs."""
+    """Simulate every (parameter point, initial state) pair of a chunk: ``params`` leaves (B,), ``x0`` (B, n).
 
-    def one(p, x):
-        step = _step_size(p, plan, horizon)
-        return _simulate_one(p, x, step, tol, blowup, plan, method, norm)
+    Per step, the single-trajectory stepper is vmapped over rows (n, B) and the settling
+    ladder is updated on (LEVELS, B) arrays; the metrics are then computed per trajectory
+    (vmapped). The results are those of the single-trajectory simulation, step for step.
+    """
+    system = params[0]
+    dtype = x0.dtype
+    steps = jax.vmap(lambda p: _step_size(p, plan, horizon))(params)
+    inverse_weights = 1.0 / jax.vmap(lambda p: _settling_weights(p[1], dtype))(params)  # (B, n)
+    levels = settling.levels_for(tol)
+    ladder = levels[:, None]
+    x0_rows = x0.T
+    total, window = plan.total_steps, plan.window
+    first_start, second_start = total - window, total - window // 2
 
-    return jax.vmap(one)(params, x0)
+    def size(x_rows):
+        return _rows_size(x_rows, inverse_weights.T, norm)
+
+    def observe(carry, k, previous_size, new_size):
+        return settling.update_ladder(
+            carry, k, previous_size, new_size, ladder, (k > first_start) & (k <= second_start), k > second_start
+        )
+
+    phases = len(params[1].phase_feedbacks())
+    step_functions = tuple(
+        (lambda x, f=_batched_step(method, system, phase): f(params, x, steps)) for phase in range(phases)
+    )
+    size0 = size(x0_rows)[0]
+    carry0 = settling.init_ladder(size0, ladder)
+    x_final_rows, _, carry, diverged, final_size = _batched_drive(
+        step_functions, x0_rows, plan, blowup, size, carry0, observe
+    )
+    diverged = diverged | ~jnp.isfinite(size0)
+    by_trajectory = jax.tree.map(lambda a: a.T if a.ndim == 2 else a, carry)
+    return jax.vmap(_finish_one, in_axes=(0, 0, 0, 0, None, 0))(
+        by_trajectory, diverged, x_final_rows.T, final_size, levels, steps
+    )
 
 
 # --------------------------------------------------------------------------------------
