@@ -59,6 +59,47 @@ def test_cli_round_trip_and_agreement_with_simulate(tmp_path):
     direct = stabjax.simulate(stabjax.systems.integrator(), law, x0, t1=3.0, dt=0.005, tol=1e-3)
     np.testing.assert_array_equal(ds["settling_time"].values, direct.settling_time)
     np.testing.assert_array_equal(ds["status"].values, direct.status)
+    assert ds.attrs["norm"].startswith("rho_bar")  # the simulator's default settling norm
+
+
+DI_MAX_NORM = """
+system = "double_integrator"
+law = "di_g2"
+[parameters]
+kappa = -0.25
+k1 = 1.0
+[sweep]
+k2 = [3.0, 6.0]
+[initial_conditions]
+kind = "box"
+low = [-1.0, -1.0]
+high = [1.0, 1.0]
+count = 8
+seed = 3
+[integration]
+method = "rk4"
+dt = 0.01
+t1 = 6.0
+tol = 1e-3
+norm = "max"
+"""
+
+
+def test_spec_norm_reaches_the_simulator(tmp_path):
+    out = tmp_path / "di.nc"
+    result = CliRunner().invoke(main, ["sweep", str(write(tmp_path, DI_MAX_NORM)), "-o", str(out), "-q"])
+    assert result.exit_code == 0, result.output
+    ds = open_result(out)
+    assert ds.attrs["norm"] == "max_i |x_i|"
+    law = stabjax.laws.di_g2(kappa=-0.25, k1=1.0, k2=ds.k2.values)
+    kwargs = dict(t1=6.0, dt=0.01, tol=1e-3)
+    x0 = ds["initial_state"].values
+    direct = {norm: stabjax.simulate(stabjax.systems.double_integrator(), law, x0, norm=norm, **kwargs)
+              for norm in ("max", "homogeneous")}
+    np.testing.assert_array_equal(ds["settling_time"].values, direct["max"].settling_time)
+    np.testing.assert_array_equal(ds["final_norm"].values, direct["max"].final_norm)
+    # and the option matters: ρ̄ = |x1| + |x2|^(4/3) is not |x|_inf
+    assert not np.array_equal(direct["homogeneous"].settling_time, direct["max"].settling_time)
 
 
 def _spec_for_kill(tmp_path):

@@ -74,6 +74,7 @@ BAD = [
     ("system = \"unicycle_approx\"", "system = \"slider\"", "system", "unicycle_approx"),
     ("steps_per_half_period = 50", "steps_per_half_period = 50.5", "integration.steps_per_half_period", "integer"),
     ("steps_per_half_period = 50", "steps_per_half_period = 50\ndt = 0.01", "integration", "exactly one"),
+    ("periods = 1", "periods = 1\nnorm = \"l2\"", "integration.norm", "'homogeneous', 'max'"),
     ("[sweep]", "[sweep]\nT = 3", "sweep.T", "also fixed"),
     ("title = \"small\"", "title = \"small\"\n[[", "(syntax)", "TOML"),
 ]

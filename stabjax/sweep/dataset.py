@@ -16,6 +16,11 @@ from . import basin
 from .runner import SweepResult
 
 STATUS_MEANINGS = "settled not_settled chattering diverged"
+#: the ``norm`` attribute: the settling norm ``stabjax.simulate`` measured tol, floor and norms in
+_NORM_DESCRIPTIONS = {
+    "homogeneous": "rho_bar(x) = sum_i |x_i|^(1/r_i) (defrhobar), r = law.settling_weights() (first phase)",
+    "max": "max_i |x_i|",
+}
 
 _LONG_NAMES = {
     "T": "period T", "nu": "exponent ν", "mu": "exponent μ", "l": "desingularizing power l",
@@ -29,9 +34,9 @@ _VARIABLES = {
     "settling_time_at_tol": ("s", "last exit time from the tolerance ball"),
     "converged": ("1", "settled within tolerance by the horizon"),
     "status": ("1", "trajectory status"),
-    "max_norm": ("1", "peak max-norm |x|_inf along the trajectory"),
-    "final_norm": ("1", "max-norm |x(t1)|_inf at the horizon"),
-    "floor": ("1", "chattering floor: peak |x|_inf over the last half period (last 10% of the horizon)"),
+    "max_norm": ("1", "peak settling norm (attribute norm) along the trajectory"),
+    "final_norm": ("1", "settling norm (attribute norm) of x(t1) at the horizon"),
+    "floor": ("1", "chattering floor: peak settling norm over the last half period (last 10% of the horizon)"),
     "certified": ("1", "classification and settling time survive halving the step (-1: not checked)"),
     "settling_time_refined": ("s", "settling time at half the step (NaN: not checked)"),
     "status_refined": ("1", "trajectory status at half the step (-1: not checked)"),
@@ -238,7 +243,7 @@ def _global_attrs(result: SweepResult) -> dict:
         "tol": plan.tol,
         "tol_rule": "given in the spec" if integration.tol is not None
         else "auto: max(default, 10 x a priori residual h^(r_i/-kappa)) over the sweep",
-        "norm": "max",
+        "norm": _NORM_DESCRIPTIONS[integration.norm],
         "dtype": integration.dtype,
         "certify": json.dumps(integration.certify),
         "ic_kind": "samples" if ics.kind == "samples" else ics.kind,

@@ -147,7 +147,7 @@ def _tolerance(spec, law_plans) -> float:
     for plan in law_plans:
         law = LAWS[plan.name](**plan.values)
         _, dt_values, _ = simulate_module.plan_steps(law, **horizon)
-        tol = max(tol, 10.0 * simulate_module.residual_estimate(law, dt_values))
+        tol = max(tol, 10.0 * simulate_module.residual_estimate(law, dt_values, spec.integration.norm))
     return float(tol)
 
 

@@ -25,6 +25,8 @@ from ..systems import SYSTEMS
 
 METHODS = ("euler", "heun", "rk4", "semi_implicit_euler", "reference")
 DTYPES = ("float64", "float32")
+#: settling norms of ``stabjax.simulate`` (kept here so loading a spec does not import JAX)
+NORMS = ("homogeneous", "max")
 IC_KINDS = ("grid", "box", "ball", "rays")
 
 
@@ -67,6 +69,7 @@ class IntegrationSpec:
     periods: float | None = None
     t1: float | None = None
     tol: float | None = None  # None: the simulator's rule, resolved once per sweep
+    norm: str = "homogeneous"  # settling norm: rho_bar (defrhobar) or "max" (|x|_inf)
     certify: object = False
     dtype: str = "float64"
     chunk_size: int = 16384
@@ -74,8 +77,8 @@ class IntegrationSpec:
 
     def simulate_kwargs(self) -> dict:
         """Keyword arguments for ``stabjax.simulate`` (unset ones left out)."""
-        out = {"method": self.method, "tol": self.tol, "dtype": self.dtype, "certify": self.certify,
-               "blowup": self.blowup}
+        out = {"method": self.method, "tol": self.tol, "norm": self.norm, "dtype": self.dtype,
+               "certify": self.certify, "blowup": self.blowup}
         for key in ("steps_per_half_period", "dt", "steps", "periods", "t1"):
             value = getattr(self, key)
             if value is not None:
@@ -242,8 +245,8 @@ def parse_values(check, key, value) -> np.ndarray:
 def _parse_integration(check, table) -> IntegrationSpec:
     table = check.table("integration", table)
     check.keys("integration", table, optional=(
-        "method", "steps_per_half_period", "dt", "steps", "periods", "t1", "tol", "certify", "dtype",
-        "chunk_size", "blowup"))
+        "method", "steps_per_half_period", "dt", "steps", "periods", "t1", "tol", "norm", "certify",
+        "dtype", "chunk_size", "blowup"))
     key = "integration"
     step_keys = [k for k in ("steps_per_half_period", "dt", "steps") if k in table]
     if len(step_keys) != 1:
@@ -255,6 +258,8 @@ def _parse_integration(check, table) -> IntegrationSpec:
     check.choice(f"{key}.method", method, METHODS)
     dtype = table.get("dtype", "float64")
     check.choice(f"{key}.dtype", dtype, DTYPES)
+    norm = table.get("norm", "homogeneous")
+    check.choice(f"{key}.norm", norm, NORMS)
     certify = table.get("certify", False)
     if not isinstance(certify, bool):
         certify = check.integer(f"{key}.certify", certify, low=1, what="true, false or a sample size >= 1")
@@ -273,6 +278,7 @@ def _parse_integration(check, table) -> IntegrationSpec:
         periods=opt_pos("periods"),
         t1=opt_pos("t1"),
         tol=_tolerance(check, f"{key}.tol", table.get("tol", "auto")),
+        norm=norm,
         certify=certify,
         dtype=dtype,
         chunk_size=check.integer(f"{key}.chunk_size", table.get("chunk_size", 16384), low=1),
