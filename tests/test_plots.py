@@ -206,6 +206,43 @@ def test_fraction_map_values_confidence_and_unicycle_boundary():
     assert any("k3 = h(l, κ2, ν, k2)" in text for text in labels)
 
 
+def test_fraction_map_of_settled_by_horizon_counts_and_interval():
+    k2 = np.array([1.0, 2.0, 4.0])
+    k3 = np.array([50.0, 100.0])
+    ds = grid_dataset({"k2": k2, "k3": k3}, UNICYCLE_FIXED, "unicycle")
+    # settled by T: converged and settling time 0.5 + 2ρ (+ noise) <= T, T varying over k2
+    horizon = np.array([[1.0, 1.0], [1.3, 1.3], [1.6, 1.6]])
+    ds["settled_by_horizon"] = (("k2", "k3"), horizon, {"units": "s"})
+    settled = (ds["converged"].values == 1) & (ds["settling_time"].values <= horizon[:, :, None, None])
+    expected = settled.mean(axis=(-2, -1))
+    assert 0 < expected.min() < expected.max() < 1  # the measure differs from cell to cell
+    fig = plots.basin_fraction_map(ds, x="k2", y="k3", measure="settled_by_horizon")
+    ax_fraction, ax_width = fig.axes[0], fig.axes[1]
+    mesh = ax_fraction.collections[0]
+    np.testing.assert_allclose(np.asarray(mesh.get_array()).reshape(2, 3), expected.T)
+    # right panel: width of the Wilson interval of that count (143 trials)
+    from scipy.stats import binomtest
+
+    n = settled.shape[-1] * settled.shape[-2]
+    count = int(settled[2, 1].sum())
+    low, high = binomtest(count, n).proportion_ci(method="wilson")
+    width = np.asarray(ax_width.collections[0].get_array()).reshape(2, 3)
+    assert width[1, 2] == pytest.approx(high - low, rel=1e-6)
+    assert any("settled by the horizon" in label for label in colorbar_labels(fig))
+    with pytest.raises(ValueError, match="measure"):
+        plots.basin_fraction_map(ds, x="k2", y="k3", measure="median")
+
+
+def test_law_of_one_selected_law_is_rebuilt():
+    from stabjax.plots._data import law_from_dataset
+
+    ds = grid_dataset({"k3": np.array([5.0, 500.0])}, {**UNICYCLE_FIXED, "k2": 5.0}, "unicycle")
+    ds.attrs["law"] = "unicycle, slider"  # a spec listing laws; one of them selected below
+    ds = ds.assign_coords(law="unicycle")
+    factory, parameters = law_from_dataset(ds)
+    assert factory.__name__ == "unicycle" and parameters["l"] == 3.0
+
+
 def test_fraction_map_draws_slider_k4_bound():
     k3 = np.array([1.0, 2.0, 4.0])
     k4 = np.array([1.0, 3.0, 9.0])

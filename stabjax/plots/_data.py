@@ -159,6 +159,34 @@ def basin_fraction(ds: xr.Dataset):
     return fraction, fraction.copy(data=low), fraction.copy(data=high)
 
 
+def settled_by_horizon_fraction(ds: xr.Dataset):
+    """``(fraction, lower, upper)`` of initial conditions settled by the dataset's
+    ``settled_by_horizon`` (T for the unicycle, 2T for the slider, else the horizon), with the
+    95% Wilson interval of that count.
+
+    Counted from ``converged`` and ``settling_time`` when ``settled_by_horizon`` is present,
+    else read from ``settled_by_horizon_fraction`` (counts recovered as fraction × trials).
+    """
+    dims = ic_dims(ds)
+    trials = int(np.prod([ds.sizes[d] for d in dims]))
+    if "settled_by_horizon" in ds and "converged" in ds:
+        settled = (ds["converged"] == 1) & (ds["settling_time"] <= ds["settled_by_horizon"])
+        successes = settled.sum(dims)
+    else:
+        require(ds, "settled_by_horizon_fraction")
+        successes = np.round(ds["settled_by_horizon_fraction"] * trials)
+    fraction = successes / trials
+    low, high = wilson_interval(successes.values, np.full(successes.shape, trials))
+    return fraction, fraction.copy(data=low), fraction.copy(data=high)
+
+
+#: gain-plane measures: name -> (function of the dataset, label)
+FRACTION_MEASURES = {
+    "basin": (basin_fraction, "basin fraction"),
+    "settled_by_horizon": (settled_by_horizon_fraction, "share settled by the horizon"),
+}
+
+
 # --- the law and its theorem -----------------------------------------------------------
 
 def _spec(ds: xr.Dataset) -> dict:
@@ -201,6 +229,8 @@ def law_from_dataset(ds: xr.Dataset):
     from ..laws import LAWS
 
     name = ds.attrs.get("law")
+    if "law" in ds.coords and ds["law"].ndim == 0:
+        name = str(ds["law"].values)  # one law selected from a spec that lists several
     spec = _spec(ds)
     if not name and isinstance(spec.get("law"), dict):
         name = spec["law"].get("name")

@@ -11,8 +11,12 @@ from . import _data
 from .settling import _is_log_spaced
 from ._style import THEORY_COLOUR, new_figure
 
+#: top of the interval-width colour scale unless a width exceeds it: about the widest 95% Wilson
+#: interval of 64 samples (0.24 at p = 1/2), so that a uniform small width is not drawn black
+WIDTH_SCALE = 0.25
 
-def basin_fraction_map(ds, *, x=None, y=None, sel=None, annotate=None, fig=None):
+
+def basin_fraction_map(ds, *, x=None, y=None, sel=None, annotate=None, measure="basin", fig=None):
     """Heatmap of the basin fraction over two swept parameters, next to its 95% interval width.
 
     The sufficient-condition boundary of the law's theorem (for example k3 = h(l, κ2, ν, k2)
@@ -27,8 +31,14 @@ def basin_fraction_map(ds, *, x=None, y=None, sel=None, annotate=None, fig=None)
         x, y: the parameters on the axes (default: the first two swept).
         sel: values for the other swept parameters (default: their first values).
         annotate: write each cell's fraction in it (default: when the grid has ≤ 100 cells).
+        measure: ``"basin"`` (converged by the simulation horizon) or ``"settled_by_horizon"``
+            (settling time at most the dataset's ``settled_by_horizon``: T for the unicycle's
+            thm:unicycle_LFTS_1, 2T for the slider).
         fig: an existing figure (default: a new one).
     """
+    if measure not in _data.FRACTION_MEASURES:
+        raise ValueError(f"measure must be one of {sorted(_data.FRACTION_MEASURES)}, got {measure!r}")
+    measure_of, measure_label = _data.FRACTION_MEASURES[measure]
     swept = _data.swept_dims(ds)
     if len(swept) < 2:
         raise ValueError(f"basin-fraction map needs two swept parameters; this dataset sweeps {swept}")
@@ -40,7 +50,9 @@ def basin_fraction_map(ds, *, x=None, y=None, sel=None, annotate=None, fig=None)
     if x == y:
         raise ValueError(f"basin-fraction map: x and y must differ, both are {x!r}")
     ds, chosen = _data.select(ds, keep=[x, y], selection=sel)
-    fraction, lower, upper = (v.transpose(y, x) for v in _data.basin_fraction(ds))
+    fraction, lower, upper = (v.transpose(y, x) for v in measure_of(ds))
+    if measure == "settled_by_horizon":
+        measure_label += f" ({_horizon_text(ds)})"
     xs, ys = np.asarray(ds[x].values, float), np.asarray(ds[y].values, float)
     fig = fig or new_figure(11.0, 4.6)
     ax_fraction, ax_width = fig.subplots(1, 2, sharex=True, sharey=True)
@@ -48,18 +60,22 @@ def basin_fraction_map(ds, *, x=None, y=None, sel=None, annotate=None, fig=None)
     # explicit cell edges: geometric midpoints on log axes, so each cell is centred on its value
     x_edges, y_edges = _edges(xs, log_x), _edges(ys, log_y)
     image = ax_fraction.pcolormesh(x_edges, y_edges, fraction.values, cmap="magma", vmin=0, vmax=1)
-    fig.colorbar(image, ax=ax_fraction).set_label("basin fraction [1]")
+    fig.colorbar(image, ax=ax_fraction).set_label(f"{measure_label} [1]")
     width = upper.values - lower.values
     image = ax_width.pcolormesh(x_edges, y_edges, width, cmap="Greys", vmin=0,
-                                vmax=max(float(np.nanmax(width)), 1e-3))
+                                vmax=max(float(np.nanmax(width)), WIDTH_SCALE))
     fig.colorbar(image, ax=ax_width).set_label("width of 95% Wilson interval [1]")
     if annotate is None:
         annotate = xs.size * ys.size <= 100
     if annotate:
+        # a cell narrower than about four characters (k3 = 1000 next to 1200 on a log axis) gets
+        # its number written upwards, so that neighbouring numbers do not run into each other
+        narrow = _nearest_neighbour_share(xs, x_edges, log_x) < 0.055
         for j, yv in enumerate(ys):
             for i, xv in enumerate(xs):
                 value = fraction.values[j, i]
                 ax_fraction.text(xv, yv, f"{value:.2f}", ha="center", va="center", fontsize=6,
+                                 rotation=90 if narrow[i] else 0,
                                  color="black" if value > 0.5 else "white")
     handles = _draw_boundary((ax_fraction, ax_width), ds, x, y, xs, ys, log_x, log_y)
     for ax in (ax_fraction, ax_width):
@@ -75,11 +91,21 @@ def basin_fraction_map(ds, *, x=None, y=None, sel=None, annotate=None, fig=None)
         ax_fraction.legend(handles=handles, fontsize="small", loc="upper left", framealpha=0.85)
     n_ic = int(np.prod([ds.sizes[d] for d in _data.ic_dims(ds)]))
     title = ds.attrs.get("title") or f"{ds.attrs.get('law', '')} basin fraction"
-    fig.suptitle(textwrap.fill(f"{title}: basin fraction over {n_ic} initial states per cell", 110)
+    fig.suptitle(textwrap.fill(f"{title}: {measure_label} over {n_ic} initial states per cell", 110)
                  + (f"\nat {chosen}" if chosen else ""), fontsize="medium")
-    ax_fraction.set_title("basin fraction", fontsize="small")
+    ax_fraction.set_title(measure_label, fontsize="small")
     ax_width.set_title("confidence: 95% interval width", fontsize="small")
     return fig
+
+
+def _horizon_text(ds):
+    """'t <= T' style text of the settled-by horizon (its ``horizon`` attribute, else seconds)."""
+    described = ds["settled_by_horizon_fraction"].attrs.get("horizon") if "settled_by_horizon_fraction" in ds else None
+    if described:
+        return f"by {described}"
+    if "settled_by_horizon" in ds:
+        return f"by t = {float(np.max(ds['settled_by_horizon'])):g} s"
+    return "by the horizon"
 
 
 def _draw_boundary(axes, ds, x, y, xs, ys, log_x, log_y):
@@ -88,6 +114,11 @@ def _draw_boundary(axes, ds, x, y, xs, ys, log_x, log_y):
     from .settling import chosen_fixed
 
     report = _data.theory_on_grid(ds, {x: fine_x, y: fine_y}, chosen_fixed(ds, x))
+    if report is None:
+        # the law is undefined half a cell beyond the swept values (κ2 = -0.25 for the unicycle
+        # at ν = 0.5): draw the exact boundary over the swept range itself
+        fine_x, fine_y = _fine(xs, log_x, beyond=False), _fine(ys, log_y, beyond=False)
+        report = _data.theory_on_grid(ds, {x: fine_x, y: fine_y}, chosen_fixed(ds, x))
     handles = []
     if report is not None:
         shape = (fine_x.size, fine_y.size)
@@ -124,9 +155,10 @@ def _hatch_handle():
     return Patch(facecolor="none", edgecolor="0.55", hatch="//", label="theorem's conditions hold")
 
 
-def _fine(values, log):
-    """400 points across the drawn span (half a cell beyond the swept values), kept positive."""
-    low, high = _span(values, log)
+def _fine(values, log, beyond=True):
+    """400 points across the drawn span (half a cell beyond the swept values unless not
+    ``beyond``), kept positive."""
+    low, high = _span(values, log) if beyond else (float(np.min(values)), float(np.max(values)))
     if np.all(values > 0):
         low = max(low, values.min() / 2)
     return np.geomspace(low, high, 400) if log else np.linspace(low, high, 400)
@@ -140,6 +172,17 @@ def _edges(values, log):
         return np.exp(_edges(np.log(values), False))
     mid = (values[1:] + values[:-1]) / 2
     return np.concatenate([[2 * values[0] - mid[0]], mid, [2 * values[-1] - mid[-1]]])
+
+
+def _nearest_neighbour_share(values, edges, log):
+    """Distance from each cell centre to the nearest other centre, as a share of the axis."""
+    to_axis = np.log if log else (lambda v: np.asarray(v, float))
+    centres, edges = to_axis(values), to_axis(edges)
+    if centres.size < 2:
+        return np.ones(centres.size)
+    gaps = np.diff(centres)
+    nearest = np.minimum(np.concatenate([[np.inf], gaps]), np.concatenate([gaps, [np.inf]]))
+    return nearest / (edges[-1] - edges[0])
 
 
 def _span(values, log):

@@ -37,7 +37,8 @@ def trajectory_plot(trajectories, *, law=None, system=None, weights=None, tol=No
             Colour = initial state.
         law: the feedback law; gives the homogeneity weights and the phase names.
         system: the control system; gives the state and control names.
-        weights: homogeneity weights r for ρ̄ (default: ``law.weights``, the last phase's).
+        weights: homogeneity weights r for ρ̄ (default: ``law.settling_weights()``, those of the
+            norm ``stabjax.simulate`` settles in, so that ``tol`` is drawn on the same scale).
         tol: a settling tolerance, drawn as a horizontal line on the ρ̄ axis.
         title: figure title.
         ic_labels: one label per initial state for the legend.
@@ -53,7 +54,7 @@ def trajectory_plot(trajectories, *, law=None, system=None, weights=None, tol=No
     state_names = list(getattr(system, "state_names", [f"x{i + 1}" for i in range(n_states)]))
     control_names = list(getattr(system, "control_names", [f"u{i + 1}" for i in range(n_controls)]))
     if weights is None:
-        weights = law.weights if law is not None else (1.0,) * n_states
+        weights = law.settling_weights() if law is not None else (1.0,) * n_states
     weights = tuple(float(w) for w in weights)
     if len(weights) != n_states:
         raise ValueError(f"trajectory_plot: weights has {len(weights)} entries, the state has {n_states}")
