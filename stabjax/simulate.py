@@ -4,10 +4,13 @@
 law's switching times and returns per-trajectory settling metrics computed on the fly
 (no stored trajectory); ``trajectory`` stores states and controls of a few trajectories.
 
-The work is done by one single-trajectory function, batched with ``jax.vmap`` over
-(parameter point, initial condition) pairs and compiled once per static configuration
-(method, steps per phase, number of phases, chunk size). Periodic laws count steps per
-half period, so T is a traced parameter and sweeping it does not recompile.
+The step is single-trajectory code (the law, the system, the stepper), batched with
+``jax.vmap`` over (parameter point, initial condition) pairs and compiled once per static
+configuration (method, steps per phase, number of phases, chunk size). The loop carries the
+batch as contiguous rows (n, B) and the settling ladder as (levels, B), and the per-trajectory
+metrics are computed after it; ``trajectory`` keeps the plain single-trajectory scan
+(``_drive``). Periodic laws count steps per half period, so T is a traced parameter and
+sweeping it does not recompile.
 """
 
 from __future__ import annotations

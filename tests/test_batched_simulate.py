@@ -1,0 +1,98 @@
+"""The batched fast path of ``simulate`` against the step-by-step single-trajectory code.
+
+``simulate`` steps a chunk as rows (n, B) and keeps a lean settling ladder (exits only);
+``trajectory`` still runs the single-trajectory scan, and ``settling.update_carry`` is the
+step-by-step ladder. They must give the same numbers.
+"""
+
+import warnings
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from stabjax import Status, laws, settling, simulate, systems, trajectory
+
+UNICYCLE = dict(T=2.0, nu=0.5, kappa1=-0.5, kappa2=-0.1, l=3.0, k1=10.0, k2=5.0, k3=5.0)
+
+
+def _norm_sequences(rng, count=64, steps=300):
+    """Norm histories that fall through the ladder, bounce back over levels and stall."""
+    t = np.arange(steps + 1)[:, None]
+    start = 10 ** rng.uniform(-7, -1, count)
+    decay = rng.uniform(0.005, 0.05, count)
+    wiggle = 1 + 0.9 * np.sin(rng.uniform(0.05, 0.5, count) * t) ** 2
+    floor = 10 ** rng.uniform(-14, -6, count)
+    return (start * np.exp(-decay * t) * wiggle + floor).T  # (count, steps + 1)
+
+
+def _step_by_step(norms, levels, h, first_start, second_start):
+    carry = settling.init_carry(jnp.asarray(norms[0]), levels)
+    for k in range(1, norms.shape[0]):
+        carry = settling.update_carry(
+            carry, k * h, jnp.asarray(norms[k]), levels, (k > first_start) & (k <= second_start), k > second_start
+        )
+    return carry
+
+
+def _lean(norms, levels, h, first_start, second_start):
+    ladder = settling.init_ladder(jnp.asarray(norms[0]), levels)
+    for k in range(1, norms.shape[0]):
+        ladder = settling.update_ladder(
+            ladder, jnp.int32(k), jnp.asarray(norms[k - 1]), jnp.asarray(norms[k]), levels,
+            (k > first_start) & (k <= second_start), k > second_start,
+        )
+    return settling.settling_carry(ladder, jnp.asarray(norms[-1]), levels, jnp.asarray(h), jnp.asarray(False))
+
+
+def test_lean_ladder_gives_the_step_by_step_exit_times_and_estimates(rng):
+    h, tol = 1e-2, 1e-5
+    levels = settling.levels_for(jnp.asarray(tol))
+    for history in _norm_sequences(rng):
+        reference = _step_by_step(history, levels, h, 200, 250)
+        lean = _lean(history, levels, h, 200, 250)
+        assert np.array_equal(np.asarray(reference.ever_above), np.asarray(lean.ever_above))
+        assert np.array_equal(np.asarray(reference.pending), np.asarray(lean.pending))
+        exits = np.asarray(settling.exit_times(reference, levels, h))
+        assert np.array_equal(exits, np.asarray(settling.exit_times(lean, levels, h)))
+        for a, b in zip(settling.settling_estimate(reference, levels, h), settling.settling_estimate(lean, levels, h)):
+            assert np.array_equal(np.asarray(a), np.asarray(b))
+        assert np.array_equal(np.asarray(settling.classify(reference, exits[settling.TOL_INDEX])),
+                              np.asarray(settling.classify(lean, exits[settling.TOL_INDEX])))
+
+
+@pytest.mark.parametrize("method", ["rk4", "semi_implicit_euler"])
+def test_batched_rows_match_the_single_trajectory_scan(rng, method):
+    x0 = rng.uniform(-0.1, 0.1, size=(5, 3))
+    law = laws.unicycle(**UNICYCLE)
+    options = dict(periods=1, steps_per_half_period=100, method=method)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # some of these short runs stall above tol: not the point here
+        result = simulate(systems.unicycle(), law, x0, tol=1e-3, norm="max", **options)
+    path = trajectory(systems.unicycle(), law, x0, **options)
+    assert np.allclose(result.final_state, path.x[:, -1], rtol=0, atol=1e-13)
+    assert np.allclose(result.max_norm, np.abs(path.x).max(axis=(1, 2)), rtol=1e-13, atol=0)
+
+
+def test_divergence_freezes_at_the_last_state_within_the_bound(rng):
+    # ẋ = -k{x}^a with k < 0 runs away; the step that first crosses the bound is rejected
+    x0 = np.array([[0.5], [-0.8], [1e-3]])
+    law = laws.integrator_power(kappa=-0.5, k=-1.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # tol below the a priori residual, on purpose
+        result = simulate(systems.integrator(), law, x0, t1=4.0, dt=1e-2, blowup=1.5, tol=1e-3)
+    path = trajectory(systems.integrator(), law, x0, t1=4.0, dt=1e-2, blowup=1.5)
+    assert np.all(result.status == Status.DIVERGED)
+    assert np.all(np.abs(result.final_state) <= 1.5)
+    assert np.array_equal(result.final_state, path.x[:, -1])
+    assert np.array_equal(result.max_norm, np.abs(path.x).max(axis=(1, 2)))
+
+
+def test_a_gain_sweep_runs_as_one_batch_and_matches_separate_runs(rng):
+    x0 = rng.uniform(-0.1, 0.1, size=(3, 3))
+    options = dict(periods=1, steps_per_half_period=100, tol=1e-3)
+    batch = simulate(systems.unicycle(), laws.unicycle(**{**UNICYCLE, "kappa2": np.array([-0.1, -0.2])}), x0, **options)
+    for i, kappa2 in enumerate((-0.1, -0.2)):
+        alone = simulate(systems.unicycle(), laws.unicycle(**{**UNICYCLE, "kappa2": kappa2}), x0, **options)
+        assert np.allclose(batch.final_state[i], alone.final_state, rtol=0, atol=1e-13)
+        assert np.array_equal(batch.status[i], alone.status)
