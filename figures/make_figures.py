@@ -27,9 +27,14 @@ BASIN_SELECTION = {
 
 #: specs with three swept dimensions: one gain-plane figure per value of the first, (x, y) the others
 FACETS = {
-    "unicycle_gains": ("T", "k3", "k2"),
+    "unicycle_gains": ("kappa2", "k3", "k2"),
     "double_integrator": ("law", "kappa", "k2"),
     "slider": ("law", "k6", "T"),
+}
+
+#: the fraction a spec's gain planes show (default: the basin fraction within the horizon)
+MEASURE = {
+    "unicycle_gains": "settled_by_horizon",  # thm:unicycle_LFTS_1: settled by T
 }
 
 
@@ -47,7 +52,8 @@ def sweep_figures(spec_path: Path, force: bool) -> list[Path]:
     if stem in FACETS:
         facet, x, y = FACETS[stem]
         written = [
-            plots.save_figure(plots.basin_fraction_map(ds, x=x, y=y, sel={facet: value}),
+            plots.save_figure(plots.basin_fraction_map(ds, x=x, y=y, sel={facet: value},
+                                                       measure=MEASURE.get(stem, "basin")),
                               ROOT / "figures" / f"{stem}_{facet}{_label(value)}.png")
             for value in ds[facet].values.tolist()
         ]

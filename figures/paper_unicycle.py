@@ -29,7 +29,7 @@ INITIAL_STATES = np.array([
 ])
 PERIODS = 5
 STEPS_PER_HALF_PERIOD = 4000
-TOL = 1e-5
+TOL = 1e-4  # in ρ̄ with the law's settling weights (stabjax.simulate's default norm), as in the sweeps
 
 
 def settling_table(law, systems):
@@ -38,7 +38,8 @@ def settling_table(law, systems):
     for name in systems:
         result = stabjax.simulate(SYSTEMS[name](), law, INITIAL_STATES, periods=PERIODS,
                                   steps_per_half_period=STEPS_PER_HALF_PERIOD, tol=TOL)
-        rows[name] = (result.settling_time, result.status)
+        rows[name] = (result.settling_time, result.settling_time_error, result.settling_time_at_tol,
+                      result.status)
     return rows
 
 
@@ -70,9 +71,9 @@ def main(argv):
     out = argv[1] if len(argv) > 1 else "figures/paper_unicycle.png"
     table, bound = make(out)
     print(f"h(l, κ2, ν, k2) = {bound:.4f}")
-    for name, (settling, status) in table.items():
-        for x0, t, s in zip(INITIAL_STATES, settling, status):
-            print(f"{name:16s} x0 = {x0}  settling time {t:.3f} s  status {int(s)}")
+    for name, (settling, error, at_tol, status) in table.items():
+        for x0, t, e, a, s in zip(INITIAL_STATES, settling, error, at_tol, status):
+            print(f"{name:16s} x0 = {x0}  settling time {t:.3f} ± {e:.3f} s (exit at tol {a:.3f} s)  status {int(s)}")
     print(f"wrote {out}")
 
 
