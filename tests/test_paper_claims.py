@@ -44,14 +44,24 @@ def test_unicycle_small_states_settle_by_T(rng):
         assert np.mean(result.settling_time > law.T / 2) >= 0.8
 
 
-@pytest.mark.slow
+# the cascade study's gains (docs/numerics.md, "Slider"): condition-k4 holds (12 > 5.5), k5 = 64,
+# k6 = 128 > K6(64) (k6 = 64 is not enough); the default gains (1, 1.5, 1, 2, 4, 8) are far too slow
+SLIDER_TUNED = dict(T=2.0, kappa1=-0.25, kappa2=-0.1, mu=0.5, k1=4.0, k2=4.0, k3=4.0, k4=12.0, k5=64.0, k6=128.0)
+
+
 def test_slider_homogeneous_small_states_settle_by_2T(rng):
-    params = DEFAULT_PARAMETERS["slider_homogeneous"]
-    law = laws.slider_homogeneous(**params)
-    x0 = rng.uniform(-1e-3, 1e-3, size=(8, 6))
+    law = laws.slider_homogeneous(**SLIDER_TUNED)
+    report = law.theory()
+    assert bool(report.holds)  # every checkable hypothesis, condition-k4 included
+    assert {c.name for c in report.unchecked} == {"k5_large", "k6_large"}  # K5, K6 not in the paper
+    # "small": the 1e-4 box (x5 peaks at 0.4 - 0.8 rad from it, near 2 rad from the 1e-3 box)
+    x0 = rng.uniform(-1e-4, 1e-4, size=(3, 6))
     for system in (systems.slider_approx(), systems.slider()):
-        result = simulate(system, law, x0, periods=2, steps_per_half_period=2000)
-        assert np.all(result.settling_time_at_tol <= 2 * params["T"]), result.status
+        # every coordinate below 1e-5 (max-norm): x6 sits on a numerical floor ~2e6 h^3, 8e-7 here
+        result = simulate(system, law, x0, periods=2, steps_per_half_period=8000,
+                          method="semi_implicit_euler", norm="max", tol=1e-5)
+        assert np.all(result.converged), result.status
+        assert np.all(result.settling_time_at_tol <= 2 * law.T)
 
 
 @pytest.mark.slow
