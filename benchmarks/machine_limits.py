@@ -108,8 +108,47 @@ def stabjax_hlo_counts(n_trajectories=256) -> dict:
     compiled = jax.jit(
         lambda p, x: simulate_module._simulate_chunk(p, x, plan=plan, method="rk4", **options, **scalars)
     ).lower(params, jnp.asarray(w.initial_states())).compile()
-    ops = Counter(re.findall(r"= f64\[[^\]]*\]\S* (\w+)\(", compiled.as_text()))
-    return {k: ops.get(k, 0) for k in ("power", "exponential", "log", "sine", "cosine", "sqrt", "divide")}
+    text = compiled.as_text()
+    ops = Counter(re.findall(r"= f64\[[^\]]*\]\S* (\w+)\(", text))
+    counts = {k: ops.get(k, 0) for k in TRANSCENDENTAL}
+    counts["per step loop body"] = loop_body_counts(text)
+    return counts
+
+
+TRANSCENDENTAL = ("power", "exponential", "log", "sine", "cosine", "sqrt", "divide")
+
+
+def loop_body_counts(text: str) -> list:
+    """Transcendental f64 instructions reachable from each while-loop body of optimised HLO text.
+
+    The innermost bodies are the steps of each phase (one RK4 step each); an outer body
+    (the loop over periods) counts its inner loops too.
+    """
+    computations, current = {}, None
+    for line in text.split("\n"):
+        match = re.match(r"^(?:ENTRY )?%(\S+) \(", line)
+        if match:
+            current = match.group(1)
+            computations[current] = []
+        elif current:
+            computations[current].append(line)
+
+    def reachable(name, seen):
+        if name not in seen:
+            seen.add(name)
+            for line in computations.get(name, []):
+                for callee in re.findall(r"(?:calls|to_apply|body|condition)=%([\w.\-]+)", line):
+                    reachable(callee, seen)
+        return seen
+
+    rows = []
+    for body in dict.fromkeys(re.findall(r"body=%([\w.\-]+)", text)):
+        ops = Counter(
+            op for name in reachable(body, set()) for line in computations.get(name, [])
+            for op in re.findall(r"= f64\[[^\]]*\]\S* (\w+)\(", line)
+        )
+        rows.append({k: ops[k] for k in TRANSCENDENTAL if ops[k]})
+    return rows
 
 
 def main():
