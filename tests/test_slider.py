@@ -117,9 +117,10 @@ def test_exact_flow_settles_within_the_first_period(rng):
 @pytest.mark.slow
 @pytest.mark.filterwarnings("ignore:.*stalled on a floor")
 def test_default_gains_do_not_settle(rng):
-    # DEFAULT_PARAMETERS (k3, k4, k5, k6) = (1, 2, 4, 8): the (x3, x4) stage alone needs ~2.3 s
-    # from the 1e-3 box, more than T/2 = 1
-    law = laws.slider_homogeneous(**laws.DEFAULT_PARAMETERS["slider_homogeneous"])
+    # the earlier defaults (k1, …, k6) = (1, 1.5, 1, 2, 4, 8): the (x3, x4) stage alone needs
+    # ~2.3 s from the 1e-3 box, more than T/2 = 1
+    law = laws.slider_homogeneous(**{**laws.DEFAULT_PARAMETERS["slider_homogeneous"],
+                                     "k1": 1.0, "k2": 1.5, "k3": 1.0, "k4": 2.0, "k5": 4.0, "k6": 8.0})
     x0 = rng.uniform(-BOX, BOX, size=(6, 6))
     result = simulate(systems.slider_approx(), law, x0, periods=2, steps_per_half_period=1000,
                       method="semi_implicit_euler", tol=1e-6)

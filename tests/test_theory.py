@@ -77,7 +77,7 @@ def test_unicycle_figure_parameters_violate_k3_bound():
 
 
 def test_slider_report_unknown_bounds():
-    law = default_law("slider", k4=1.0)  # below 2^{-2κ2} k3^{1/(1+κ2)} = 2^{0.2} at κ2 = -0.1, k3 = 1
+    law = default_law("slider", k3=1.0, k4=1.0)  # below 2^{-2κ2} k3^{1/(1+κ2)} = 2^{0.2} at κ2 = -0.1, k3 = 1
     report = law.theory()
     assert report["k4_bound"].holds is False
     assert float(report["k4_bound"].rhs) == pytest.approx(2**0.2, rel=1e-12)

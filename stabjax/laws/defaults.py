@@ -8,7 +8,9 @@ figure the paper planned (``T = 2, ν = 0.5, κ1 = -0.5, κ2 = -0.1, l = 3, k1 =
 
 from __future__ import annotations
 
-_SLIDER = dict(T=2.0, kappa1=-0.25, kappa2=-0.1, mu=0.5, k1=1.0, k2=1.5, k3=1.0, k4=2.0, k5=4.0, k6=8.0)
+# gains found by the cascade study of docs/numerics.md: with them slider_homogeneous settles by 2T
+# from the 1e-4 box on both systems (the paper gives no K5, K6; k6 = 64 is below K6(64))
+_SLIDER = dict(T=2.0, kappa1=-0.25, kappa2=-0.1, mu=0.5, k1=4.0, k2=4.0, k3=4.0, k4=12.0, k5=64.0, k6=128.0)
 
 #: law name -> {parameter: value}
 DEFAULT_PARAMETERS = {
