@@ -86,7 +86,7 @@ def _reference_one(params, x0, horizon, tol, blowup, plan, norm, rtol, atol, max
         (jnp.arange(1, total + 1), jnp.where(finite, norms, blowup)),
     )
     carry = carry._replace(diverged=~jnp.all(finite))
-    time_at_tol, settling_time, error = settling.settling_estimate(carry, levels, step)
+    time_at_tol, settling_time, error = settling.settling_estimate(carry, levels, step, horizon=total * step)
     status = settling.classify(carry, time_at_tol)
     status = jnp.where(solver_ok, status, jnp.int8(Status.NOT_SETTLED)).astype(jnp.int8)
     converged = status == Status.SETTLED

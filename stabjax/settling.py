@@ -275,8 +275,12 @@ def decay_exponent(times, usable, min_gap=0.0, default=1.0):
     return jnp.where(found, jnp.clip(exponent, MIN_EXPONENT, MAX_EXPONENT), default)
 
 
-def settling_estimate(carry: SettlingCarry, levels, h, passes=2):
+def settling_estimate(carry: SettlingCarry, levels, h, passes=2, horizon=None):
     """(time at tol, extrapolated settling time, its error estimate) of one trajectory.
+
+    An extrapolated time beyond ``horizon`` (t1) is reported as t1, its excess added to the
+    error: the run did not see the arrival (ρ̄ shrinking by a factor per period instead of
+    reaching 0 gave 834 s on an 8 s horizon).
 
     The first pass interpolates the norm linearly within the crossing step; its ladder
     gives the decay exponent p, and the later passes interpolate n^p instead, which removes
@@ -299,7 +303,12 @@ def settling_estimate(carry: SettlingCarry, levels, h, passes=2):
     # the ladder measures the tail, not the integrator's own error; a floor of STEP_ERROR
     # steps keeps the estimate honest where the ladder is geometric to many digits (the DI
     # laws in the homogeneous norm: ladder 1.7e-7, actual RK4 error 9.4e-7 at h = 1e-3)
-    return time_at_tol, settling_time, jnp.maximum(error, STEP_ERROR * h)
+    error = jnp.maximum(error, STEP_ERROR * h)
+    if horizon is not None:
+        beyond = jnp.isfinite(settling_time) & (settling_time > horizon)
+        error = jnp.where(beyond, jnp.maximum(error, settling_time - horizon), error)
+        settling_time = jnp.where(beyond, horizon, settling_time)
+    return time_at_tol, settling_time, error
 
 
 def classify(carry: SettlingCarry, time_at_tol, chatter_ratio=0.1, decrease_ratio=0.5):

@@ -298,10 +298,10 @@ def _batched_drive(step_functions, x0_rows, plan: StepPlan, blowup, size, observ
     return state
 
 
-def _finish_one(ladder, diverged, x_final, final_size, levels, step):
+def _finish_one(ladder, diverged, x_final, final_size, levels, step, horizon):
     """The metrics of one trajectory from its settling ladder (vmapped over the batch)."""
     carry = settling.settling_carry(ladder, final_size, levels, step, diverged)
-    time_at_tol, settling_time, error = settling.settling_estimate(carry, levels, step)
+    time_at_tol, settling_time, error = settling.settling_estimate(carry, levels, step, horizon=horizon)
     status = settling.classify(carry, time_at_tol)
     converged = status == Status.SETTLED
     return _Metrics(
@@ -353,8 +353,8 @@ def _simulate_chunk(params, x0, horizon, tol, blowup, plan: StepPlan, method: st
     )
     diverged = diverged | ~jnp.isfinite(size0)
     by_trajectory = jax.tree.map(lambda a: a.T if a.ndim == 2 else a, carry)
-    return jax.vmap(_finish_one, in_axes=(0, 0, 0, 0, None, 0))(
-        by_trajectory, diverged, x_final_rows.T, final_size, levels, steps
+    return jax.vmap(_finish_one, in_axes=(0, 0, 0, 0, None, 0, 0))(
+        by_trajectory, diverged, x_final_rows.T, final_size, levels, steps, steps * plan.total_steps
     )
 
 

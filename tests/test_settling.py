@@ -125,3 +125,20 @@ def test_di_modified_against_diffrax_reference():
     reference = simulate(system, law, x0, t1=8.0, dt=1e-3, method="reference")
     relative = np.abs(fixed.settling_time - reference.settling_time) / reference.settling_time
     assert np.all(relative < 5e-3), relative
+
+
+def test_extrapolation_beyond_the_horizon_is_capped_and_flagged():
+    # κ2 = -0.05 on the paper's slice: ρ̄ shrinks by a factor per period instead of reaching 0
+    # within 4T, so the ladder's Aitken estimate ran to 834 s on an 8 s horizon before the cap
+    law = laws.unicycle(T=2, nu=0.5, kappa1=-0.5, kappa2=-0.05, l=3, k1=10, k2=5, k3=5)
+    x0 = np.array([[0.0, 0.15, -0.15], [0.0, -0.3, 0.15], [0.0, 0.3, 0.3]])
+    result = simulate(systems.unicycle(), law, x0, periods=4, steps_per_half_period=200,
+                      method="semi_implicit_euler", tol=1e-4)
+    settled = result.converged
+    assert np.any(settled)
+    assert np.all(result.settling_time[settled] <= 8.0)
+    assert np.all(result.settling_time_at_tol[settled] <= result.settling_time[settled])
+    capped = result.settling_time[settled] == 8.0
+    assert np.any(capped)
+    # where capped, the error estimate says the arrival was not seen (it spans past the horizon)
+    assert np.all(result.settling_time_error[settled][capped] > 8.0 - result.settling_time_at_tol[settled][capped])
