@@ -15,7 +15,6 @@ import jax
 import jax.numpy as jnp
 
 from . import settling
-from .settling import Status
 
 DEFAULT_RTOL = 1e-10
 DEFAULT_ATOL = 1e-12
@@ -49,7 +48,7 @@ def _solve_interval(field, x_start, t_start, step, n_steps, rtol, atol, max_step
 
 
 def _reference_one(params, x0, horizon, tol, blowup, plan, norm, rtol, atol, max_steps):
-    from .simulate import _Metrics, _phase_fields, _settling_weights, _step_size, state_size
+    from .simulate import _phase_fields, _settling_weights, _step_size, metrics_from_carry, state_size
 
     system, law = params
     fields = _phase_fields(system, law)
@@ -86,20 +85,7 @@ def _reference_one(params, x0, horizon, tol, blowup, plan, norm, rtol, atol, max
         (jnp.arange(1, total + 1), jnp.where(finite, norms, blowup)),
     )
     carry = carry._replace(diverged=~jnp.all(finite))
-    time_at_tol, settling_time, error = settling.settling_estimate(carry, levels, step, horizon=total * step)
-    status = settling.classify(carry, time_at_tol)
-    status = jnp.where(solver_ok, status, jnp.int8(Status.NOT_SETTLED)).astype(jnp.int8)
-    converged = status == Status.SETTLED
-    return _Metrics(
-        settling_time=jnp.where(converged, settling_time, jnp.inf),
-        settling_time_error=jnp.where(converged, error, jnp.inf),
-        settling_time_at_tol=jnp.where(converged, time_at_tol, jnp.inf),
-        status=status,
-        final_state=xs[-1],
-        final_norm=norms[-1],
-        max_norm=carry.max_norm,
-        floor=carry.window_second,
-    )
+    return metrics_from_carry(carry, xs[-1], norms[-1], levels, step, total * step, solver_ok)
 
 
 @eqx.filter_jit

@@ -27,7 +27,7 @@ import numpy as np
 
 from . import settling
 from ._config import x64_enabled
-from .integrators import METHODS, field_evaluations_per_step, stepper_for
+from .integrators import METHODS, stepper_for
 from .laws._base import FeedbackLaw
 from .settling import Status
 from .signed_power import abspow
@@ -301,8 +301,17 @@ def _batched_drive(step_functions, x0_rows, plan: StepPlan, blowup, size, observ
 def _finish_one(ladder, diverged, x_final, final_size, levels, step, horizon):
     """The metrics of one trajectory from its settling ladder (vmapped over the batch)."""
     carry = settling.settling_carry(ladder, final_size, levels, step, diverged)
+    return metrics_from_carry(carry, x_final, final_size, levels, step, horizon)
+
+
+def metrics_from_carry(carry, x_final, final_size, levels, step, horizon, solver_ok=True):
+    """Settling estimate, status and the metrics of one trajectory (shared with the reference).
+
+    ``solver_ok = False`` (a reference solve that failed) makes the trajectory NOT_SETTLED.
+    """
     time_at_tol, settling_time, error = settling.settling_estimate(carry, levels, step, horizon=horizon)
     status = settling.classify(carry, time_at_tol)
+    status = jnp.where(solver_ok, status, jnp.int8(Status.NOT_SETTLED)).astype(jnp.int8)
     converged = status == Status.SETTLED
     return _Metrics(
         settling_time=jnp.where(converged, settling_time, jnp.inf),

@@ -79,7 +79,6 @@ def build_dataset(result: SweepResult) -> xr.Dataset:
     ics = plan.initial_conditions
     swept = dict(spec.swept)
     param_dims = (("law",) if spec.law_dimension else ()) + spec.swept_names
-    param_shape = ((len(spec.laws),) if spec.law_dimension else ()) + tuple(len(swept[p]) for p in spec.swept_names)
     ic_dims = ics.dims
     n_ic = len(ic_dims)
 
