@@ -12,7 +12,17 @@ Derivatives at 0: d/dx {x}^a is a|x|^(a-1), which is infinite at 0 for a < 1. st
 returns 1 at x = 0 when a = 1 and 0 otherwise (exact for a > 1; for a < 1 a finite
 convention, since the true value is +inf). The derivative with respect to ``a`` is
 {x}^a log|x|, which tends to 0 at x = 0 and is taken as 0 there.
+
+Constant exponents: when ``a`` is a Python number (not an array or tracer) the power is
+specialised at trace time, with the same values at 0 and the same derivative conventions:
+a = 1 is x itself, 1/2 and 1/4 are square roots, 3/2 is |x|·sqrt|x|, a positive integer
+n ≤ 4 is n − 1 multiplies, other values exp(a log|x|) as for traced exponents (an exponent
+within 1e-12 of a special value counts as that value). ``simulate`` passes unbatched law
+parameters as Python numbers so that the laws' exponents reach this path.
 """
+
+import functools
+import numbers
 
 import jax
 import jax.numpy as jnp
@@ -39,23 +49,138 @@ def _abspow_value(x, a):
     return jnp.where(nonzero, _power(safe, a), at_zero)
 
 
-@jax.custom_jvp
+def _is_constant(a):
+    return isinstance(a, numbers.Real) and not isinstance(a, bool) and not isinstance(a, jax.Array)
+
+
+def _special(a):
+    """The special value ``a`` stands for (1e-12 tolerance), or ``None``."""
+    for value in (0.0, 1.0, 0.5, 0.25, 1.5, 2.0, 3.0, 4.0):
+        if abs(a - value) <= 1e-12:
+            return value
+    return None
+
+
+def _constant_power(magnitude, a):
+    """|x|^a for a Python number ``a``, on magnitudes that are > 0 or exactly 0 (then 0 for a > 0)."""
+    special = _special(a)
+    if special == 0.0:
+        return jnp.ones_like(magnitude)
+    if special == 1.0:
+        return magnitude
+    if special == 0.5:
+        return jnp.sqrt(magnitude)
+    if special == 0.25:
+        return jnp.sqrt(jnp.sqrt(magnitude))
+    if special == 1.5:
+        return magnitude * jnp.sqrt(magnitude)
+    if special is not None:
+        return jax.lax.integer_pow(magnitude, int(special))
+    return None
+
+
+def _spow_constant_value(x, a):
+    special = _special(a)
+    if special == 1.0:
+        return x
+    if special in (2.0, 3.0, 4.0):
+        n = int(special)
+        # odd powers keep the sign by themselves; even ones as x·|x|^(n-1)
+        return jax.lax.integer_pow(x, n) if n % 2 else x * jax.lax.integer_pow(jnp.abs(x), n - 1)
+    if special in (0.5, 0.25, 1.5):
+        return jnp.sign(x) * _constant_power(jnp.abs(x), special)  # the power is 0 at 0
+    nonzero, safe = _safe_abs(x)
+    return jnp.where(nonzero, jnp.sign(x) * _power(safe, a), jnp.zeros_like(safe))
+
+
+def _abspow_constant_value(x, a):
+    special = _special(a)
+    if special == 0.0:
+        return jnp.ones_like(x)  # |0|^0 = 1
+    if special in (2.0, 4.0):
+        return jax.lax.integer_pow(x, int(special))
+    if special is not None:
+        return _constant_power(jnp.abs(x), special)  # 0 at 0 for a > 0
+    nonzero, safe = _safe_abs(x)
+    return jnp.where(nonzero, _power(safe, a), jnp.zeros_like(safe))
+
+
+def _constant_derivative_power(safe, a):
+    """|x|^(a-1) on nonzero magnitudes (``safe`` > 0), for the derivative in x."""
+    power = _constant_power(safe, a - 1)
+    return _power(safe, a - 1) if power is None else power
+
+
+@functools.partial(jax.custom_jvp, nondiff_argnums=(1,))
+def _spow_constant(x, a):
+    return _spow_constant_value(x, a)
+
+
+@_spow_constant.defjvp
+def _spow_constant_jvp(a, primals, tangents):
+    (x,), (dx,) = primals, tangents
+    nonzero, safe = _safe_abs(x)
+    slope_at_zero = 1.0 if _special(a) == 1.0 else 0.0
+    d_dx = jnp.where(nonzero, a * _constant_derivative_power(safe, a), slope_at_zero)
+    return _spow_constant_value(x, a), d_dx * dx
+
+
+@functools.partial(jax.custom_jvp, nondiff_argnums=(1,))
+def _abspow_constant(x, a):
+    return _abspow_constant_value(x, a)
+
+
+@_abspow_constant.defjvp
+def _abspow_constant_jvp(a, primals, tangents):
+    (x,), (dx,) = primals, tangents
+    nonzero, safe = _safe_abs(x)
+    d_dx = jnp.where(nonzero, a * jnp.sign(x) * _constant_derivative_power(safe, a), 0.0)
+    return _abspow_constant_value(x, a), d_dx * dx
+
+
 def spow(x, a):
     """Signed power {x}^a = sign(x)|x|^a (paper macro ``\\pui``, defined before ``thmcascaded``).
 
     Args:
         x: array of any shape.
-        a: exponent, broadcastable against ``x``.
+        a: exponent, broadcastable against ``x``; a Python number is specialised at trace
+            time (see the module docstring).
 
     Returns:
         ``sign(x) * |x|**a``, exactly 0 where ``x == 0``.
     """
+    if _is_constant(a):
+        return _spow_constant(_as_float_array(x), float(a))
+    return _spow_traced(x, a)
+
+
+def abspow(x, a):
+    """|x|^a, with |0|^a = 0 for a > 0 and |0|^0 = 1.
+
+    Args:
+        x: array of any shape.
+        a: exponent, broadcastable against ``x``; a Python number is specialised at trace
+            time (see the module docstring).
+    """
+    if _is_constant(a):
+        return _abspow_constant(_as_float_array(x), float(a))
+    return _abspow_traced(x, a)
+
+
+def _as_float_array(x):
+    x = jnp.asarray(x)
+    return x if jnp.issubdtype(x.dtype, jnp.inexact) else x.astype(jnp.result_type(float))
+
+
+@jax.custom_jvp
+def _spow_traced(x, a):
+    """:func:`spow` for an array (or traced) exponent."""
     x, a = jnp.asarray(x), jnp.asarray(a)
     nonzero, safe = _safe_abs(x)
     return jnp.where(nonzero, jnp.sign(x) * _power(safe, a), jnp.zeros_like(safe * a))
 
 
-@spow.defjvp
+@_spow_traced.defjvp
 def _spow_jvp(primals, tangents):
     x, a = (jnp.asarray(p) for p in primals)
     dx, da = tangents
@@ -68,17 +193,12 @@ def _spow_jvp(primals, tangents):
 
 
 @jax.custom_jvp
-def abspow(x, a):
-    """|x|^a, with |0|^a = 0 for a > 0 and |0|^0 = 1.
-
-    Args:
-        x: array of any shape.
-        a: exponent, broadcastable against ``x``.
-    """
+def _abspow_traced(x, a):
+    """:func:`abspow` for an array (or traced) exponent."""
     return _abspow_value(jnp.asarray(x), jnp.asarray(a))
 
 
-@abspow.defjvp
+@_abspow_traced.defjvp
 def _abspow_jvp(primals, tangents):
     x, a = (jnp.asarray(p) for p in primals)
     dx, da = tangents

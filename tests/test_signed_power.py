@@ -102,3 +102,25 @@ def test_jit_vmap_and_broadcast(rng):
 def test_float32_stays_float32():
     x = jnp.asarray([0.0, -2.0, 3.0], dtype=jnp.float32)
     assert spow(x, jnp.float32(0.5)).dtype == jnp.float32
+
+
+@pytest.mark.parametrize("a", (0.0, 0.25, 0.5, 1.0, 1.5, 2.0, 3.0, 4.0, 0.25 + 1e-14, 0.4, 2.5, -0.5))
+def test_constant_exponents_match_the_formula_and_the_traced_path(rng, a):
+    # a Python exponent is specialised at trace time (sqrt, multiplies); an array one is not
+    x = np.concatenate([rng.normal(size=50) * 10.0 ** rng.uniform(-6, 6, size=50), [0.0, -0.0]])
+    nonzero = x != 0
+    expected_spow = np.where(nonzero, np.sign(x) * np.abs(np.where(nonzero, x, 1.0)) ** a, 0.0)
+    expected_abspow = np.where(nonzero, np.abs(np.where(nonzero, x, 1.0)) ** a, 1.0 if a == 0 else 0.0)
+    # an exponent within 1e-12 of a special value is evaluated at that value: |Δa log|x|| relative
+    rtol = 1e-14 + 2e-14 * np.max(np.abs(np.log(np.abs(x[nonzero])))) if a == 0.25 + 1e-14 else 1e-14
+    np.testing.assert_allclose(spow(x, a), expected_spow, rtol=rtol, atol=0)
+    np.testing.assert_allclose(abspow(x, a), expected_abspow, rtol=rtol, atol=0)
+    traced = jnp.asarray(a)
+    for f in (spow, abspow):
+        constant_slope = jax.vmap(jax.grad(lambda y: f(y, a)))(jnp.asarray(x))
+        traced_slope = jax.vmap(jax.grad(lambda y: f(y, traced)))(jnp.asarray(x))
+        np.testing.assert_allclose(constant_slope, traced_slope, rtol=1e-13, atol=0)
+    slope = np.abs(np.where(nonzero, x, 1.0)) ** (a - 1)
+    np.testing.assert_allclose(jax.vmap(jax.grad(lambda y: spow(y, a)))(jnp.asarray(x))[nonzero], (a * slope)[nonzero], rtol=1e-13)
+    assert spow(jnp.asarray(x, jnp.float32), a).dtype == jnp.float32
+    assert abspow(jnp.asarray(x, jnp.float32), a).dtype == jnp.float32
