@@ -9,8 +9,13 @@ The step is single-trajectory code (the law, the system, the stepper), batched w
 configuration (method, steps per phase, number of phases, chunk size). The loop carries the
 batch as contiguous rows (n, B) and the settling ladder as (levels, B), and the per-trajectory
 metrics are computed after it; ``trajectory`` keeps the plain single-trajectory scan
-(``_drive``). Periodic laws count steps per half period, so T is a traced parameter and
-sweeping it does not recompile.
+(``_drive``). Periodic laws count steps per half period, so a batched T is a traced parameter
+and sweeping it does not recompile.
+
+Unbatched (shape ()) parameters of the law and the system are compile-time constants: the
+fixed-step methods pass them to the compiled chunk as static Python numbers, so that the
+laws' exponents are known at trace time and the signed powers become sqrt and multiplies
+where they can (``signed_power``); batched parameters stay traced.
 """
 
 from __future__ import annotations
@@ -232,7 +237,7 @@ def _step_size(params, plan: StepPlan, horizon):
     return horizon / plan.total_steps
 
 
-def _batched_step(method: str, system, phase: int):
+def _batched_step(method: str, system, phase: int, constants):
     """One step of every trajectory on states laid out as rows, shape (n, B).
 
     The single-trajectory stepper is ``vmap``-ed over the last axis of the state (and the
@@ -242,7 +247,7 @@ def _batched_step(method: str, system, phase: int):
     stepper = stepper_for(method, system)
 
     def one(p, x, h):
-        system_one, law_one = p
+        system_one, law_one = eqx.combine(p, constants)
         return stepper(_phase_fields(system_one, law_one)[phase], x, h)
 
     return jax.vmap(one, in_axes=(0, 1, 0), out_axes=1)
@@ -325,18 +330,32 @@ def metrics_from_carry(carry, x_final, final_size, levels, step, horizon, solver
     )
 
 
+def _per_trajectory(fn, params, constants, batch):
+    """``fn`` of each trajectory's parameters, shape (B, ...); computed once when nothing is batched."""
+    if not jax.tree.leaves(params):
+        value = fn(eqx.combine(params, constants))
+        return jnp.broadcast_to(value, (batch,) + jnp.shape(value))
+    return jax.vmap(lambda p: fn(eqx.combine(p, constants)))(params)
+
+
 @eqx.filter_jit
-def _simulate_chunk(params, x0, horizon, tol, blowup, plan: StepPlan, method: str, norm: str):
+def _simulate_chunk(params, constants, x0, horizon, tol, blowup, plan: StepPlan, method: str, norm: str):
     """Simulate every (parameter point, initial state) pair of a chunk: ``params`` leaves (B,), ``x0`` (B, n).
+
+    ``params`` holds the batched parameter leaves (``None`` elsewhere) and ``constants`` the
+    unbatched ones as Python numbers (``None`` elsewhere), static to ``filter_jit``; the two
+    are recombined inside the vmapped per-trajectory functions, so that ``vmap`` only sees
+    arrays and the laws' exponents built from constants are known at trace time.
 
     Per step, the single-trajectory stepper is vmapped over rows (n, B) and the settling
     ladder is updated on (LEVELS, B) arrays; the metrics are then computed per trajectory
     (vmapped). The results are those of the single-trajectory simulation, step for step.
     """
-    system = params[0]
+    system, law = eqx.combine(params, constants)  # structure only: leaves (B,) or constants
     dtype = x0.dtype
-    steps = jax.vmap(lambda p: _step_size(p, plan, horizon))(params)
-    inverse_weights = 1.0 / jax.vmap(lambda p: _settling_weights(p[1], dtype))(params)  # (B, n)
+    batch = x0.shape[0]
+    steps = _per_trajectory(lambda p: jnp.asarray(_step_size(p, plan, horizon), dtype), params, constants, batch)
+    inverse_weights = 1.0 / _per_trajectory(lambda p: _settling_weights(p[1], dtype), params, constants, batch)  # (B, n)
     levels = settling.levels_for(tol)
     ladder = levels[:, None]
     x0_rows = x0.T
@@ -351,9 +370,9 @@ def _simulate_chunk(params, x0, horizon, tol, blowup, plan: StepPlan, method: st
             carry, k, previous_size, new_size, ladder, (k > first_start) & (k <= second_start), k > second_start
         )
 
-    phases = len(params[1].phase_feedbacks())
+    phases = len(law.phase_feedbacks())
     step_functions = tuple(
-        (lambda x, f=_batched_step(method, system, phase): f(params, x, steps)) for phase in range(phases)
+        (lambda x, f=_batched_step(method, system, phase, constants): f(params, x, steps)) for phase in range(phases)
     )
     size0 = size(x0_rows)[0]
     carry0 = settling.init_ladder(size0, ladder)
@@ -380,6 +399,26 @@ def _batch_shape(params) -> tuple:
         raise ValueError(
             f"law/system parameters have incompatible batch shapes {shapes}: they must broadcast together"
         ) from error
+
+
+def _split_params(params, batch_shape, dtype):
+    """Split the parameters into batched leaves, flattened to (P,), and constants.
+
+    Unbatched (shape ()) leaves become Python numbers (rounded to ``dtype``), so that jit
+    treats them as static: the laws' exponents are then known at trace time and the signed
+    powers specialise (sqrt, multiplies, see ``signed_power``). Returns
+    ``(batched, constants, P)``, two pytrees with ``None`` where the other holds the leaf.
+    """
+    batched, constants = eqx.partition(params, lambda leaf: eqx.is_array(leaf) and jnp.ndim(leaf) > 0)
+
+    def constant(leaf):
+        array = jnp.asarray(leaf)
+        if jnp.issubdtype(array.dtype, jnp.floating):
+            array = array.astype(dtype)
+        return array.item()
+
+    batched_flat, size = _flatten_params(batched, batch_shape, dtype)
+    return batched_flat, jax.tree.map(constant, constants), size
 
 
 def _flatten_params(params, batch_shape, dtype):
@@ -598,6 +637,11 @@ def simulate(
             the number of steps.
         blowup: |x|_inf beyond this counts as divergence.
 
+    Unbatched (scalar) parameters are compiled in as constants (exponents such as 1/2 or 3
+    then cost a sqrt or two multiplies instead of exp and log): a new scalar value means a
+    new compilation (about 2 s). To sweep values, give them as a batch axis (one compiled
+    call for the whole sweep, and no recompilation when only the values change).
+
     Returns:
         A :class:`SimulationResult`.
     """
@@ -627,7 +671,10 @@ def simulate(
     params = (system, law)
     batch_shape = _batch_shape(params)
     float_dtype = jnp.float64 if dtype == "float64" else jnp.float32
-    params_flat, n_points = _flatten_params(params, batch_shape, float_dtype)
+    if method == "reference":
+        params_flat, n_points = _flatten_params(params, batch_shape, float_dtype)
+    else:
+        params_flat, constants, n_points = _split_params(params, batch_shape, float_dtype)
     n_states = x0.shape[0]
     pair_param = np.repeat(np.arange(n_points), n_states)
     pair_state = np.tile(np.arange(n_states), n_points)
@@ -646,7 +693,7 @@ def simulate(
                 return reference_chunk(p, x, plan=plan_, norm=norm, **scalars, **(reference_options or {}))
         else:
             def chunk_fn(p, x):
-                return _simulate_chunk(p, x, plan=plan_, method=method, norm=norm, **scalars)
+                return _simulate_chunk(p, constants, x, plan=plan_, method=method, norm=norm, **scalars)
         return _run_pairs(chunk_fn, params_flat, x0_device, pairs[0], pairs[1], chunk_size, report)
 
     if method == "reference":
