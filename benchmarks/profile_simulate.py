@@ -12,6 +12,7 @@ number of fusions and transcendental instructions in the while-loop bodies.
 
 from __future__ import annotations
 
+import functools
 import importlib
 import inspect
 import os
@@ -50,13 +51,19 @@ def hlo_counts(package, workload, n=256) -> dict:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         plan, _, _ = simulate_module.plan_steps(law, periods=workload.periods, steps_per_half_period=workload.steps_per_half_period)
-    params, _ = simulate_module._flatten_params((package.systems.unicycle(), law), (), jnp.float64)
+    if "constants" in inspect.signature(simulate_module._simulate_chunk).parameters:
+        # unbatched parameters are compile-time constants since the static-exponent change
+        params, constants, _ = simulate_module._split_params((package.systems.unicycle(), law), (), jnp.float64)
+        chunk = functools.partial(simulate_module._simulate_chunk, constants=constants)
+    else:
+        params, _ = simulate_module._flatten_params((package.systems.unicycle(), law), (), jnp.float64)
+        chunk = simulate_module._simulate_chunk
     params = jax.tree.map(lambda leaf: jnp.broadcast_to(leaf, (n,)), params)
     scalars = dict(horizon=jnp.asarray(workload.t1), tol=jnp.asarray(workload.tol), blowup=jnp.asarray(1e6))
     options = {"norm": "max"} if "norm" in inspect.signature(simulate_module._simulate_chunk).parameters else {}
     x0 = jnp.asarray(workload.replace(n_trajectories=n).initial_states())
     text = jax.jit(
-        lambda p, x: simulate_module._simulate_chunk(p, x, plan=plan, method="rk4", **options, **scalars)
+        lambda p, x: chunk(p, x0=x, plan=plan, method="rk4", **options, **scalars)
     ).lower(params, x0).compile().as_text()
     ops = Counter(re.findall(r"= \w+\[[^\]]*\]\S* (\w+)\(", text))
     keep = ("fusion", "exponential", "log", "power", "sine", "cosine", "sqrt", "transpose", "copy", "while")
