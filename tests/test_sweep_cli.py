@@ -57,7 +57,9 @@ def test_cli_round_trip_and_agreement_with_simulate(tmp_path):
     # the same points simulated directly
     law = stabjax.laws.integrator_power(kappa=-0.5, k=ds.k.values)
     direct = stabjax.simulate(stabjax.systems.integrator(), law, x0, t1=3.0, dt=0.005, tol=1e-3)
-    np.testing.assert_array_equal(ds["settling_time"].values, direct.settling_time)
+    # kappa is a compile-time constant in the direct call (a scalar) but traced in the sweep (a batch
+    # axis): the powers are evaluated differently (sqrt against exp(a log)), so equal to rounding
+    np.testing.assert_allclose(ds["settling_time"].values, direct.settling_time, rtol=1e-12)
     np.testing.assert_array_equal(ds["status"].values, direct.status)
     assert ds.attrs["norm"].startswith("rho_bar")  # the simulator's default settling norm
 
