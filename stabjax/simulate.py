@@ -38,7 +38,12 @@ from .settling import Status
 from .signed_power import abspow
 from .systems import ControlSystem
 
-DEFAULT_TOL = {"float64": 1e-6, "float32": 1e-3}
+#: default settling tolerance by dtype and norm. In ρ̄ it is lower than in |x|_inf: ρ̄ raises
+#: the coordinates of weight r < 1 to 1/r > 1, so the same number is a larger ball (for di_g1 at
+#: κ = -0.25 a ρ̄ tolerance of 1e-6 allows |x2| ≤ 3e-5, and the spiral's staircase ladder then gave
+#: settling times 1.3 % off the DOP853 reference; at 1e-8 they are within 0.1 %)
+DEFAULT_TOLS = {"float64": {"homogeneous": 1e-8, "max": 1e-6}, "float32": {"homogeneous": 1e-3, "max": 1e-3}}
+DEFAULT_TOL = {dtype: tols["max"] for dtype, tols in DEFAULT_TOLS.items()}  # |x|_inf, kept for callers
 #: "homogeneous": ρ̄(x) = Σ|x_i|^{1/r_i} (``defrhobar``) with ``law.settling_weights()``;
 #: "max": |x|_inf. The homogeneous norm is the default because an explicit scheme's residual
 #: is c_i h^{r_i/(-κ)} in coordinate i (READING.md), i.e. about h^{1/(-κ)} in ρ̄ for every
@@ -625,8 +630,9 @@ def simulate(
             half period so that no step straddles kT or kT + T/2.
         method: ``"euler"``, ``"heun"``, ``"rk4"``, ``"semi_implicit_euler"`` or
             ``"reference"`` (diffrax Tsit5 with a PID controller, see ``stabjax.reference``).
-        tol: settling tolerance on the settling norm (default 1e-6 in float64, 1e-3 in
-            float32, raised to 10x the a priori residual estimate when that is larger).
+        tol: settling tolerance in the settling norm (default, float64: 1e-8 in ρ̄, 1e-6 in
+            |x|_inf; float32: 1e-3; raised to 10x the a priori residual estimate when that is
+            larger).
         norm: ``"homogeneous"`` (default): ρ̄(x) = Σ|x_i|^{1/r_i} (``defrhobar``) with
             ``law.settling_weights()``; ``"max"``: |x|_inf.
         certify: re-run at dt/2 — ``True`` for every trajectory, an int for a random sample of
@@ -657,7 +663,7 @@ def simulate(
     )
     residual = residual_estimate(law, dt_values, norm)
     if tol is None:
-        tol = max(DEFAULT_TOL[dtype], 10.0 * residual)
+        tol = max(DEFAULT_TOLS[dtype][norm], 10.0 * residual)
     tol = float(tol)
     if not (tol > 0 and math.isfinite(tol)):
         raise ValueError(f"tol must be a finite positive number, got {tol}")

@@ -28,7 +28,7 @@ def test_result_fields_shapes_and_metadata(rng):
         assert getattr(result, name).shape == (7,), name
     assert result.final_state.shape == (7, 2)
     assert result.status.dtype == np.int8 and result.converged.dtype == bool
-    assert result.tol == 1e-6 and result.norm == "homogeneous" and result.method == "rk4" and result.dtype == "float64"
+    assert result.tol == 1e-8 and result.norm == "homogeneous" and result.method == "rk4" and result.dtype == "float64"
     assert result.steps == 4000 and float(result.dt) == pytest.approx(2e-3)
     assert np.all(result.converged) and np.all(result.final_norm <= result.tol)
     assert np.allclose(result.max_norm, np.maximum(np.abs(x0).max(1), result.max_norm))

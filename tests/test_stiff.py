@@ -9,14 +9,14 @@ from stabjax import Status, laws, simulate, systems
 STIFF = dict(T=2.0, nu=0.5, kappa1=-0.5, kappa2=-0.2, l=4.0, k1=10.0, k2=5.0, k3=1200.0)
 
 
-def _run(dt, method, norm="max"):
+def _run(dt, method, norm="max", tol=None):
     law = laws.unicycle(**STIFF)
     assert bool(law.theory().holds)
     # x2 = 0: phase 1 reduces to ẋ3 = -k3 {x3}^{1/3}, which reaches 0 at 1.5 x3^{2/3}/k3 ≈ 4e-4
     x0 = np.array([[0.0, 0.0, 0.1], [0.0, 0.0, -0.4]])
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        result = simulate(systems.unicycle_approx(), law, x0, periods=1, dt=dt, method=method, norm=norm)
+        result = simulate(systems.unicycle_approx(), law, x0, periods=1, dt=dt, method=method, norm=norm, tol=tol)
     # the chattering warning comes exactly when some trajectory is CHATTERING
     assert any("stalled on a floor" in str(w.message) for w in caught) == bool(np.any(result.status == Status.CHATTERING))
     return result
@@ -37,7 +37,7 @@ def test_rk4_two_cycle_amplitude_and_chattering_status():
 def test_homogeneous_norm_sees_the_same_cycle_as_a_small_radius():
     # the amplitudes are those of x3 (max-norm); x3 has weight r3 = 1+κ2-ν = 0.3, so in
     # ρ̄ (the default settling norm) the 4e-3 cycle is a radius 4e-3^{1/0.3} ≈ 1e-8, below 1e-6
-    max_norm, homogeneous = _run(1e-4, "rk4"), _run(1e-4, "rk4", norm="homogeneous")
+    max_norm, homogeneous = _run(1e-4, "rk4"), _run(1e-4, "rk4", norm="homogeneous", tol=1e-6)
     assert np.allclose(homogeneous.floor, max_norm.floor ** (1 / 0.3), rtol=0.05)
     assert np.all(homogeneous.status == Status.SETTLED)
 

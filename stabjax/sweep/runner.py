@@ -143,7 +143,7 @@ def _tolerance(spec, law_plans) -> float:
     simulate_module = importlib.import_module("stabjax.simulate")
     horizon = {k: v for k, v in spec.integration.simulate_kwargs().items()
                if k in ("t1", "periods", "dt", "steps_per_half_period", "steps")}
-    tol = simulate_module.DEFAULT_TOL[spec.integration.dtype]
+    tol = simulate_module.DEFAULT_TOLS[spec.integration.dtype][spec.integration.norm]
     for plan in law_plans:
         law = LAWS[plan.name](**plan.values)
         _, dt_values, _ = simulate_module.plan_steps(law, **horizon)
