@@ -30,7 +30,7 @@ figures: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/python -m pip install --quiet -e '.[bench]'
-	$(BIN)/stabjax bench
+	$(BIN)/python -m benchmarks.unicycle_throughput
 
 clean:
 	rm -rf $(VENV) results

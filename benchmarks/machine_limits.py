@@ -12,11 +12,8 @@ and the transcendental operations in stabjax's compiled step.
 
 from __future__ import annotations
 
-import functools
-import inspect
 import math
 import re
-import sys
 import time
 from collections import Counter
 
@@ -89,32 +86,19 @@ def stabjax_hlo_counts(n_trajectories=256) -> dict:
     """Transcendental HLO instructions in stabjax's optimised chunk function (all loop bodies)."""
     import warnings
 
-    import jax
-    import jax.numpy as jnp
 
     import stabjax
 
     from .workload import Workload
 
-    simulate_module = sys.modules["stabjax.simulate"]
     w = Workload(n_trajectories=n_trajectories)
     law = stabjax.laws.LAWS["unicycle"](**w.law_parameters)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        plan, _, _ = simulate_module.plan_steps(law, periods=w.periods, steps_per_half_period=w.steps_per_half_period)
-    if "constants" in inspect.signature(simulate_module._simulate_chunk).parameters:
-        # unbatched parameters are compile-time constants since the static-exponent change
-        params, constants, _ = simulate_module._split_params((stabjax.systems.unicycle(), law), (), jnp.float64)
-        chunk = functools.partial(simulate_module._simulate_chunk, constants=constants)
-    else:
-        params, _ = simulate_module._flatten_params((stabjax.systems.unicycle(), law), (), jnp.float64)
-        chunk = simulate_module._simulate_chunk
-    params = jax.tree.map(lambda leaf: jnp.broadcast_to(leaf, (n_trajectories,)), params)
-    scalars = dict(horizon=jnp.asarray(w.t1), tol=jnp.asarray(w.tol), blowup=jnp.asarray(1e6))
-    options = {"norm": "max"} if "norm" in inspect.signature(simulate_module._simulate_chunk).parameters else {}
-    compiled = jax.jit(
-        lambda p, x: chunk(p, x0=x, plan=plan, method="rk4", **options, **scalars)
-    ).lower(params, jnp.asarray(w.initial_states())).compile()
+        compiled = stabjax.simulation.lowered_batch(
+            stabjax.systems.unicycle(), law, w.initial_states(), method="rk4", tol=w.tol, norm="max",
+            periods=w.periods, steps_per_half_period=w.steps_per_half_period,
+        ).compile()
     text = compiled.as_text()
     ops = Counter(re.findall(r"= f64\[[^\]]*\]\S* (\w+)\(", text))
     counts = {k: ops.get(k, 0) for k in TRANSCENDENTAL}

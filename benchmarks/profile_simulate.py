@@ -12,9 +12,7 @@ number of fusions and transcendental instructions in the while-loop bodies.
 
 from __future__ import annotations
 
-import functools
 import importlib
-import inspect
 import os
 import re
 import sys
@@ -31,40 +29,33 @@ REPEATS = int(os.environ.get("REPEATS", "3"))
 
 def _simulate(package, workload, x0):
     law = package.laws.LAWS["unicycle"](**workload.law_parameters)
-    options = {"norm": "max"} if "norm" in inspect.signature(package.simulate).parameters else {}
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         return package.simulate(
             package.systems.unicycle(), law, x0, periods=workload.periods,
             steps_per_half_period=workload.steps_per_half_period, method="rk4", tol=workload.tol,
-            chunk_size=x0.shape[0], **options,
+            chunk_size=x0.shape[0], norm="max",
         )
 
 
 def hlo_counts(package, workload, n=256) -> dict:
-    """Instruction counts of the optimised chunk function (all computations)."""
-    import jax
-    import jax.numpy as jnp
+    """Instruction counts of the optimised compiled batch (all computations).
 
-    simulate_module = sys.modules[package.__name__ + ".simulate"]
+    Uses the documented internal entry point ``stabjax.simulation.lowered_batch``; a package
+    without it (an older checkout) reports no counts.
+    """
+    simulation = getattr(package, "simulation", None)
+    if simulation is None or not hasattr(simulation, "lowered_batch"):
+        return {}
     law = package.laws.LAWS["unicycle"](**workload.law_parameters)
+    x0 = workload.replace(n_trajectories=n).initial_states()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        plan, _, _ = simulate_module.plan_steps(law, periods=workload.periods, steps_per_half_period=workload.steps_per_half_period)
-    if "constants" in inspect.signature(simulate_module._simulate_chunk).parameters:
-        # unbatched parameters are compile-time constants since the static-exponent change
-        params, constants, _ = simulate_module._split_params((package.systems.unicycle(), law), (), jnp.float64)
-        chunk = functools.partial(simulate_module._simulate_chunk, constants=constants)
-    else:
-        params, _ = simulate_module._flatten_params((package.systems.unicycle(), law), (), jnp.float64)
-        chunk = simulate_module._simulate_chunk
-    params = jax.tree.map(lambda leaf: jnp.broadcast_to(leaf, (n,)), params)
-    scalars = dict(horizon=jnp.asarray(workload.t1), tol=jnp.asarray(workload.tol), blowup=jnp.asarray(1e6))
-    options = {"norm": "max"} if "norm" in inspect.signature(simulate_module._simulate_chunk).parameters else {}
-    x0 = jnp.asarray(workload.replace(n_trajectories=n).initial_states())
-    text = jax.jit(
-        lambda p, x: chunk(p, x0=x, plan=plan, method="rk4", **options, **scalars)
-    ).lower(params, x0).compile().as_text()
+        lowered = simulation.lowered_batch(
+            package.systems.unicycle(), law, x0, method="rk4", tol=workload.tol, norm="max",
+            periods=workload.periods, steps_per_half_period=workload.steps_per_half_period,
+        )
+    text = lowered.compile().as_text()
     ops = Counter(re.findall(r"= \w+\[[^\]]*\]\S* (\w+)\(", text))
     keep = ("fusion", "exponential", "log", "power", "sine", "cosine", "sqrt", "transpose", "copy", "while")
     return {k: ops.get(k, 0) for k in keep}
@@ -79,20 +70,27 @@ def main():
     results = {}
     for package in packages:
         print(package.__name__, "HLO:", hlo_counts(package, workload), flush=True)
+    compile_times, times, cpu = {}, {name: [] for name in names}, {name: [] for name in names}
     for package in packages:
         start = time.perf_counter()
         results[package.__name__] = _simulate(package, workload, x0)
-        first = time.perf_counter() - start
-        times, cpu = [], []
-        for _ in range(REPEATS):
+        compile_times[package.__name__] = time.perf_counter() - start
+    # repeats interleaved across the packages, so that load changes on a shared machine hit both alike
+    for _ in range(REPEATS):
+        for package in packages:
             start, cpu_start = time.perf_counter(), time.process_time()
             _simulate(package, workload, x0)
-            times.append(time.perf_counter() - start)
-            cpu.append(time.process_time() - cpu_start)
-        best = min(times)
-        print(f"{package.__name__}: best {best:.3f} s (all {', '.join(f'{t:.2f}' for t in times)}), "
-              f"compile {first - best:.2f} s, {n * workload.n_steps / best / 1e6:.3f} M traj-steps/s; "
-              f"CPU time best {min(cpu):.3f} s = {min(cpu) / n / workload.n_steps * 1e9:.0f} ns per traj-step", flush=True)
+            times[package.__name__].append(time.perf_counter() - start)
+            cpu[package.__name__].append(time.process_time() - cpu_start)
+    for name in names:
+        best = min(times[name])
+        print(f"{name}: best {best:.3f} s (all {', '.join(f'{t:.2f}' for t in times[name])}), "
+              f"compile {compile_times[name] - best:.2f} s, {n * workload.n_steps / best / 1e6:.3f} M traj-steps/s; "
+              f"CPU time best {min(cpu[name]):.3f} s = {min(cpu[name]) / n / workload.n_steps * 1e9:.0f} ns per traj-step",
+              flush=True)
+    if len(names) > 1:
+        for name in names[1:]:
+            print(f"  {name} / {names[0]} wall-time throughput: {min(times[names[0]]) / min(times[name]):.3f}")
     if len(packages) > 1:
         base = results[names[0]]
         for name in names[1:]:

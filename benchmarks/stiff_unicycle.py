@@ -2,7 +2,7 @@
 
 Prints, per method and step: the chattering floor, the status counts, the settling time,
 field evaluations per step and the measured wall time per step (after compilation).
-Run: /tmp/venv/bin/python benchmarks/stiff_unicycle.py
+Run: python -m benchmarks.stiff_unicycle (from the repository root)
 """
 
 import time
@@ -11,7 +11,7 @@ import warnings
 import numpy as np
 
 from stabjax import laws, simulate, systems
-from stabjax.integrators import field_evaluations_per_step
+from stabjax.integrators import resolve_method
 
 STIFF = dict(T=2.0, nu=0.5, kappa1=-0.5, kappa2=-0.2, l=4.0, k1=10.0, k2=5.0, k3=1200.0)
 
@@ -32,7 +32,7 @@ def main(n_states=256, seed=0):
             counts = result.status_counts()
             print(
                 f"{method:20s} {dt:8.1e} {result.floor[0]:12.3e} {counts['settled']:8d} {counts['chattering']:11d} "
-                f"{result.settling_time[0]:10.3e} {field_evaluations_per_step(method, system):11d} "
+                f"{result.settling_time[0]:10.3e} {resolve_method(method).field_evaluations(system):11d} "
                 f"{1e6 * wall / (result.steps * n_states):12.4f}"
             )
 

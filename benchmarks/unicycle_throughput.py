@@ -1,7 +1,7 @@
 """Throughput of stabjax against numpy, numba, scipy and diffrax on the unicycle workload.
 
-Run it as ``stabjax bench`` (options: ``stabjax bench --help``) or
-``python -m benchmarks.unicycle_throughput``. Every implementation integrates the same
+Run it as ``make bench`` or ``python -m benchmarks.unicycle_throughput`` from the
+repository root (options: ``--help``). Every implementation integrates the same
 initial states (``benchmarks.workload``) with the same fixed-step RK4; the script times
 each (a warm-up call first, compile time reported separately, best of ``repeats``),
 reports trajectory-steps per second and ratios to stabjax, and compares results across
@@ -27,6 +27,7 @@ import time
 import warnings
 from typing import Callable
 
+import click
 import numpy as np
 
 from .workload import Metrics, Workload, relative_difference
@@ -46,18 +47,9 @@ def stabjax_run(workload: Workload, x0: np.ndarray) -> Metrics:
         result = stabjax.simulate(
             stabjax.systems.unicycle(), law, x0,
             periods=workload.periods, steps_per_half_period=workload.steps_per_half_period,
-            method="rk4", tol=workload.tol, chunk_size=max(16384, x0.shape[0]), **_max_norm_option(),
+            method="rk4", tol=workload.tol, norm="max", chunk_size=max(16384, x0.shape[0]),
         )
     return Metrics(result.settling_time_at_tol, result.final_state, result.max_norm)
-
-
-def _max_norm_option() -> dict:
-    """``norm="max"`` where ``simulate`` has a norm option: the workload settles in |x|_inf."""
-    import inspect
-
-    import stabjax
-
-    return {"norm": "max"} if "norm" in inspect.signature(stabjax.simulate).parameters else {}
 
 
 def _runners(diffrax_chunk: int) -> dict[str, tuple[Callable, str]]:
@@ -305,7 +297,76 @@ def write_report(report: dict, json_path=None, markdown_path=None) -> str:
     return text
 
 
-if __name__ == "__main__":
-    from stabjax.cli.bench import command
+def _request_host_devices(count: int) -> int:
+    """Ask JAX for ``count`` CPU devices (stabjax shards a chunk over local devices).
 
-    command()
+    Only possible before JAX's backend starts; returns the device count actually in use.
+    """
+    import jax
+
+    from stabjax.config import set_cpu_devices
+
+    set_cpu_devices(count)
+    return jax.local_device_count()
+
+
+@click.command(context_settings={"help_option_names": ["-h", "--help"]})
+@click.option("-n", "--trajectories", default=16384, show_default=True, type=click.IntRange(1),
+              help="Initial states, uniform in [-0.1, 0.1]^3.")
+@click.option("--periods", default=2, show_default=True, type=click.IntRange(1), help="Horizon in periods T = 2.")
+@click.option("--steps-per-half-period", default=1000, show_default=True, type=click.IntRange(2),
+              help="RK4 steps per half period (h = 1/steps).")
+@click.option("--tol", default=1e-6, show_default=True, type=click.FloatRange(min=0, min_open=True),
+              help="Settling tolerance on |x|_inf of the timed runs.")
+@click.option("--check-tol", default=1e-3, show_default=True, type=click.FloatRange(min=0, min_open=True),
+              help="Tolerance of the untimed agreement check (one that trajectories reach).")
+@click.option("--check-sample", default=1024, show_default=True, type=click.IntRange(1),
+              help="Trajectories in the untimed agreement check.")
+@click.option("--repeats", default=3, show_default=True, type=click.IntRange(1), help="Timed repeats (best is kept).")
+@click.option("--only", "implementations", default="stabjax,numpy,numba,scipy,diffrax", show_default=True,
+              help="Comma-separated implementations to run (stabjax is required).")
+@click.option("--scipy-sample", default=16, show_default=True, type=click.IntRange(1),
+              help="Trajectories timed for scipy (extrapolated).")
+@click.option("--diffrax-sample", default=2048, show_default=True, type=click.IntRange(1),
+              help="Trajectories timed for diffrax (extrapolated).")
+@click.option("--diffrax-chunk", default=2048, show_default=True, type=click.IntRange(1),
+              help="diffrax trajectories per vmapped call (memory ~ chunk x steps).")
+@click.option("--reference-sample", default=0, show_default=True, type=click.IntRange(0),
+              help="Trajectories checked against scipy RK45 (rtol 1e-10, atol 1e-12); ~1.5 min each.")
+@click.option("--devices", default=os.cpu_count() or 1, show_default=True, type=click.IntRange(1),
+              help="JAX CPU devices (stabjax shards over them; one per core). Ignored if XLA_FLAGS sets a count.")
+@click.option("--seed", default=0, show_default=True, type=int, help="Seed of the initial states.")
+@click.option("--json", "json_path", type=click.Path(dir_okay=False, writable=True), help="Write the full report here.")
+@click.option("--markdown", "markdown_path", type=click.Path(dir_okay=False, writable=True),
+              help="Write the results table here.")
+def main(trajectories, periods, steps_per_half_period, tol, check_tol, check_sample, repeats, implementations,
+         scipy_sample, diffrax_sample, diffrax_chunk, reference_sample, devices, seed, json_path, markdown_path):
+    """Time stabjax against numpy, numba, scipy and diffrax on the unicycle workload.
+
+    The real unicycle under the law of Theorem thm:unicycle_LFTS_1 with the parameters of
+    the paper's planned figure (T = 2, nu = 0.5, kappa1 = -0.5, kappa2 = -0.1, l = 3,
+    k1 = 10, k2 = k3 = 5), fixed-step RK4, float64, settling metrics on the fly. Prints
+    trajectory-steps per second, speed-ups of stabjax and the agreement of the results.
+    """
+    import re
+
+    names = tuple(name.strip() for name in re.split(r"[,\s]+", implementations) if name.strip())
+    used_devices = _request_host_devices(devices)
+    if used_devices != devices:
+        click.echo(f"[bench] note: JAX was already started with {used_devices} device(s), not {devices}", err=True)
+    workload = Workload(
+        n_trajectories=trajectories, periods=periods, steps_per_half_period=steps_per_half_period, tol=tol, seed=seed
+    )
+    try:
+        report = run_benchmark(
+            workload, names, repeats=repeats, scipy_sample=scipy_sample, diffrax_sample=diffrax_sample,
+            diffrax_chunk=diffrax_chunk, check_tol=check_tol, check_sample=check_sample,
+            reference_sample=reference_sample, log=lambda line: click.echo(line, err=True),
+        )
+    except ValueError as error:
+        raise click.UsageError(str(error)) from None
+    click.echo(write_report(report, json_path, markdown_path))
+
+
+if __name__ == "__main__":
+    main()

@@ -3,38 +3,47 @@
 The systems and laws are those of d'Andréa-Novel, Coron and Perruquetti, *Small-time
 stabilization of nonholonomic or underactuated mechanical systems: the unicycle and the
 slider examples*; equation labels in docstrings refer to that paper.
+
+Importing stabjax calls :func:`configure` with its defaults (float64 on, one JAX CPU device
+per core where JAX has not started yet); that is the only configuration done at import.
 """
 
-from . import _config  # noqa: F401  (enables float64 before any array is built)
-from . import laws, systems, theory
-from .homogeneity import HomogeneityAudit, LawAudit, audit, audit_law, dilate, homogeneous_norm
-from .settling import Status
-from .signed_power import abspow, spow
-from .simulate import SimulationResult, Trajectory, simulate, trajectory
-from .theory import TheoryReport, g, g2_bound, h, slider_k4_bound
+from ._version import __version__
+from .config import configure
 
-__version__ = "0.1.0"
+configure()  # before any array is built: float64 by default (stabjax.config)
+
+from . import integrators, laws, systems, theory  # noqa: E402
+from .homogeneity import HomogeneityAudit, LawAudit, audit, audit_law  # noqa: E402
+from .norms import dilate, homogeneous_norm  # noqa: E402
+from .signed_power import abspow, spow  # noqa: E402
+from .simulation import SimulationResult, Trajectory, simulate, trajectory  # noqa: E402
+from .status import Status  # noqa: E402
+from .theory import TheoryReport, g, g2_bound, h, slider_k4_bound  # noqa: E402
 
 __all__ = [
-    "SimulationResult",
-    "Status",
-    "Trajectory",
-    "simulate",
-    "trajectory",
     "HomogeneityAudit",
     "LawAudit",
+    "SimulationResult",
+    "Status",
+    "TheoryReport",
+    "Trajectory",
+    "__version__",
+    "abspow",
     "audit",
     "audit_law",
+    "configure",
     "dilate",
-    "homogeneous_norm",
-    "TheoryReport",
-    "abspow",
     "g",
     "g2_bound",
     "h",
+    "homogeneous_norm",
+    "integrators",
     "laws",
+    "simulate",
     "slider_k4_bound",
     "spow",
     "systems",
     "theory",
+    "trajectory",
 ]

@@ -1,6 +1,6 @@
 """Weighted dilations, the homogeneous "norm", and a numerical homogeneity audit.
 
-With weights r = (r_1, …, r_n) > 0, the dilation is Λ_r(λ, x) = (λ^{r_1} x_1, …, λ^{r_n} x_n)
+The dilation and the norm themselves live in ``stabjax.norms``. With weights r = (r_1, …, r_n) > 0, the dilation is Λ_r(λ, x) = (λ^{r_1} x_1, …, λ^{r_n} x_n)
 (``deflambdar``) and ρ̄(x) = Σ_i |x_i|^{1/r_i} (``defrhobar``) is r-homogeneous of degree 1.
 A vector field F is r-homogeneous of degree κ when every F_i is r-homogeneous of degree
 κ + r_i, i.e. F_i(Λ_r(λ, x)) = λ^{κ+r_i} F_i(x) (``defhomo1``, ``defhomo2``).
@@ -14,14 +14,14 @@ so that d_i = κ for every sample and component exactly when F is r-homogeneous 
 from __future__ import annotations
 
 import dataclasses
-import inspect
 from typing import Callable
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import systems as _systems
+from .norms import check_weights
+from .systems import resolve_system
 
 #: default range of the state magnitudes |x_i| (log-uniform, random signs)
 MAGNITUDE_RANGE = (1e-3, 1e1)
@@ -30,49 +30,6 @@ LAMBDA_RANGE = (1e-3, 1e3)
 #: dilation factors closer to 1 than this (in |log10 λ|) are not drawn: log λ ≈ 0 would
 #: amplify rounding errors in the degree estimate d_i
 MIN_LOG10_LAMBDA = 0.25
-
-
-def _check_weights(weights, n=None, what="weights"):
-    array = np.asarray(weights, dtype=float)
-    if array.ndim != 1 or array.size == 0:
-        raise ValueError(f"{what} must be a non-empty 1-d sequence of numbers, got shape {array.shape}")
-    if not np.all(np.isfinite(array)) or not np.all(array > 0):
-        raise ValueError(f"{what} must be finite and > 0 (deflambdar), got {array.tolist()}")
-    if n is not None and array.size != n:
-        raise ValueError(f"{what} has {array.size} entries but the state has {n} components")
-    return array
-
-
-def dilate(weights, lam, x):
-    """The dilation Λ_r(λ, x) = (λ^{r_1} x_1, …, λ^{r_n} x_n) (``deflambdar``).
-
-    Args:
-        weights: the weights r, shape ``(n,)``, each > 0.
-        lam: dilation factors λ > 0, broadcastable against ``x[..., 0]``.
-        x: states, shape ``(..., n)``.
-
-    Returns:
-        Λ_r(λ, x), shape ``broadcast(lam, x[..., 0]) + (n,)``.
-    """
-    x = jnp.asarray(x)
-    r = jnp.asarray(_check_weights(weights, jnp.shape(x)[-1] if jnp.ndim(x) else None), dtype=x.dtype)
-    lam = jnp.asarray(lam, dtype=x.dtype)
-    return jnp.expand_dims(lam, -1) ** r * x
-
-
-def homogeneous_norm(weights, x):
-    """The homogeneous "norm" ρ̄(x) = Σ_i |x_i|^{1/r_i} (``defrhobar``), r-homogeneous of degree 1.
-
-    Args:
-        weights: the weights r, shape ``(n,)``, each > 0.
-        x: states, shape ``(..., n)``.
-
-    Returns:
-        ρ̄(x), shape ``x.shape[:-1]``.
-    """
-    x = jnp.asarray(x)
-    r = jnp.asarray(_check_weights(weights, jnp.shape(x)[-1] if jnp.ndim(x) else None), dtype=x.dtype)
-    return jnp.sum(jnp.abs(x) ** (1.0 / r), axis=-1)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -198,12 +155,12 @@ def audit(
         A :class:`HomogeneityAudit`.
     """
     if not jax.config.jax_enable_x64:
-        raise ValueError("audit computes in float64: enable jax_enable_x64 (unset STABJAX_ENABLE_X64=0)")
+        raise ValueError("audit computes in float64: call stabjax.configure(x64=True) (or unset STABJAX_ENABLE_X64=0)")
     if not isinstance(n_samples, (int, np.integer)) or n_samples < 2:
         raise ValueError(f"n_samples must be an integer >= 2, got {n_samples!r}")
     if not (np.isfinite(rtol) and rtol > 0):
         raise ValueError(f"rtol must be > 0, got {rtol!r}")
-    r = _check_weights(weights)
+    r = check_weights(weights)
     rng = np.random.default_rng(seed)
     x = sample_states(r.size, n_samples, rng, magnitude_range)
     lam = sample_dilations(n_samples, rng, lambda_range)
@@ -272,40 +229,6 @@ def _relative_error(ratio, lam, exponent):
 
 # -- closed loops of feedback laws -------------------------------------------------------
 
-_APPROXIMATIONS = {"unicycle": "unicycle_approx", "slider": "slider_approx"}
-
-
-def resolve_system(law, system=None):
-    """The ``ControlSystem`` to close ``law`` on: an instance, a name, or ``None`` (the law's own).
-
-    ``None`` picks the homogeneous approximation among ``law.systems`` (``unicycle-simp1``,
-    ``slider-simp1``) where there is one. A name's factory gets its parameters (``nu`` of
-    the modified double integrator, ``n`` of a chain) from the law.
-    """
-    if isinstance(system, _systems.ControlSystem):
-        return system
-    if system is None:
-        names = tuple(law.systems)
-        approximations = [n for n in names if n.endswith("_approx")]
-        system = approximations[0] if approximations else names[0]
-    if system == "chain_of_integrators":
-        return _systems.chain_of_integrators(int(law.n_states))
-    if system not in _systems.SYSTEMS:
-        raise ValueError(f"unknown system {system!r}; systems are {sorted(_systems.SYSTEMS)}")
-    factory = _systems.SYSTEMS[system]
-    wanted = inspect.signature(factory).parameters
-    params = dict(law.parameters)
-    if "n" in wanted:
-        params["n"] = int(law.n_states)
-    missing = [p for p in wanted if p not in params]
-    if missing:
-        raise ValueError(f"system {system!r} needs parameter(s) {missing}, which law {law.name} does not have")
-    instance = factory(**{p: params[p] for p in wanted})
-    if instance.n_states != law.n_states:
-        raise ValueError(f"law {law.name} has {law.n_states} states but system {system!r} has {instance.n_states}")
-    return instance
-
-
 def closed_loop(system, feedback):
     """The vector field x -> system(x, feedback(x))."""
 
@@ -343,7 +266,7 @@ def audit_law(law, system=None, *, n_samples: int = 1000, seed: int = 0, rtol: f
             law's homogeneous approximation.
         n_samples, seed, rtol: as in :func:`audit`.
     """
-    system = resolve_system(law, system)
+    system = resolve_system(law, system, homogeneous=True)
     for key, value in law.parameters.items():
         if np.ndim(value) != 0 and not hasattr(value, "n_inputs"):
             raise ValueError(f"audit_law needs scalar parameters; {law.name}.{key} has shape {np.shape(value)}")
@@ -369,7 +292,4 @@ __all__ = [
     "audit",
     "audit_law",
     "closed_loop",
-    "dilate",
-    "homogeneous_norm",
-    "resolve_system",
 ]

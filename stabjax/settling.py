@@ -1,6 +1,7 @@
 """On-the-fly settling metrics of one trajectory, and the extrapolated settling time.
 
-The state's size is n_k = |x(t_k)|_inf. For each level ε of a geometric ladder
+The state's size n_k is its settling norm at t_k (``stabjax.norms.settling_norm``: ρ̄ by
+default, or |x|_inf). For each level ε of a geometric ladder
 ε_j = tol · 10^j (j = -BELOW_TOL … LEVELS_ABOVE-1, tol itself at index ``TOL_INDEX``) the
 simulator keeps the last step above ε, so that the *exit time* t(ε), after which the
 trajectory stays in the ε-ball until t1, is interpolated within that step (inf if still
@@ -26,10 +27,11 @@ its error is a fraction of the remaining tail T - t(ε).
 
 from __future__ import annotations
 
-import enum
 from typing import NamedTuple
 
 import jax.numpy as jnp
+
+from .status import Status
 
 LEVELS_ABOVE = 4  # tol, 10 tol, 100 tol, 1000 tol
 BELOW_TOL = 4  # tol/10 … tol/10^4, used by the extrapolation only
@@ -49,15 +51,6 @@ ERROR_SAFETY = 2.0
 STEP_ERROR = 0.01
 #: decay exponents p used by the power-law interpolation are clipped to this range
 MIN_EXPONENT, MAX_EXPONENT = 0.01, 4.0
-
-
-class Status(enum.IntEnum):
-    """Outcome of one trajectory."""
-
-    SETTLED = 0  #: within tolerance from some time on until t1
-    NOT_SETTLED = 1  #: outside the tolerance ball at t1 and not on a numerical floor
-    CHATTERING = 2  #: stuck above tolerance on a small floor that no longer decreases
-    DIVERGED = 3  #: non-finite state or beyond the blow-up bound
 
 
 class SettlingCarry(NamedTuple):
@@ -96,7 +89,7 @@ def init_carry(norm0, levels):
 
 
 def update_carry(carry: SettlingCarry, t, norm, levels, in_first_half, in_second_half):
-    """Account for the state at time t with |x|_inf = norm."""
+    """Account for the state at time t whose settling norm is ``norm``."""
     above = norm > levels
     return SettlingCarry(
         t_above=jnp.where(above, t, carry.t_above),

@@ -1,30 +1,62 @@
-"""Control systems ẋ = f(x, u) of the paper, as pure JAX vector fields.
+"""Control systems ẋ = f(x, u) of the paper, as pure JAX vector fields, and the system registry.
 
 Every system is an immutable ``equinox.Module`` called as ``system(x, u)``, with ``x``
 of shape ``(..., n)`` and ``u`` of shape ``(..., m)`` (leading axes broadcast), returning
-ẋ of shape ``(..., n)``.
+ẋ of shape ``(..., n)``. Its metadata lives on the class (``system_name``, ``label``,
+``state_names``, ``control_names``, ``actuated``, ``approximates``), and a class that
+sets its own ``system_name`` registers itself in ``SYSTEMS``.
 
 ``actuated`` lists the pairs (state index, control index) for which ẋ_i is driven
 directly by u_j (near the origin ẋ_i increases with u_j): the semi-implicit integrator
 treats those components implicitly (see ``stabjax.integrators``).
 """
 
+from __future__ import annotations
+
+import dataclasses
+
 import equinox as eqx
 import jax.numpy as jnp
 
 from .signed_power import abspow
 
+#: system name -> system class, filled as the classes are defined
+SYSTEMS: dict[str, type] = {}
+
 
 class ControlSystem(eqx.Module):
-    """Base class: a vector field f(x, u) with ``n_states`` states and ``n_controls`` controls."""
+    """Base class: a vector field f(x, u); subclasses set the class metadata below."""
 
-    name: str = eqx.field(static=True)
-    n_states: int = eqx.field(static=True)
-    n_controls: int = eqx.field(static=True)
-    state_names: tuple[str, ...] = eqx.field(static=True)
-    control_names: tuple[str, ...] = eqx.field(static=True)
-    actuated: tuple[tuple[int, int], ...] = eqx.field(static=True)
-    label: str = eqx.field(static=True)
+    system_name = "control_system"
+    #: the paper's label of the equations
+    label = ""
+    state_names = ()
+    control_names = ()
+    actuated = ()
+    #: the system whose homogeneous approximation this is (``None``: not an approximation)
+    approximates = None
+
+    def __init_subclass__(cls, **kwargs):
+        super().__init_subclass__(**kwargs)
+        if "system_name" in cls.__dict__:
+            SYSTEMS[cls.system_name] = cls
+
+    @property
+    def name(self) -> str:
+        return self.system_name
+
+    @property
+    def n_states(self) -> int:
+        return len(self.state_names)
+
+    @property
+    def n_controls(self) -> int:
+        return len(self.control_names)
+
+    @classmethod
+    def parameter_names(cls) -> tuple:
+        """The constructor's parameters (e.g. ``nu`` of ``DI_modif_nu``, ``n`` of a chain)."""
+        return tuple(f.name for f in dataclasses.fields(cls))
 
     def __call__(self, x, u):
         raise NotImplementedError
@@ -45,39 +77,120 @@ def _stack(*components):
     return jnp.stack(jnp.broadcast_arrays(*components), axis=-1)
 
 
-class _Integrator(ControlSystem):
+class Integrator(ControlSystem):
+    """The scalar integrator ẋ = u (a test bed with exact settling times)."""
+
+    system_name = "integrator"
+    label = "ẋ = u"
+    state_names = ("x",)
+    control_names = ("u",)
+    actuated = ((0, 0),)
+
     def __call__(self, x, u):
         return jnp.broadcast_to(u[..., :1], jnp.broadcast_shapes(x.shape, u.shape[:-1] + (1,)))
 
 
-class _ChainOfIntegrators(ControlSystem):
+class ChainOfIntegrators(ControlSystem):
+    """ẋ1 = x2, …, ẋ_{n-1} = x_n, ẋ_n = u (Remark ``rem-Morin-Samson``, ``f-extended``)."""
+
+    n: int = eqx.field(static=True)
+
+    system_name = "chain_of_integrators"
+    label = "f-extended"
+    control_names = ("u",)
+
+    def __check_init__(self):
+        if not isinstance(self.n, int) or isinstance(self.n, bool) or self.n < 2:
+            raise ValueError(f"chain_of_integrators: n must be an integer >= 2 (n = 1: integrator), got {self.n!r}")
+
+    @property
+    def name(self) -> str:
+        return f"chain_of_integrators_{self.n}"
+
+    @property
+    def state_names(self) -> tuple:
+        return tuple(f"x{i + 1}" for i in range(self.n))
+
+    @property
+    def actuated(self) -> tuple:
+        return ((self.n - 1, 0),)
+
     def __call__(self, x, u):
-        return _stack(*(x[..., i + 1] for i in range(self.n_states - 1)), u[..., 0])
+        return _stack(*(x[..., i + 1] for i in range(self.n - 1)), u[..., 0])
 
 
-class _ModifiedDoubleIntegrator(ControlSystem):
+class DoubleIntegrator(ControlSystem):
+    """ẋ1 = x2, ẋ2 = u (``DI``)."""
+
+    system_name = "double_integrator"
+    label = "DI"
+    state_names = ("x1", "x2")
+    control_names = ("u",)
+    actuated = ((1, 0),)
+
+    def __call__(self, x, u):
+        return _stack(x[..., 1], u[..., 0])
+
+
+class ModifiedDoubleIntegrator(ControlSystem):
+    """ẋ1 = |x1|^ν x2, ẋ2 = u with 0 <= ν < 1 (``DI_modif_nu``)."""
+
     nu: jnp.ndarray = eqx.field(converter=jnp.asarray)
+
+    system_name = "modified_double_integrator"
+    label = "DI_modif_nu"
+    state_names = ("x1", "x2")
+    control_names = ("u",)
+    actuated = ((1, 0),)
 
     def __call__(self, x, u):
         # DI_modif_nu: ẋ1 = |x1|^ν x2, ẋ2 = u
         return _stack(abspow(x[..., 0], self.nu) * x[..., 1], u[..., 0])
 
 
-class _Unicycle(ControlSystem):
+class Unicycle(ControlSystem):
+    """The unicycle ẋ1 = u1 cos x3, ẋ2 = u1 sin x3, ẋ3 = u2 (``unicyclexcossin``)."""
+
+    system_name = "unicycle"
+    label = "unicyclexcossin"
+    state_names = ("x1", "x2", "x3")
+    control_names = ("u1", "u2")
+    actuated = ((0, 0), (2, 1))
+
     def __call__(self, x, u):
-        # unicyclexcossin: ẋ1 = u1 cos x3, ẋ2 = u1 sin x3, ẋ3 = u2
         return _stack(u[..., 0] * jnp.cos(x[..., 2]), u[..., 0] * jnp.sin(x[..., 2]), u[..., 1])
 
 
-class _UnicycleApprox(ControlSystem):
+class UnicycleApprox(ControlSystem):
+    """Homogeneous approximation ẋ1 = u1, ẋ2 = u1 x3, ẋ3 = u2 (``unicycle-simp1``)."""
+
+    system_name = "unicycle_approx"
+    label = "unicycle-simp1"
+    state_names = ("x1", "x2", "x3")
+    control_names = ("u1", "u2")
+    actuated = ((0, 0), (2, 1))
+    approximates = "unicycle"
+
     def __call__(self, x, u):
-        # unicycle-simp1: ẋ1 = u1, ẋ2 = u1 x3, ẋ3 = u2
         return _stack(u[..., 0], u[..., 0] * x[..., 2], u[..., 1])
 
 
-class _Slider(ControlSystem):
+_SLIDER_STATES = ("x1", "x2", "x3", "x4", "x5", "x6")
+
+
+class Slider(ControlSystem):
+    """The slider (``sliderxcossin``): positions x1, x3, heading x5, with their velocities.
+
+    ẋ1 = x2, ẋ2 = u1 cos x5, ẋ3 = x4, ẋ4 = u1 sin x5, ẋ5 = x6, ẋ6 = u2.
+    """
+
+    system_name = "slider"
+    label = "sliderxcossin"
+    state_names = _SLIDER_STATES
+    control_names = ("u1", "u2")
+    actuated = ((1, 0), (5, 1))
+
     def __call__(self, x, u):
-        # sliderxcossin: ẋ1 = x2, ẋ2 = u1 cos x5, ẋ3 = x4, ẋ4 = u1 sin x5, ẋ5 = x6, ẋ6 = u2
         return _stack(
             x[..., 1],
             u[..., 0] * jnp.cos(x[..., 4]),
@@ -88,77 +201,102 @@ class _Slider(ControlSystem):
         )
 
 
-class _SliderApprox(ControlSystem):
+class SliderApprox(ControlSystem):
+    """Homogeneous approximation of the slider (``slider-simp1``).
+
+    ẋ1 = x2, ẋ2 = u1, ẋ3 = x4, ẋ4 = u1 x5, ẋ5 = x6, ẋ6 = u2.
+    """
+
+    system_name = "slider_approx"
+    label = "slider-simp1"
+    state_names = _SLIDER_STATES
+    control_names = ("u1", "u2")
+    actuated = ((1, 0), (5, 1))
+    approximates = "slider"
+
     def __call__(self, x, u):
-        # slider-simp1: ẋ1 = x2, ẋ2 = u1, ẋ3 = x4, ẋ4 = u1 x5, ẋ5 = x6, ẋ6 = u2
         return _stack(x[..., 1], u[..., 0], x[..., 3], u[..., 0] * x[..., 4], x[..., 5], u[..., 1])
 
 
 def integrator() -> ControlSystem:
-    """The scalar integrator ẋ = u (a test bed with exact settling times)."""
-    return _Integrator("integrator", 1, 1, ("x",), ("u",), ((0, 0),), "ẋ = u")
+    """The scalar integrator ẋ = u."""
+    return Integrator()
 
 
 def chain_of_integrators(n: int) -> ControlSystem:
-    """ẋ1 = x2, …, ẋ_{n-1} = x_n, ẋ_n = u (Remark ``rem-Morin-Samson``, ``f-extended``)."""
-    if not isinstance(n, int) or n < 1:
+    """ẋ1 = x2, …, ẋ_{n-1} = x_n, ẋ_n = u (``f-extended``); n = 1 is the integrator."""
+    if not isinstance(n, int) or isinstance(n, bool) or n < 1:
         raise ValueError(f"chain_of_integrators: n must be an integer >= 1, got {n!r}")
-    if n == 1:
-        return integrator()
-    names = tuple(f"x{i + 1}" for i in range(n))
-    return _ChainOfIntegrators(
-        f"chain_of_integrators_{n}", n, 1, names, ("u",), ((n - 1, 0),), "f-extended"
-    )
+    return integrator() if n == 1 else ChainOfIntegrators(n)
 
 
 def double_integrator() -> ControlSystem:
     """ẋ1 = x2, ẋ2 = u (``DI``)."""
-    return _ChainOfIntegrators("double_integrator", 2, 1, ("x1", "x2"), ("u",), ((1, 0),), "DI")
+    return DoubleIntegrator()
 
 
 def modified_double_integrator(nu) -> ControlSystem:
-    """ẋ1 = |x1|^ν x2, ẋ2 = u with 0 <= ν < 1 (``DI_modif_nu``)."""
-    return _ModifiedDoubleIntegrator(
-        "modified_double_integrator", 2, 1, ("x1", "x2"), ("u",), ((1, 0),), "DI_modif_nu", nu
-    )
+    """ẋ1 = |x1|^ν x2, ẋ2 = u (``DI_modif_nu``)."""
+    return ModifiedDoubleIntegrator(nu)
 
 
 def unicycle() -> ControlSystem:
-    """The unicycle ẋ1 = u1 cos x3, ẋ2 = u1 sin x3, ẋ3 = u2 (``unicyclexcossin``)."""
-    return _Unicycle(
-        "unicycle", 3, 2, ("x1", "x2", "x3"), ("u1", "u2"), ((0, 0), (2, 1)), "unicyclexcossin"
-    )
+    """The unicycle (``unicyclexcossin``)."""
+    return Unicycle()
 
 
 def unicycle_approx() -> ControlSystem:
-    """Homogeneous approximation ẋ1 = u1, ẋ2 = u1 x3, ẋ3 = u2 (``unicycle-simp1``)."""
-    return _UnicycleApprox(
-        "unicycle_approx", 3, 2, ("x1", "x2", "x3"), ("u1", "u2"), ((0, 0), (2, 1)), "unicycle-simp1"
-    )
-
-
-_SLIDER_STATES = ("x1", "x2", "x3", "x4", "x5", "x6")
+    """The unicycle's homogeneous approximation (``unicycle-simp1``)."""
+    return UnicycleApprox()
 
 
 def slider() -> ControlSystem:
-    """The slider (``sliderxcossin``): positions x1, x3, heading x5, with their velocities."""
-    return _Slider("slider", 6, 2, _SLIDER_STATES, ("u1", "u2"), ((1, 0), (5, 1)), "sliderxcossin")
+    """The slider (``sliderxcossin``)."""
+    return Slider()
 
 
 def slider_approx() -> ControlSystem:
-    """Homogeneous approximation of the slider (``slider-simp1``)."""
-    return _SliderApprox(
-        "slider_approx", 6, 2, _SLIDER_STATES, ("u1", "u2"), ((1, 0), (5, 1)), "slider-simp1"
-    )
+    """The slider's homogeneous approximation (``slider-simp1``)."""
+    return SliderApprox()
 
 
-SYSTEMS = {
-    "integrator": integrator,
-    "chain_of_integrators": chain_of_integrators,
-    "double_integrator": double_integrator,
-    "modified_double_integrator": modified_double_integrator,
-    "unicycle": unicycle,
-    "unicycle_approx": unicycle_approx,
-    "slider": slider,
-    "slider_approx": slider_approx,
-}
+def default_system_name(law, *, homogeneous: bool = False) -> str:
+    """The system a law runs on when none is named: the first of ``law.systems`` (the one its
+    theorem is written for), or with ``homogeneous=True`` the homogeneous approximation among
+    them where there is one (``unicycle-simp1``, ``slider-simp1``; the homogeneity audit)."""
+    names = tuple(law.systems)
+    if homogeneous:
+        approximations = [n for n in names if n in SYSTEMS and SYSTEMS[n].approximates is not None]
+        if approximations:
+            return approximations[0]
+    return names[0]
+
+
+def resolve_system(law, system=None, *, homogeneous: bool = False) -> ControlSystem:
+    """The ``ControlSystem`` to close ``law`` on: an instance, a name, or ``None`` (the law's own).
+
+    The one rule used by ``simulate``'s command, the sweep specs and the audit: ``None``
+    picks :func:`default_system_name`. A name's class gets its parameters (``nu`` of the
+    modified double integrator, ``n`` of a chain) from the law. ``ValueError`` when the name
+    is unknown, the sizes do not fit, or the law is not written for that system.
+    """
+    if isinstance(system, ControlSystem):
+        return system
+    if system is None:
+        system = default_system_name(law, homogeneous=homogeneous)
+    if system not in SYSTEMS:
+        raise ValueError(f"unknown system {system!r}; systems are {sorted(SYSTEMS)}")
+    cls = SYSTEMS[system]
+    wanted = cls.parameter_names()
+    params = dict(law.parameters)
+    if "n" in wanted:
+        params["n"] = int(law.n_states)
+    missing = [p for p in wanted if p not in params]
+    if missing:
+        raise ValueError(f"system {system!r} needs parameter(s) {missing}, which law {law.name} does not have")
+    instance = cls(**{p: params[p] for p in wanted})
+    if instance.n_states != law.n_states:
+        raise ValueError(f"law {law.name} has {law.n_states} states but system {system!r} has {instance.n_states}")
+    if system not in law.systems:
+        raise ValueError(f"law {law.name} is written for {list(law.systems)}, not {system!r}")
+    return instance

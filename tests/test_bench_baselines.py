@@ -103,21 +103,21 @@ def test_workload_rejects_bad_sizes():
 
 
 def test_bench_cli_help_and_bad_option():
-    from stabjax.cli import main
+    from benchmarks.unicycle_throughput import main
 
     runner = CliRunner()
-    help_result = runner.invoke(main, ["bench", "--help"])
+    help_result = runner.invoke(main, ["--help"])
     assert help_result.exit_code == 0 and "--trajectories" in help_result.output
-    bad = runner.invoke(main, ["bench", "--only", "stabjax,fortran", "--devices", "1", "-n", "2"])
+    bad = runner.invoke(main, ["--only", "stabjax,fortran", "--devices", "1", "-n", "2"])
     assert bad.exit_code == 2 and "fortran" in bad.output
     assert "Traceback" not in bad.output
 
 
 @pytest.mark.slow
 def test_bench_cli_end_to_end(tmp_path):
-    from stabjax.cli import main
+    from benchmarks.unicycle_throughput import main
 
-    arguments = ["bench", "-n", "8", "--periods", "1", "--steps-per-half-period", "100", "--repeats", "1",
+    arguments = ["-n", "8", "--periods", "1", "--steps-per-half-period", "100", "--repeats", "1",
                  "--scipy-sample", "2", "--diffrax-sample", "8", "--check-sample", "8", "--devices", "1",
                  "--json", str(tmp_path / "r.json")]
     result = CliRunner().invoke(main, arguments)

@@ -11,7 +11,8 @@ from hypothesis import strategies as st
 
 import stabjax
 from stabjax.cli import main
-from stabjax.homogeneity import closed_loop, resolve_system
+from stabjax.homogeneity import closed_loop
+from stabjax.systems import resolve_system
 from stabjax.laws import LAWS, chain_of_integrators_law, default_law, slider_weights
 
 
@@ -150,7 +151,8 @@ def test_real_unicycle_is_not_homogeneous():
 
 
 def test_resolve_system():
-    assert resolve_system(default_law("unicycle")).name == "unicycle_approx"
+    assert resolve_system(default_law("unicycle"), homogeneous=True).name == "unicycle_approx"
+    assert resolve_system(default_law("unicycle")).name == "unicycle"  # the system of the theorem
     assert resolve_system(default_law("slider"), "slider").name == "slider"
     assert float(resolve_system(default_law("di_modified", nu=0.6, kappa=-0.1)).nu) == 0.6
     assert resolve_system(chain_of_integrators_law(-0.2, [1, 2, 3], [2, 2])).n_states == 3
@@ -211,7 +213,7 @@ def test_homogeneity_property(name):
     @given(params=LAW_STRATEGIES[name], x=st.tuples(*([component] * n)), lam=lam_strategy)
     def check(params, x, lam):
         law = LAWS[name](**params)
-        _check_dilation_identity(law, resolve_system(law), range(len(law.phase_feedbacks())), x, lam)
+        _check_dilation_identity(law, resolve_system(law, homogeneous=True), range(len(law.phase_feedbacks())), x, lam)
 
     check()
 
@@ -221,7 +223,7 @@ def test_homogeneity_property_slider_as_written_phase_2_only():
     @given(params=LAW_STRATEGIES["slider_homogeneous"], x=st.tuples(*([component] * 6)), lam=lam_strategy)
     def check(params, x, lam):
         law = LAWS["slider"](**params)
-        _check_dilation_identity(law, resolve_system(law), [1], x, lam)
+        _check_dilation_identity(law, resolve_system(law, homogeneous=True), [1], x, lam)
 
     check()
 
@@ -232,7 +234,7 @@ def test_homogeneity_property_backstepping_chains():
            ls=st.tuples(st.floats(1.0, 4.0), st.floats(1.0, 4.0)), x=st.tuples(*[component] * 3), lam=lam_strategy)
     def check(kappa, gains, ls, x, lam):
         law = chain_of_integrators_law(kappa, gains, ls)
-        _check_dilation_identity(law, resolve_system(law), [0], x, lam)
+        _check_dilation_identity(law, resolve_system(law, homogeneous=True), [0], x, lam)
 
     check()
 

@@ -25,14 +25,14 @@ def _integrate(stepper, steps, h):
 
 @pytest.mark.parametrize("name, order", [("euler", 1), ("heun", 2), ("rk4", 4)])
 def test_explicit_orders(name, order):
-    stepper = integrators.stepper_for(name, systems.double_integrator())
+    stepper = integrators.resolve_method(name).for_system(systems.double_integrator())
     errors = [_error(stepper, n) for n in (20, 40, 80)]
     observed = np.log2(np.array(errors[:-1]) / np.array(errors[1:]))
     assert np.allclose(observed, order, atol=0.15), observed
 
 
 def test_semi_implicit_euler_first_order_and_contracts_without_cycle():
-    stepper = integrators.stepper_for("semi_implicit_euler", systems.double_integrator())
+    stepper = integrators.resolve_method("semi_implicit_euler").for_system(systems.double_integrator())
     errors = [_error(stepper, n) for n in (40, 80, 160)]
     observed = np.log2(np.array(errors[:-1]) / np.array(errors[1:]))
     assert np.allclose(observed, 1.0, atol=0.15), observed
@@ -41,7 +41,7 @@ def test_semi_implicit_euler_first_order_and_contracts_without_cycle():
     def field(y):
         return -jnp.sign(y) * jnp.abs(y) ** (1 / 3)
 
-    implicit = integrators.make_semi_implicit_euler([0])
+    implicit = integrators.SemiImplicitEuler((0,))
     y_implicit = y_explicit = jnp.array([1.0])
     for _ in range(400):
         y_implicit = implicit(field, y_implicit, 0.01)
@@ -53,9 +53,9 @@ def test_semi_implicit_euler_first_order_and_contracts_without_cycle():
 
 def test_field_evaluation_counts_and_unknown_method():
     system = systems.unicycle()
-    assert [integrators.field_evaluations_per_step(m, system) for m in ("euler", "heun", "rk4")] == [1, 2, 4]
-    assert integrators.field_evaluations_per_step("semi_implicit_euler", system) == 1 + 2 * (
+    assert [integrators.resolve_method(m).field_evaluations(system) for m in ("euler", "heun", "rk4")] == [1, 2, 4]
+    assert integrators.resolve_method("semi_implicit_euler").field_evaluations(system) == 1 + 2 * (
         2 + integrators.BISECTION_STEPS
     )
     with pytest.raises(ValueError, match="method"):
-        integrators.stepper_for("leapfrog", system)
+        integrators.resolve_method("leapfrog")

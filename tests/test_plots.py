@@ -12,6 +12,7 @@ import xarray as xr
 from click.testing import CliRunner
 from matplotlib.colors import to_rgb
 
+import stabjax
 from stabjax import plots
 from stabjax.cli import main
 from stabjax.plots._style import CATEGORY_COLOURS
@@ -240,7 +241,7 @@ def test_law_of_one_selected_law_is_rebuilt():
     ds.attrs["law"] = "unicycle, slider"  # a spec listing laws; one of them selected below
     ds = ds.assign_coords(law="unicycle")
     factory, parameters = law_from_dataset(ds)
-    assert factory.__name__ == "unicycle" and parameters["l"] == 3.0
+    assert factory.law_name == "unicycle" and parameters["l"] == 3.0
 
 
 def test_fraction_map_draws_slider_k4_bound():
@@ -296,7 +297,7 @@ def test_trajectory_plot_from_exact_solution():
 
 def test_homogeneous_norm_matches_definition():
     x = np.array([[0.5, -0.25, 0.1]])
-    np.testing.assert_allclose(plots.homogeneous_norm((1.0, 2.0, 0.5), x), 0.5 + 0.5 + 0.01)
+    np.testing.assert_allclose(stabjax.homogeneous_norm((1.0, 2.0, 0.5), x), 0.5 + 0.5 + 0.01)
 
 
 def test_trajectory_plot_of_the_real_unicycle():

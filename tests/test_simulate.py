@@ -9,7 +9,7 @@ import pytest
 import stabjax
 from stabjax import Status, laws, simulate, systems
 from stabjax.laws import UnicycleLaw
-from stabjax.simulate import _simulate_chunk, plan_steps
+from stabjax.simulation import plan_steps, simulate_batch
 
 UNICYCLE = dict(T=2.0, nu=0.5, kappa1=-0.5, kappa2=-0.1, l=3.0, k1=10.0, k2=1.0, k3=5.0)
 
@@ -75,12 +75,12 @@ def test_gain_batch_in_one_call_matches_the_exact_times():
 def test_sweeping_T_does_not_recompile():
     system = systems.unicycle_approx()
     x0 = np.array([[0.1, 0.05, -0.05]])
-    before = _simulate_chunk._cached._cache_size()
+    before = simulate_batch._cached._cache_size()
     for T in ([1.0, 2.0], [3.0, 4.0]):
         law = UnicycleLaw(**{**UNICYCLE, "T": np.array(T)})
         result = simulate(system, law, x0, periods=1, steps_per_half_period=50)
         assert np.allclose(result.dt, np.array(T) / 100)
-    assert _simulate_chunk._cached._cache_size() - before == 1
+    assert simulate_batch._cached._cache_size() - before == 1
 
 
 def test_steps_never_straddle_switching_times():

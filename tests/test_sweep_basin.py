@@ -5,9 +5,8 @@ import pytest
 from scipy import stats
 
 from stabjax.sweep import basin
-from stabjax.sweep.initial_conditions import (
-    dilate, homogeneous_norm, rays, slice_grid, uniform_homogeneous_ball, unit_directions,
-)
+from stabjax.norms import dilate, homogeneous_norm
+from stabjax.sweep.initial_conditions import rays, slice_grid, uniform_homogeneous_ball, unit_directions
 
 
 @pytest.mark.parametrize("k, n", [(0, 10), (3, 10), (10, 10), (37, 441), (440, 441)])
@@ -52,14 +51,14 @@ def test_basin_radius_from_grid_and_bisection():
 def test_homogeneous_norm_scales_under_dilation():
     weights = (0.6, 1.0, 0.4)
     x = np.array([0.3, -0.2, 0.05])
-    assert homogeneous_norm(x, weights) == pytest.approx(0.3 ** (1 / 0.6) + 0.2 + 0.05 ** (1 / 0.4))
-    assert homogeneous_norm(dilate(2.5, x, weights), weights) == pytest.approx(2.5 * homogeneous_norm(x, weights))
+    assert homogeneous_norm(weights, x) == pytest.approx(0.3 ** (1 / 0.6) + 0.2 + 0.05 ** (1 / 0.4))
+    assert homogeneous_norm(weights, dilate(weights, 2.5, x)) == pytest.approx(2.5 * homogeneous_norm(weights, x))
 
 
 def test_ball_samples_are_uniform_in_the_homogeneous_ball():
     weights = np.array([1.0, 2.0, 1.0])
     ics = uniform_homogeneous_ball(("x1", "x2", "x3"), 0.5, weights, 40000, seed=1)
-    rho = homogeneous_norm(ics.x0, weights)
+    rho = homogeneous_norm(weights, ics.x0)
     assert rho.max() <= 0.5 + 1e-12
     # Lebesgue volume of {ρ̄ <= λR} is λ^{Σ r_i} times that of {ρ̄ <= R}
     share = np.mean(rho <= 0.25)
@@ -71,7 +70,7 @@ def test_ball_samples_are_uniform_in_the_homogeneous_ball():
 def test_rays_have_the_requested_homogeneous_radius():
     weights = (1.0, 2.0, 1.0)
     ics = rays(("x1", "x2", "x3"), weights, 5, [0.1, 0.3], seed=0)
-    rho = homogeneous_norm(ics.grid_shaped, weights)
+    rho = homogeneous_norm(weights, ics.grid_shaped)
     np.testing.assert_allclose(rho, np.broadcast_to([0.1, 0.3], (5, 2)))
     explicit = unit_directions(weights, [[1.0, 0.0, 0.0], [0.0, 4.0, 0.0]], 0)
     np.testing.assert_allclose(explicit, [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])

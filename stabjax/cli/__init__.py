@@ -9,7 +9,7 @@ import importlib
 
 import click
 
-from .. import __version__
+from .._version import __version__
 
 #: command name -> module of this package defining ``command``
 COMMANDS = {
@@ -17,7 +17,6 @@ COMMANDS = {
     "sweep": "sweep",
     "audit": "audit",
     "plot": "plot",
-    "bench": "bench",
 }
 
 

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import click
 
+from .. import homogeneity
+from ..laws import LAWS, default_law
 from ._errors import translate_errors
 
 
@@ -37,9 +39,6 @@ def command(law_name, system_name, pairs, n_samples, seed, rtol):
     Prints, per phase, the measured degree of each component with its spread and the
     verdict, then the hypotheses of the law's theorem (law.theory()).
     """
-    from .. import homogeneity
-    from ..laws import LAWS, default_law
-
     if law_name not in LAWS:
         raise ValueError(f"unknown law {law_name!r}; laws are {', '.join(sorted(LAWS))}")
     law = default_law(law_name, **parse_parameters(pairs))

@@ -2,9 +2,19 @@
 
 from __future__ import annotations
 
+import warnings
+
 import click
 import numpy as np
+import xarray as xr
 
+from ..laws import default_law
+from ..simulation import simulate as simulate_fn
+from ..simulation import trajectory as trajectory_fn
+from ..status import STATUS_NAMES
+from ..systems import resolve_system
+
+from ..integrators.registry import METHOD_NAMES
 from ._errors import translate_errors
 
 
@@ -40,9 +50,9 @@ def _parse_state(text, n):
 @click.option("--steps-per-half-period", type=int, default=None, help="Steps per half period (periodic laws).")
 @click.option("--dt", type=float, default=None, help="Step size (autonomous laws).")
 @click.option("--steps", type=int, default=None, help="Total number of steps.")
-@click.option("--method", default="rk4", show_default=True,
-              help="euler | heun | rk4 | semi_implicit_euler | reference")
-@click.option("--tol", type=float, default=None, help="Settling tolerance on |x|_inf (default: the simulator's).")
+@click.option("--method", default="rk4", show_default=True, help=" | ".join(METHOD_NAMES))
+@click.option("--tol", type=float, default=None,
+              help="Settling tolerance in the settling norm rho_bar (defrhobar) (default: the simulator's).")
 @click.option("--certify", is_flag=True, help="Re-run at dt/2 and report whether results agree.")
 @click.option("--trajectory", "trajectory_path", type=click.Path(), default=None,
               help="Also write the trajectories (states, controls) to this NetCDF file.")
@@ -55,24 +65,11 @@ def command(law, system, params, x0, periods, t1, steps_per_half_period, dt, ste
     Example: stabjax simulate unicycle --system unicycle --param T=2 --param k2=1
     --x0 0.1,0.05,-0.02 --periods 2 --steps-per-half-period 500
     """
-    import warnings
-
-    from .. import simulate as simulate_fn
-    from .. import trajectory as trajectory_fn
-    from ..laws.defaults import default_law
-    from ..systems import SYSTEMS
-
     built = default_law(law, **dict(_parse_param(p) for p in params))
-    system_name = system or built.systems[0]
-    if system_name not in SYSTEMS:
-        raise ValueError(f"--system: unknown system {system_name!r}; systems are {sorted(SYSTEMS)}")
-    if system_name not in built.systems:
-        raise ValueError(f"--system: law {law} is written for {list(built.systems)}, not {system_name!r}")
-    factory = SYSTEMS[system_name]
-    import inspect
-
-    system_args = {p: built.parameters[p] for p in inspect.signature(factory).parameters}
-    plant = factory(**system_args)
+    try:
+        plant = resolve_system(built, system)
+    except ValueError as error:
+        raise ValueError(f"--system: {error}") from None
     if not x0:
         raise click.UsageError("give at least one initial state with --x0")
     states = np.array([_parse_state(s, plant.n_states) for s in x0])
@@ -88,7 +85,7 @@ def command(law, system, params, x0, periods, t1, steps_per_half_period, dt, ste
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         result = simulate_fn(plant, built, states, method=method, tol=tol, certify=certify, **options)
-    status_names = ["settled", "not_settled", "chattering", "diverged"]
+    status_names = STATUS_NAMES
     names = plant.state_names
     header = ["#", *(f"{n}(0)" for n in names), *(f"{n}(t1)" for n in names), "|x(t1)|", "status",
               "settling_time"]
@@ -118,8 +115,6 @@ def command(law, system, params, x0, periods, t1, steps_per_half_period, dt, ste
 
 
 def _write_trajectory(traj, plant, law, path):
-    import xarray as xr
-
     dataset = xr.Dataset(
         {
             "x": (("trajectory", "time", "state"), traj.x, {"long_name": "state", "units": "1"}),

@@ -1,15 +1,14 @@
-"""Feedback laws of the paper, as batchable ``equinox`` modules called as ``law(t, x)``."""
+"""Feedback laws of the paper, as batchable ``equinox`` modules called as ``law(t, x)``.
 
-from ._base import AutonomousLaw, FeedbackLaw, PhaseHomogeneity, TwoPhasePeriodicLaw
-from .backstepping import (
-    BacksteppingLaw,
-    BacksteppingStep,
-    PowerVirtualControl,
-    VirtualControl,
-    backstepping_law,
-    backstepping_step,
-    chain_of_integrators_law,
-)
+``LAWS`` maps a law's name to its class; each class registers itself when its module is
+imported (``registry``), so a new law is one new module plus one import line below.
+"""
+
+from .base import AutonomousLaw, FeedbackLaw, PhaseHomogeneity, TwoPhasePeriodicLaw
+from .registry import DEFAULT_PARAMETERS, LAWS, default_law, law_class
+
+# one import line per law module, in the order ``LAWS`` lists them
+from .integrator import IntegratorPowerLaw, integrator_power  # noqa: I001
 from .double_integrator import (
     DoubleIntegratorDesingularized,
     DoubleIntegratorG1,
@@ -20,22 +19,17 @@ from .double_integrator import (
     di_g2,
     di_modified,
 )
-from .defaults import DEFAULT_PARAMETERS, default_law
-from .integrator import IntegratorPowerLaw, integrator_power
-from .slider import SliderLaw, slider, slider_homogeneous, slider_weights
 from .unicycle import UnicycleLaw, unicycle
-
-#: factories by name, as used in sweep spec files and on the command line
-LAWS = {
-    "integrator_power": integrator_power,
-    "di_g1": di_g1,
-    "di_g2": di_g2,
-    "di_desingularized": di_desingularized,
-    "di_modified": di_modified,
-    "unicycle": unicycle,
-    "slider": slider,
-    "slider_homogeneous": slider_homogeneous,
-}
+from .slider import SliderHomogeneousLaw, SliderLaw, slider, slider_homogeneous, slider_weights
+from .backstepping import (
+    BacksteppingLaw,
+    BacksteppingStep,
+    PowerVirtualControl,
+    VirtualControl,
+    backstepping_law,
+    backstepping_step,
+    chain_of_integrators_law,
+)
 
 __all__ = [
     "DEFAULT_PARAMETERS",
@@ -51,6 +45,7 @@ __all__ = [
     "ModifiedDoubleIntegratorLaw",
     "PhaseHomogeneity",
     "PowerVirtualControl",
+    "SliderHomogeneousLaw",
     "SliderLaw",
     "TwoPhasePeriodicLaw",
     "UnicycleLaw",
@@ -64,6 +59,7 @@ __all__ = [
     "di_g2",
     "di_modified",
     "integrator_power",
+    "law_class",
     "slider",
     "slider_homogeneous",
     "slider_weights",

@@ -20,7 +20,7 @@ import numpy as np
 
 from ..signed_power import spow
 from ..theory import TheoryReport, condition
-from ._base import AutonomousLaw, PhaseHomogeneity, as_parameter, concrete
+from .base import AutonomousLaw, PhaseHomogeneity, as_parameter, concrete
 
 
 def _parameter():

@@ -11,7 +11,7 @@ import jax.numpy as jnp
 
 from ..signed_power import spow
 from ..theory import TheoryReport, condition, g, g2_bound, h, in_interval
-from ._base import AutonomousLaw, PhaseHomogeneity, as_parameter, concrete
+from .base import AutonomousLaw, PhaseHomogeneity, as_parameter, concrete
 
 
 def _parameter():
@@ -26,6 +26,7 @@ class DoubleIntegratorG1(AutonomousLaw):
     k2: jnp.ndarray = _parameter()
 
     law_name = "di_g1"
+    defaults = dict(kappa=-0.25, k1=1.0, k2=1.5)
     label = "FLDIBP"
     theorem = "thmG1"
     systems = ("double_integrator",)
@@ -65,6 +66,7 @@ class DoubleIntegratorG2(AutonomousLaw):
     k2: jnp.ndarray = _parameter()
 
     law_name = "di_g2"
+    defaults = dict(kappa=-0.25, k1=1.0, k2=3.0)
     label = "FLDIH"
     theorem = "thmG2"
     systems = ("double_integrator",)
@@ -107,6 +109,7 @@ class DoubleIntegratorDesingularized(AutonomousLaw):
     k2: jnp.ndarray = _parameter()
 
     law_name = "di_desingularized"
+    defaults = dict(kappa=-0.25, l=2.0, k1=1.0, k2=3.0)
     label = "FLDI"
     theorem = "thmDI"
     systems = ("double_integrator",)
@@ -154,6 +157,7 @@ class ModifiedDoubleIntegratorLaw(AutonomousLaw):
     k2: jnp.ndarray = _parameter()
 
     law_name = "di_modified"
+    defaults = dict(nu=0.3, kappa=-0.2, l=3.0, k1=1.0, k2=5.0)
     label = "FLDImodif"
     theorem = "thm:DI_modif_nu"
     systems = ("modified_double_integrator",)

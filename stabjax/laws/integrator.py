@@ -11,7 +11,7 @@ import jax.numpy as jnp
 
 from ..signed_power import spow
 from ..theory import TheoryReport, condition, in_interval
-from ._base import AutonomousLaw, PhaseHomogeneity, as_parameter
+from .base import AutonomousLaw, PhaseHomogeneity, as_parameter
 
 
 class IntegratorPowerLaw(AutonomousLaw):
@@ -25,6 +25,7 @@ class IntegratorPowerLaw(AutonomousLaw):
     theorem = "cor2"
     systems = ("integrator",)
     n_states = 1
+    defaults = dict(kappa=-0.5, k=1.0)
 
     def __check_init__(self):
         self._require_finite()

@@ -30,7 +30,7 @@ import jax.numpy as jnp
 
 from ..signed_power import abspow, spow
 from ..theory import TheoryReport, condition, in_interval, slider_k4_bound, unknown_condition
-from ._base import PhaseHomogeneity, TwoPhasePeriodicLaw, as_parameter, concrete
+from .base import PhaseHomogeneity, TwoPhasePeriodicLaw, as_parameter, concrete
 
 U1_AS_WRITTEN = "as_written"
 U1_HOMOGENEOUS = "homogeneous"
@@ -65,10 +65,16 @@ class SliderLaw(TwoPhasePeriodicLaw):
     k6: jnp.ndarray = _parameter()
     u1_exponent: str = eqx.field(static=True, default=U1_AS_WRITTEN)
 
+    law_name = "slider"
     theorem = "thm:slider_LFTS"
     systems = ("slider", "slider_approx")
     n_states = 6
     n_controls = 2
+    #: gains found by the cascade study of docs/numerics.md: with them slider_homogeneous settles
+    #: by 2T from the 1e-4 box on both systems (the paper gives no K5, K6; k6 = 64 is below K6(64))
+    defaults = dict(T=2.0, kappa1=-0.25, kappa2=-0.1, mu=0.5, k1=4.0, k2=4.0, k3=4.0, k4=12.0, k5=64.0, k6=128.0)
+    #: settled by 2T (thm:slider_LFTS: phase 1 of the first period, phase 2 of the second)
+    promised_periods = 2
 
     @property
     def name(self):
@@ -170,6 +176,14 @@ class SliderLaw(TwoPhasePeriodicLaw):
         )
 
 
+class SliderHomogeneousLaw(SliderLaw):
+    """The slider law with u1 = |e4|^{μ(r4+κ2)/r3}: phase 1 r-homogeneous of degree κ2 (module docstring)."""
+
+    u1_exponent: str = eqx.field(static=True, default=U1_HOMOGENEOUS)
+
+    law_name = "slider_homogeneous"
+
+
 def slider(T, kappa1, kappa2, mu, k1, k2, k3, k4, k5, k6) -> SliderLaw:
     """Theorem ``thm:slider_LFTS`` law, exactly as written in the paper."""
     return SliderLaw(T=T, kappa1=kappa1, kappa2=kappa2, mu=mu, k1=k1, k2=k2, k3=k3, k4=k4, k5=k5, k6=k6)
@@ -177,7 +191,4 @@ def slider(T, kappa1, kappa2, mu, k1, k2, k3, k4, k5, k6) -> SliderLaw:
 
 def slider_homogeneous(T, kappa1, kappa2, mu, k1, k2, k3, k4, k5, k6) -> SliderLaw:
     """The slider law with u1 = |e4|^{μ(r4+κ2)/r3}, which makes phase 1 r-homogeneous of degree κ2."""
-    return SliderLaw(
-        T=T, kappa1=kappa1, kappa2=kappa2, mu=mu, k1=k1, k2=k2, k3=k3, k4=k4, k5=k5, k6=k6,
-        u1_exponent=U1_HOMOGENEOUS,
-    )
+    return SliderHomogeneousLaw(T=T, kappa1=kappa1, kappa2=kappa2, mu=mu, k1=k1, k2=k2, k3=k3, k4=k4, k5=k5, k6=k6)

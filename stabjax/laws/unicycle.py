@@ -17,7 +17,7 @@ import jax.numpy as jnp
 
 from ..signed_power import abspow, spow
 from ..theory import TheoryReport, condition, h, in_interval
-from ._base import PhaseHomogeneity, TwoPhasePeriodicLaw, as_parameter, concrete
+from .base import PhaseHomogeneity, TwoPhasePeriodicLaw, as_parameter, concrete
 
 
 def _parameter():
@@ -42,6 +42,12 @@ class UnicycleLaw(TwoPhasePeriodicLaw):
     systems = ("unicycle", "unicycle_approx")
     n_states = 3
     n_controls = 2
+    #: the paper's planned figure (T = 2, ν = 0.5, κ1 = -0.5, κ2 = -0.1, l = 3, k1 = 10) except
+    #: k2 = 1, k3 = 5: the figure's k2 = k3 = 5 violate k3 > h(l, κ2, ν, k2) ≈ 202.4 (``def.h``),
+    #: while with k2 = 1 the bound is ≈ 3.62
+    defaults = dict(T=2.0, nu=0.5, kappa1=-0.5, kappa2=-0.1, l=3.0, k1=10.0, k2=1.0, k3=5.0)
+    #: settled by T (thm:unicycle_LFTS_1)
+    promised_periods = 1
 
     def __check_init__(self):
         self._require_finite()

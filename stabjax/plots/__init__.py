@@ -17,7 +17,7 @@ from ._style import save_figure
 from .basin import basin_map
 from .gain_plane import basin_fraction_map
 from .settling import settling_curve, settling_quantiles
-from .trajectory import homogeneous_norm, trajectory_plot
+from .trajectory import trajectory_plot
 
 KINDS = {
     "basin": basin_map,
@@ -57,7 +57,6 @@ __all__ = [
     "basin_fraction_map",
     "basin_map",
     "choose_kind",
-    "homogeneous_norm",
     "plot",
     "save_figure",
     "settling_curve",

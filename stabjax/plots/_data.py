@@ -13,8 +13,12 @@ import warnings
 import numpy as np
 import xarray as xr
 
+from ..laws import LAWS
+from ..status import Status
+from ..sweep.basin import wilson_interval
+
 #: status codes of ``stabjax.Status`` as written in the ``status`` variable
-SETTLED, NOT_SETTLED, CHATTERING, DIVERGED = 0, 1, 2, 3
+SETTLED, NOT_SETTLED, CHATTERING, DIVERGED = (int(status) for status in Status)
 
 PARAMETER_SYMBOLS = {
     "kappa": "κ", "kappa1": "κ1", "kappa2": "κ2", "nu": "ν", "mu": "μ",
@@ -125,18 +129,6 @@ def axis_label(ds: xr.Dataset, name: str) -> str:
     return f"{long_name} [{units}]"
 
 
-def wilson_interval(successes, trials, z=1.959963984540054):
-    """95% Wilson score interval for a binomial proportion (elementwise)."""
-    successes = np.asarray(successes, dtype=float)
-    trials = np.asarray(trials, dtype=float)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        p = successes / trials
-        denominator = 1.0 + z**2 / trials
-        centre = (p + z**2 / (2 * trials)) / denominator
-        half = z * np.sqrt(p * (1 - p) / trials + z**2 / (4 * trials**2)) / denominator
-    return centre - half, centre + half
-
-
 def basin_fraction(ds: xr.Dataset):
     """``(fraction, lower, upper)`` on parameter dims: read from the dataset, else computed.
 
@@ -226,8 +218,6 @@ def law_from_dataset(ds: xr.Dataset):
     Parameters come from the swept coordinates and, for fixed ones, from the spec stored
     in the ``spec`` attribute. Returns ``None`` (with a warning) when that is not possible.
     """
-    from ..laws import LAWS
-
     name = ds.attrs.get("law")
     if "law" in ds.coords and ds["law"].ndim == 0:
         name = str(ds["law"].values)  # one law selected from a spec that lists several
@@ -238,9 +228,7 @@ def law_from_dataset(ds: xr.Dataset):
         name = spec["law"]
     if name not in LAWS:
         return None
-    import inspect
-
-    names = set(inspect.signature(LAWS[name]).parameters)
+    names = set(LAWS[name].parameter_names())
     parameters = _fixed_parameters(spec, names)
     for dim in swept_dims(ds):
         if dim in names:

@@ -4,26 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..norms import homogeneous_norm
 from ._style import new_figure
 
 #: values below this are drawn at it on the log axis (exact zeros included)
 NORM_FLOOR = 1e-16
 _LINESTYLES = ("-", "--", ":", "-.")
-
-
-def homogeneous_norm(weights, x):
-    """ρ̄(x) = Σ_i |x_i|^{1/r_i} (``defrhobar``) over the last axis of ``x``.
-
-    Uses ``stabjax.homogeneity.homogeneous_norm`` when that module exists.
-    """
-    try:
-        from ..homogeneity import homogeneous_norm as library_norm
-    except ImportError:
-        library_norm = None
-    if library_norm is not None:
-        return np.asarray(library_norm(weights, np.asarray(x)))
-    weights = np.asarray([float(w) for w in weights])
-    return np.sum(np.abs(np.asarray(x, dtype=float)) ** (1.0 / weights), axis=-1)
 
 
 def trajectory_plot(trajectories, *, law=None, system=None, weights=None, tol=None,

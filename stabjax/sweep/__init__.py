@@ -18,7 +18,6 @@ from .basin import (
     wilson_interval,
 )
 from .dataset import build_dataset, open_result, write_dataset
-from .initial_conditions import dilate, homogeneous_norm
 from .runner import execute, plan_sweep, source_digest
 from .spec import Spec, SpecError, load_spec, parse_spec
 
@@ -65,9 +64,7 @@ __all__ = [
     "basin_fraction",
     "basin_radius_from_grid",
     "build_dataset",
-    "dilate",
     "execute",
-    "homogeneous_norm",
     "load_spec",
     "open_result",
     "parse_spec",

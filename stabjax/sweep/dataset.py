@@ -11,22 +11,14 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
+from .._version import __version__
 from ..laws import LAWS
+from ..laws.base import parameter_long_name as generic_long_name
+from ..norms import NORM_DESCRIPTIONS
+from ..status import STATUS_MEANINGS, Status
 from . import basin
 from .runner import SweepResult
-
-STATUS_MEANINGS = "settled not_settled chattering diverged"
-#: the ``norm`` attribute: the settling norm ``stabjax.simulate`` measured tol, floor and norms in
-_NORM_DESCRIPTIONS = {
-    "homogeneous": "rho_bar(x) = sum_i |x_i|^(1/r_i) (defrhobar), r = law.settling_weights() (first phase)",
-    "max": "max_i |x_i|",
-}
-
-_LONG_NAMES = {
-    "T": "period T", "nu": "exponent ν", "mu": "exponent μ", "l": "desingularizing power l",
-    "kappa": "homogeneity degree κ", "kappa1": "homogeneity degree κ1", "kappa2": "homogeneity degree κ2",
-    "k": "gain k",
-}
+from .spec import build_system
 
 _VARIABLES = {
     "settling_time": ("s", "settling time (extrapolated to tolerance 0; inf when not settled)"),
@@ -43,12 +35,12 @@ _VARIABLES = {
 }
 
 
-def parameter_long_name(name: str) -> str:
-    if name in _LONG_NAMES:
-        return _LONG_NAMES[name]
-    if name.startswith("k") and name[1:].isdigit():
-        return f"gain k{name[1:]}"
-    return name
+def parameter_long_name(name: str, laws=()) -> str:
+    """The long name of a swept parameter, from the first of ``laws`` that has it (the law class's own)."""
+    for law in laws:
+        if name in LAWS[law].parameter_names():
+            return LAWS[law].parameter_long_name(name)
+    return generic_long_name(name)
 
 
 def _version(package: str) -> str:
@@ -59,16 +51,15 @@ def _version(package: str) -> str:
 
 
 def _settled_horizon(law_name, values, spec):
-    """Horizon for ``settled_by_horizon_fraction``: T (unicycle), 2T (slider), else the simulation horizon."""
+    """Horizon for ``settled_by_horizon_fraction``: the one the law's theorem promises (its class's
+    ``promised_periods``: T for the unicycle, 2T for the slider), else the simulation horizon."""
     integration = spec.integration
     if "T" in values:
-        T = values["T"]
-        if law_name == "unicycle":
-            return T, "T"
-        if law_name.startswith("slider"):
-            return 2 * T, "2T"
+        promised = LAWS[law_name].promised_horizon(values["T"])
+        if promised is not None:
+            return promised
         if integration.periods is not None:
-            return integration.periods * T, f"{integration.periods:g} T (the horizon)"
+            return integration.periods * values["T"], f"{integration.periods:g} T (the horizon)"
     return np.full_like(next(iter(values.values())), integration.t1, dtype=float), "t1 (the horizon)"
 
 
@@ -112,7 +103,7 @@ def build_dataset(result: SweepResult) -> xr.Dataset:
         units, long_name = _VARIABLES[name]
         attrs = {"units": units, "long_name": long_name}
         if name in ("status", "status_refined"):
-            attrs.update(flag_values=np.array([0, 1, 2, 3], dtype=np.int8), flag_meanings=STATUS_MEANINGS)
+            attrs.update(flag_values=np.array([int(s) for s in Status], dtype=np.int8), flag_meanings=STATUS_MEANINGS)
         data_vars[name] = (param_dims + ic_dims, values, attrs)
 
     data_vars["initial_state"] = (
@@ -161,7 +152,7 @@ def build_dataset(result: SweepResult) -> xr.Dataset:
     if spec.law_dimension:
         coords["law"] = ("law", np.array(spec.laws, dtype=object), {"long_name": "feedback law"})
     for p in spec.swept_names:
-        coords[p] = (p, swept[p], {"long_name": parameter_long_name(p), "units": "s" if p == "T" else "1", "swept": 1})
+        coords[p] = (p, swept[p], {"long_name": parameter_long_name(p, spec.laws), "units": "s" if p == "T" else "1", "swept": 1})
     for d in ic_dims:
         attrs = {"units": "1"}
         if d in ics.state_names:
@@ -223,8 +214,6 @@ def _global_attrs(result: SweepResult) -> dict:
     spec = plan.spec
     integration = spec.integration
     ics = plan.initial_conditions
-    from .. import __version__
-    from .spec import build_system
 
     attrs = {
         "title": spec.title or f"stabjax sweep of {', '.join(spec.laws)}",
@@ -242,7 +231,7 @@ def _global_attrs(result: SweepResult) -> dict:
         "tol": plan.tol,
         "tol_rule": "given in the spec" if integration.tol is not None
         else "auto: max(default, 10 x a priori residual h^(r_i/-kappa)) over the sweep",
-        "norm": _NORM_DESCRIPTIONS[integration.norm],
+        "norm": NORM_DESCRIPTIONS[integration.norm],
         "dtype": integration.dtype,
         "certify": json.dumps(integration.certify),
         "ic_kind": "samples" if ics.kind == "samples" else ics.kind,

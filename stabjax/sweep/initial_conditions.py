@@ -11,6 +11,8 @@ import dataclasses
 
 import numpy as np
 
+from ..norms import dilate, homogeneous_norm
+
 
 @dataclasses.dataclass(frozen=True)
 class InitialConditions:
@@ -33,18 +35,6 @@ class InitialConditions:
     def grid_shaped(self) -> np.ndarray:
         """``x0`` reshaped to ``shape + (n,)``."""
         return self.x0.reshape(self.shape + (self.x0.shape[-1],))
-
-
-def homogeneous_norm(x, weights):
-    """ρ̄(x) = Σ_i |x_i|^{1/r_i} (``defrhobar``), over the last axis."""
-    x = np.asarray(x, dtype=float)
-    return np.sum(np.abs(x) ** (1.0 / np.asarray(weights, dtype=float)), axis=-1)
-
-
-def dilate(lam, x, weights):
-    """Λ_r(λ, x) = (λ^{r_1} x_1, …, λ^{r_n} x_n) (``deflambdar``); λ broadcasts against x[..., 0]."""
-    lam = np.asarray(lam, dtype=float)[..., None]
-    return lam ** np.asarray(weights, dtype=float) * np.asarray(x, dtype=float)
 
 
 def slice_grid(state_names, coordinates, ranges, resolution, fixed=()):
@@ -99,14 +89,14 @@ def unit_directions(weights, directions, seed):
         y = rng.dirichlet(weights, size=int(directions))
         return rng.choice([-1.0, 1.0], size=y.shape) * y**weights
     vectors = np.asarray(directions, float)
-    return dilate(1.0 / homogeneous_norm(vectors, weights), vectors, weights)
+    return dilate(weights, 1.0 / homogeneous_norm(weights, vectors), vectors)
 
 
 def rays(state_names, weights, directions, radii, seed):
     """States Λ_r(ρ, d) for every unit direction d and homogeneous radius ρ (so ρ̄(x0) = ρ)."""
     unit = unit_directions(weights, directions, seed)
     radii = np.asarray(radii, float)
-    x0 = dilate(radii[None, :], unit[:, None, :], weights)  # (D, R, n)
+    x0 = dilate(weights, radii[None, :], unit[:, None, :])  # (D, R, n)
     return InitialConditions(
         "rays", x0.reshape(-1, len(state_names)), ("direction", "radius"),
         {"direction": np.arange(len(unit)), "radius": radii}, tuple(state_names),

@@ -14,16 +14,20 @@ from __future__ import annotations
 import dataclasses
 import datetime
 import hashlib
-import inspect
 import json
 import os
 from pathlib import Path
 
 import numpy as np
 
+from .._version import __version__
 from ..laws import LAWS
+from ..norms import dilate
+from ..simulation import plan_steps
+from ..simulation import simulate as stabjax_simulate
+from ..tolerance import default_tolerance
 from . import basin
-from .initial_conditions import InitialConditions, dilate, from_spec
+from .initial_conditions import InitialConditions, from_spec
 from .spec import Spec, SpecError, build_system
 
 #: per-trajectory result fields copied from ``SimulationResult``
@@ -106,7 +110,7 @@ def plan_sweep(spec: Spec) -> SweepPlan:
     swept = dict(spec.swept)
     law_plans = []
     for index, name in enumerate(spec.laws):
-        names = inspect.signature(LAWS[name]).parameters
+        names = LAWS[name].parameter_names()
         relevant = tuple(p for p in spec.swept_names if p in names)
         shape = tuple(len(swept[p]) for p in relevant)
         grids = np.meshgrid(*(swept[p] for p in relevant), indexing="ij") if relevant else []
@@ -138,17 +142,14 @@ def _tolerance(spec, law_plans) -> float:
     results do not depend on how the sweep is cut into chunks."""
     if spec.integration.tol is not None:
         return spec.integration.tol
-    import importlib
-
-    simulate_module = importlib.import_module("stabjax.simulate")
     horizon = {k: v for k, v in spec.integration.simulate_kwargs().items()
                if k in ("t1", "periods", "dt", "steps_per_half_period", "steps")}
-    tol = simulate_module.DEFAULT_TOLS[spec.integration.dtype][spec.integration.norm]
+    tolerances = []
     for plan in law_plans:
         law = LAWS[plan.name](**plan.values)
-        _, dt_values, _ = simulate_module.plan_steps(law, **horizon)
-        tol = max(tol, 10.0 * simulate_module.residual_estimate(law, dt_values, spec.integration.norm))
-    return float(tol)
+        _, dt_values, _ = plan_steps(law, **horizon)
+        tolerances.append(default_tolerance(law, dt_values, spec.integration.dtype, spec.integration.norm))
+    return float(max(tolerances))
 
 
 def _dilation_weights(spec, law_plans):
@@ -170,13 +171,6 @@ def _dilation_weights(spec, law_plans):
 
 
 # -- execution ---------------------------------------------------------------------------
-def default_simulate():
-    import importlib
-
-    # the module, not the function that ``stabjax/__init__`` re-exports under the same name
-    return importlib.import_module("stabjax.simulate").simulate
-
-
 def _take(array, index_slice, block):
     """Rows ``index_slice`` of ``array`` padded to ``block`` rows by repeating the last one."""
     idx = np.arange(index_slice.start, index_slice.stop)
@@ -262,8 +256,6 @@ def open_partial(partial_dir: Path, spec: Spec) -> dict:
     Raises :class:`SpecError` when the unfinished run there was started from another spec,
     another manifest format or another stabjax source (``source_digest``).
     """
-    from .. import __version__
-
     partial_dir = Path(partial_dir)
     manifest_path = partial_dir / MANIFEST
     source = source_digest()
@@ -299,13 +291,13 @@ def execute(plan: SweepPlan, simulate=None, partial_dir=None, progress=None, aft
     """Run (or resume) every chunk of ``plan``.
 
     Args:
-        simulate: the simulator (default ``stabjax.simulate``), injectable for tests.
+        simulate: the simulator (default ``stabjax.simulate``); a stand-in speeds up unit tests.
         partial_dir: where finished chunks are kept for resuming (``None``: in memory only).
         progress: optional ``callable(done, total)`` in trajectories.
         after_chunk: optional ``callable(number_of_chunks_computed)`` after each computed chunk
             is saved (tests raise from it to simulate an interruption).
     """
-    simulate = simulate or default_simulate()
+    simulate = simulate or stabjax_simulate
     spec = plan.spec
     manifest = open_partial(partial_dir, spec) if partial_dir is not None else {"created": _now()}
     n_ics = len(plan.initial_conditions.x0)
@@ -355,7 +347,7 @@ def _bisect(plan, law_plan, results, simulate, partial_dir):
             mid = 0.5 * (lower + np.where(np.isfinite(upper), upper, lower))
             converged = np.empty(lower.shape, dtype=bool)
             for point in range(law_plan.n_points):
-                x0 = dilate(mid[point], ics.directions, ics.weights)
+                x0 = dilate(ics.weights, mid[point], ics.directions)
                 converged[point] = simulate_converged(plan, law_plan.index, point, x0, simulate)
             lower, upper = basin.bisection_step(lower, upper, converged)
             if path is not None:

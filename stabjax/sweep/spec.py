@@ -11,51 +11,21 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
-import inspect
 import json
-import math
 import re
 import tomllib
 from pathlib import Path
 
 import numpy as np
 
+from ..integrators.registry import METHOD_NAMES
 from ..laws import LAWS
-from ..systems import SYSTEMS
+from ..norms import NORMS
+from ..systems import SYSTEMS, default_system_name, resolve_system
+from ..tolerance import DTYPES
+from .checker import Checker, SpecError, parse_values
+from .ic_spec import InitialConditionsSpec, parse_initial_conditions
 
-METHODS = ("euler", "heun", "rk4", "semi_implicit_euler", "reference")
-DTYPES = ("float64", "float32")
-#: settling norms of ``stabjax.simulate`` (kept here so loading a spec does not import JAX)
-NORMS = ("homogeneous", "max")
-IC_KINDS = ("grid", "box", "ball", "rays")
-
-
-class SpecError(ValueError):
-    """A spec file is invalid: ``file: key: what was expected``."""
-
-    def __init__(self, source, key, message):
-        self.source, self.key, self.message = str(source), key, message
-        super().__init__(f"{source}: {key}: {message}")
-
-
-@dataclasses.dataclass(frozen=True)
-class InitialConditionsSpec:
-    """Validated ``[initial_conditions]`` table (fields unused by a kind keep their defaults)."""
-
-    kind: str
-    coordinates: tuple = ()  # grid: the two sliced states
-    ranges: tuple = ()  # grid: ((lo, hi), (lo, hi))
-    resolution: tuple = ()  # grid: (n_a, n_b)
-    fixed: tuple = ()  # grid: ((state, value), ...) for the other states
-    low: tuple = ()  # box
-    high: tuple = ()  # box
-    count: int = 0  # box, ball: number of samples
-    seed: int = 0  # box, ball, random ray directions
-    radius: float = 0.0  # ball: homogeneous radius
-    weights: tuple | None = None  # ball, rays: dilation weights (None: the law's)
-    directions: object = None  # rays: int (random) or tuple of vectors
-    radii: tuple = ()  # rays: homogeneous radii
-    bisection_steps: int = 0  # rays: bisection refinements of the basin radius
 
 
 @dataclasses.dataclass(frozen=True)
@@ -115,12 +85,13 @@ class Spec:
         return hashlib.sha256(self.to_json().encode()).hexdigest()
 
     def law_parameter_names(self, law: str) -> tuple:
-        return tuple(inspect.signature(LAWS[law]).parameters)
+        return LAWS[law].parameter_names()
 
     def system_for(self, law: str) -> str:
+        """The system name a law runs on: the spec's, or the law's default (``resolve_system``)."""
         if self.system != "auto":
             return self.system
-        return _law_class_systems(law, self)[0]
+        return default_system_name(LAWS[law])
 
     def is_periodic(self, law: str) -> bool:
         return _build_law(law, self, self.fixed_and_first()).period is not None
@@ -149,7 +120,7 @@ def load_spec(path) -> Spec:
 
 def parse_spec(raw: dict, source="<spec>") -> Spec:
     """Validate a spec given as a dict (the content of a TOML file)."""
-    check = _Checker(source)
+    check = Checker(source)
     check.keys("", raw, required=("law", "initial_conditions", "integration"),
                optional=("title", "description", "system", "parameters", "sweep", "measures"))
     title = check.string("title", raw.get("title", ""))
@@ -170,7 +141,7 @@ def parse_spec(raw: dict, source="<spec>") -> Spec:
     if system != "auto":
         check.choice("system", system, ("auto", *SYSTEMS))
 
-    all_parameters = {p for law in laws for p in inspect.signature(LAWS[law]).parameters}
+    all_parameters = {p for law in laws for p in LAWS[law].parameter_names()}
     fixed_table = check.table("parameters", raw.get("parameters", {}))
     fixed = {}
     for name, value in fixed_table.items():
@@ -190,7 +161,7 @@ def parse_spec(raw: dict, source="<spec>") -> Spec:
         swept.append((name, parse_values(check, key, value)))
 
     for law in laws:
-        names = inspect.signature(LAWS[law]).parameters
+        names = LAWS[law].parameter_names()
         missing = [p for p in names if p not in fixed and p not in sweep_table]
         if missing:
             check.fail("parameters", f"a value for every parameter of law {law}; missing {missing}")
@@ -203,7 +174,7 @@ def parse_spec(raw: dict, source="<spec>") -> Spec:
     )
     _check_laws(check, spec)
     n_states = _n_states(check, spec)
-    ics = _parse_initial_conditions(check, raw["initial_conditions"], n_states, _state_names(spec))
+    ics = parse_initial_conditions(check, raw["initial_conditions"], n_states, _state_names(spec))
     measures = check.table("measures", raw.get("measures", {}))
     check.keys("measures", measures, optional=("quantiles",))
     quantiles = tuple(
@@ -211,34 +182,6 @@ def parse_spec(raw: dict, source="<spec>") -> Spec:
         for i, q in enumerate(check.list("measures.quantiles", measures.get("quantiles", [0.5, 0.9])))
     )
     return dataclasses.replace(spec, initial_conditions=ics, quantiles=quantiles)
-
-
-def parse_values(check, key, value) -> np.ndarray:
-    """Swept values: an explicit list, or ``{start, stop, num, scale = "linear"|"log"}``."""
-    if isinstance(value, list):
-        if not value:
-            check.fail(key, "a non-empty list of numbers")
-        values = np.array([check.number(f"{key}[{i}]", v) for i, v in enumerate(value)])
-    elif isinstance(value, dict):
-        check.keys(key, value, required=("start", "stop", "num"), optional=("scale",))
-        start = check.number(f"{key}.start", value["start"])
-        stop = check.number(f"{key}.stop", value["stop"])
-        num = check.integer(f"{key}.num", value["num"], low=1)
-        scale = value.get("scale", "linear")
-        check.choice(f"{key}.scale", scale, ("linear", "log"))
-        if scale == "log":
-            if start <= 0 or stop <= 0:
-                check.fail(key, f"positive start and stop for a log range, got start = {start}, stop = {stop}")
-            values = np.geomspace(start, stop, num)
-        else:
-            values = np.linspace(start, stop, num)
-        if num > 1 and start == stop:
-            check.fail(key, f"start != stop for a range of {num} values")
-    else:
-        check.fail(key, f"a list of numbers or a table {{start, stop, num, scale}}, got {_type_name(value)}")
-    if len(np.unique(values)) != len(values):
-        check.fail(key, f"distinct values, got {values.tolist()}")
-    return values
 
 
 # -- sections --------------------------------------------------------------------------
@@ -255,7 +198,7 @@ def _parse_integration(check, table) -> IntegrationSpec:
     if len(horizon_keys) != 1:
         check.fail(key, f"exactly one of periods, t1; got {horizon_keys or 'none'}")
     method = table.get("method", "rk4")
-    check.choice(f"{key}.method", method, METHODS)
+    check.choice(f"{key}.method", method, METHOD_NAMES)
     dtype = table.get("dtype", "float64")
     check.choice(f"{key}.dtype", dtype, DTYPES)
     norm = table.get("norm", "homogeneous")
@@ -294,108 +237,19 @@ def _tolerance(check, key, value):
     return check.number(key, value, low=0.0, closed=False)
 
 
-def _parse_initial_conditions(check, table, n_states, state_names) -> InitialConditionsSpec:
-    key = "initial_conditions"
-    table = check.table(key, table)
-    if "kind" not in table:
-        check.fail(f"{key}.kind", f"one of {list(IC_KINDS)} (missing)")
-    kind = table["kind"]
-    check.choice(f"{key}.kind", kind, IC_KINDS)
-    if kind == "grid":
-        check.keys(key, table, required=("kind", "coordinates", "ranges", "resolution"), optional=("fixed",))
-        coords = check.list(f"{key}.coordinates", table["coordinates"], length=2)
-        for i, c in enumerate(coords):
-            check.choice(f"{key}.coordinates[{i}]", c, state_names)
-        if coords[0] == coords[1]:
-            check.fail(f"{key}.coordinates", f"two different states, got {coords}")
-        ranges = check.list(f"{key}.ranges", table["ranges"], length=2)
-        parsed_ranges = []
-        for i, r in enumerate(ranges):
-            pair = check.list(f"{key}.ranges[{i}]", r, length=2)
-            lo, hi = (check.number(f"{key}.ranges[{i}][{j}]", v) for j, v in enumerate(pair))
-            if not lo < hi:
-                check.fail(f"{key}.ranges[{i}]", f"[low, high] with low < high, got {pair}")
-            parsed_ranges.append((lo, hi))
-        resolution = table["resolution"]
-        if isinstance(resolution, list):
-            resolution = check.list(f"{key}.resolution", resolution, length=2)
-            resolution = tuple(check.integer(f"{key}.resolution[{i}]", v, low=2) for i, v in enumerate(resolution))
-        else:
-            resolution = (check.integer(f"{key}.resolution", resolution, low=2),) * 2
-        fixed = check.table(f"{key}.fixed", table.get("fixed", {}))
-        fixed_values = []
-        for name, value in fixed.items():
-            check.choice(f"{key}.fixed.{name}", name, tuple(s for s in state_names if s not in coords),
-                         what="a state not on the slice")
-            fixed_values.append((name, check.number(f"{key}.fixed.{name}", value)))
-        return InitialConditionsSpec(kind, coordinates=tuple(coords), ranges=tuple(parsed_ranges),
-                                     resolution=resolution, fixed=tuple(fixed_values))
-    if kind == "box":
-        check.keys(key, table, required=("kind", "low", "high", "count"), optional=("seed",))
-        low = _vector(check, f"{key}.low", table["low"], n_states)
-        high = _vector(check, f"{key}.high", table["high"], n_states)
-        for i, (lo, hi) in enumerate(zip(low, high)):
-            if not lo <= hi:
-                check.fail(f"{key}.high[{i}]", f"high >= low = {lo}, got {hi}")
-        return InitialConditionsSpec(kind, low=low, high=high,
-                                     count=check.integer(f"{key}.count", table["count"], low=1),
-                                     seed=check.integer(f"{key}.seed", table.get("seed", 0), low=0))
-    weights = None
-    if "weights" in table:
-        weights = _vector(check, f"{key}.weights", table["weights"], n_states, positive=True)
-    if kind == "ball":
-        check.keys(key, table, required=("kind", "radius", "count"), optional=("seed", "weights"))
-        return InitialConditionsSpec(
-            kind, radius=check.number(f"{key}.radius", table["radius"], low=0.0, closed=False),
-            count=check.integer(f"{key}.count", table["count"], low=1),
-            seed=check.integer(f"{key}.seed", table.get("seed", 0), low=0), weights=weights)
-    # rays
-    check.keys(key, table, required=("kind", "directions", "radii"),
-               optional=("seed", "weights", "bisection_steps"))
-    directions = table["directions"]
-    if isinstance(directions, list):
-        if not directions:
-            check.fail(f"{key}.directions", "a number of random directions or a non-empty list of vectors")
-        directions = tuple(_vector(check, f"{key}.directions[{i}]", d, n_states) for i, d in enumerate(directions))
-        for i, d in enumerate(directions):
-            if not any(d):
-                check.fail(f"{key}.directions[{i}]", "a non-zero vector")
-    else:
-        directions = check.integer(f"{key}.directions", directions, low=1,
-                                   what="a number of random directions or a list of vectors")
-    radii = parse_values(check, f"{key}.radii", table["radii"])
-    if np.any(radii <= 0):
-        check.fail(f"{key}.radii", f"positive radii, got {radii.tolist()}")
-    return InitialConditionsSpec(
-        kind, directions=directions, radii=tuple(np.sort(radii).tolist()), weights=weights,
-        seed=check.integer(f"{key}.seed", table.get("seed", 0), low=0),
-        bisection_steps=check.integer(f"{key}.bisection_steps", table.get("bisection_steps", 0), low=0))
-
-
-def _vector(check, key, value, n, positive=False) -> tuple:
-    items = check.list(key, value, length=n)
-    low = 0.0 if positive else None
-    return tuple(check.number(f"{key}[{i}]", v, low=low, closed=False) for i, v in enumerate(items))
-
-
 # -- laws and systems ------------------------------------------------------------------
 _PARAMETER_IN_MESSAGE = re.compile(r"^[\w ]+: (\w+) = ")
 
 
 def _build_law(law, spec, values):
-    names = inspect.signature(LAWS[law]).parameters
-    return LAWS[law](**{p: values[p] for p in names})
-
-
-def _law_class_systems(law, spec):
-    return _build_law(law, spec, spec.fixed_and_first()).systems
+    return LAWS[law](**{p: values[p] for p in LAWS[law].parameter_names()})
 
 
 def _check_laws(check, spec):
     """Build every law on the full parameter grid: ill-defined values are reported by key."""
     swept = dict(spec.swept)
     for law in spec.laws:
-        names = inspect.signature(LAWS[law]).parameters
+        names = LAWS[law].parameter_names()
         relevant = [n for n in spec.swept_names if n in names]
         grids = np.meshgrid(*(swept[n] for n in relevant), indexing="ij") if relevant else []
         values = {**spec.fixed, **{n: g.ravel() for n, g in zip(relevant, grids)}}
@@ -414,7 +268,7 @@ def _check_laws(check, spec):
             check.fail(key, f"a value for which law {law} is defined: {message}")
         if spec.system != "auto" and spec.system not in built.systems:
             check.fail("system", f"a system law {law} is written for: one of {list(built.systems)} or 'auto'")
-        system_parameters = inspect.signature(SYSTEMS[spec.system_for(law)]).parameters
+        system_parameters = SYSTEMS[spec.system_for(law)].parameter_names()
         for p in system_parameters:
             if p in swept:
                 check.fail(f"sweep.{p}", f"a fixed value: {p} is also a parameter of system "
@@ -432,10 +286,8 @@ def _check_laws(check, spec):
 
 
 def build_system(spec: Spec, law: str):
-    """The system instance a law runs on (system parameters taken from the fixed parameters)."""
-    name = spec.system_for(law)
-    factory = SYSTEMS[name]
-    return factory(**{p: spec.fixed[p] for p in inspect.signature(factory).parameters})
+    """The system instance a law runs on (``stabjax.systems.resolve_system``; its parameters are fixed ones)."""
+    return resolve_system(_build_law(law, spec, spec.fixed_and_first()), spec.system_for(law))
 
 
 def _n_states(check, spec) -> int:
@@ -449,67 +301,3 @@ def _state_names(spec) -> tuple:
     return build_system(spec, spec.laws[0]).state_names
 
 
-# -- type checks -----------------------------------------------------------------------
-def _type_name(value) -> str:
-    return {bool: "a boolean", int: "an integer", float: "a number", str: "a string", list: "a list",
-            dict: "a table"}.get(type(value), type(value).__name__)
-
-
-class _Checker:
-    def __init__(self, source):
-        self.source = source
-
-    def fail(self, key, expected):
-        raise SpecError(self.source, key or "(top level)", f"expected {expected}")
-
-    def keys(self, where, table, required=(), optional=()):
-        prefix = f"{where}." if where else ""
-        for key in table:
-            if key not in required and key not in optional:
-                allowed = sorted((*required, *optional))
-                raise SpecError(self.source, f"{prefix}{key}", f"unknown key; allowed keys here are {allowed}")
-        for key in required:
-            if key not in table:
-                raise SpecError(self.source, f"{prefix}{key}", "missing key (required)")
-
-    def table(self, key, value):
-        if not isinstance(value, dict):
-            self.fail(key, f"a table, got {_type_name(value)}")
-        return value
-
-    def list(self, key, value, length=None):
-        if not isinstance(value, list):
-            self.fail(key, f"a list, got {_type_name(value)}")
-        if length is not None and len(value) != length:
-            self.fail(key, f"a list of {length} items, got {len(value)}")
-        return value
-
-    def string(self, key, value):
-        if not isinstance(value, str):
-            self.fail(key, f"a string, got {_type_name(value)}")
-        return value
-
-    def choice(self, key, value, choices, what=None):
-        if not isinstance(value, str) or value not in choices:
-            got = repr(value) if isinstance(value, str) else _type_name(value)
-            self.fail(key, f"{what + ': ' if what else ''}one of {list(choices)}, got {got}")
-        return value
-
-    def number(self, key, value, low=None, high=None, closed=True):
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            self.fail(key, f"a number, got {_type_name(value)}")
-        value = float(value)
-        if not math.isfinite(value):
-            self.fail(key, f"a finite number, got {value}")
-        if low is not None and (value < low or (not closed and value == low)):
-            self.fail(key, f"a number {'>=' if closed else '>'} {low:g}, got {value:g}")
-        if high is not None and (value > high or (not closed and value == high)):
-            self.fail(key, f"a number {'<=' if closed else '<'} {high:g}, got {value:g}")
-        return value
-
-    def integer(self, key, value, low=None, what=None):
-        if isinstance(value, bool) or not isinstance(value, int):
-            self.fail(key, f"{what or 'an integer'}, got {_type_name(value)}")
-        if low is not None and value < low:
-            self.fail(key, f"{what or f'an integer >= {low}'}, got {value}")
-        return value

@@ -1,7 +1,10 @@
 """Base classes shared by every feedback law.
 
 A law is an immutable ``equinox.Module`` whose numeric fields are its parameters (named
-as in the paper). Numeric fields are arrays, so a law can carry a batch axis on any of
+as in the paper), and whose class carries its metadata: name, label, theorem, sizes, the
+systems it runs on, default parameters, long names and the horizon its theorem promises.
+A class that sets its own ``law_name`` and has ``defaults`` registers itself in
+``stabjax.laws.LAWS`` (``registry``). Numeric fields are arrays, so a law can carry a batch axis on any of
 them and be ``vmap``-ed over (a gain sweep in one compiled call). Its static structure
 (which phases exist, which variant of a formula) is marked static.
 
@@ -22,6 +25,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..theory import TheoryReport
+from . import registry
 
 
 def as_parameter(value):
@@ -64,10 +68,44 @@ class FeedbackLaw(eqx.Module):
     label = ""
     #: the theorem whose hypotheses ``theory()`` reports
     theorem = ""
-    #: names of the systems (``stabjax.systems``) the law is written for
+    #: names of the systems (``stabjax.systems.SYSTEMS``) the law is written for; the first is
+    #: the one its theorem is about, and the default (``stabjax.systems.resolve_system``)
     systems = ()
     n_states = 0
     n_controls = 1
+    #: parameters at which the theorem holds (the command line's defaults); ``None``: the law is
+    #: built from structure (e.g. backstepping) and not registered by name
+    defaults = None
+    #: parameter -> long name for files and plots, beyond :data:`PARAMETER_LONG_NAMES`
+    long_names = {}
+    #: the theorem promises settling within this many periods T (periodic laws); ``None``:
+    #: no promised horizon (measures then use the simulation horizon)
+    promised_periods = None
+
+    def __init_subclass__(cls, **kwargs):
+        super().__init_subclass__(**kwargs)
+        if "law_name" in cls.__dict__ and cls.defaults is not None:
+            registry.register(cls)
+
+    @classmethod
+    def parameter_names(cls) -> tuple:
+        """The numeric parameters, by their paper names, in declaration order (the schema of specs)."""
+        return tuple(f.name for f in dataclasses.fields(cls) if not f.metadata.get("static", False))
+
+    @classmethod
+    def parameter_long_name(cls, name: str) -> str:
+        """A parameter's long name: the class's own, else the generic one for its symbol."""
+        if name in cls.long_names:
+            return cls.long_names[name]
+        return parameter_long_name(name)
+
+    @classmethod
+    def promised_horizon(cls, T):
+        """``(horizon, description)`` of the theorem's promise for period ``T``, or ``None``."""
+        if cls.promised_periods is None:
+            return None
+        periods = cls.promised_periods
+        return periods * T, ("T" if periods == 1 else f"{periods:g}T")
 
     # -- structure ---------------------------------------------------------------------
     @property
@@ -150,6 +188,23 @@ class FeedbackLaw(eqx.Module):
                 f"{self.name}: {parameter} = {_short(array)} violates {bound}, "
                 f"needed for ({label}) to be defined and continuous"
             )
+
+
+#: generic long names of the paper's parameter symbols
+PARAMETER_LONG_NAMES = {
+    "T": "period T", "nu": "exponent ν", "mu": "exponent μ", "l": "desingularizing power l",
+    "kappa": "homogeneity degree κ", "kappa1": "homogeneity degree κ1", "kappa2": "homogeneity degree κ2",
+    "k": "gain k",
+}
+
+
+def parameter_long_name(name: str) -> str:
+    """The long name of a parameter symbol: ``PARAMETER_LONG_NAMES``, "gain k<i>", or the name."""
+    if name in PARAMETER_LONG_NAMES:
+        return PARAMETER_LONG_NAMES[name]
+    if name.startswith("k") and name[1:].isdigit():
+        return f"gain k{name[1:]}"
+    return name
 
 
 def _short(array) -> str:

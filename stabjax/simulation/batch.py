@@ -1,0 +1,137 @@
+"""The compiled batch: every (parameter point, initial state) pair of a chunk in one XLA call.
+
+The step is single-trajectory code (the law, the system, the stepper), ``vmap``-ed over
+the pairs and compiled once per static configuration (stepper, step plan, norm, chunk
+size, unbatched parameter values). The loop carries the batch as contiguous rows (n, B)
+and the settling ladder as (levels, B); the per-trajectory metrics are computed after it.
+
+Unbatched (shape ()) parameters of the law and the system are compile-time constants:
+they reach the compiled function as static Python numbers (``constants``), so that the
+laws' exponents are known at trace time and the signed powers become sqrt and multiplies
+where they can (``signed_power``); batched parameters (``params``, leaves (B,)) stay traced.
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+
+from .. import settling
+from ..integrators.registry import resolve_method
+from ..norms import settling_norm_of_rows
+from .metrics import metrics_from_ladder, window_bounds
+from .pairs import split_params
+from .plan import StepPlan, plan_steps
+from .schedule import fixed_steps, run_schedule
+
+
+def phase_fields(system, law):
+    """The closed-loop field x -> f(x, u_phase(x)) of each phase of ``law``, in time order."""
+    return tuple((lambda x, fb=fb: system(x, fb(x))) for fb in law.phase_feedbacks())
+
+
+def settling_weights(law, dtype):
+    """The weights of the settling norm ρ̄, as one array (n,)."""
+    return jnp.stack([jnp.asarray(w, dtype) for w in law.settling_weights()])
+
+
+def step_size(params, plan: StepPlan, horizon):
+    """h = T/(2·steps_per_half_period) for a periodic law, horizon/steps otherwise."""
+    _, law = params
+    if plan.periodic:
+        return law.T / (2 * plan.steps_per_phase)
+    return horizon / plan.total_steps
+
+
+def per_trajectory(fn, params, constants, batch):
+    """``fn`` of each trajectory's parameters, shape (B, ...); computed once when nothing is batched."""
+    if not jax.tree.leaves(params):
+        value = fn(eqx.combine(params, constants))
+        return jnp.broadcast_to(value, (batch,) + jnp.shape(value))
+    return jax.vmap(lambda p: fn(eqx.combine(p, constants)))(params)
+
+
+def _rows_step(stepper, system, phase: int, constants):
+    """One step of every trajectory on states laid out as rows, shape (n, B).
+
+    The single-trajectory step is ``vmap``-ed over the last axis of the state (and the
+    leading axis of parameters and step sizes), so that the loop carries contiguous rows x_i
+    of length B; with the state as (B, n) every component access x[..., i] is strided.
+    """
+
+    def one(p, x, h):
+        system_one, law_one = eqx.combine(p, constants)
+        return stepper.step(phase_fields(system_one, law_one)[phase], x, h)
+
+    return jax.vmap(one, in_axes=(0, 1, 0), out_axes=1)
+
+
+@eqx.filter_jit
+def simulate_batch(params, constants, x0, horizon, tol, blowup, plan: StepPlan, stepper, norm: str):
+    """Simulate every pair of a chunk: ``params`` leaves (B,) or ``None``, ``constants`` static, ``x0`` (B, n).
+
+    Returns the :class:`~stabjax.simulation.metrics.Metrics` of each pair, leaves (B, ...).
+    Step for step, the results are those of a single-trajectory simulation.
+    """
+    system, law = eqx.combine(params, constants)  # structure only: leaves (B,) or constants
+    dtype = x0.dtype
+    batch = x0.shape[0]
+    steps = per_trajectory(lambda p: jnp.asarray(step_size(p, plan, horizon), dtype), params, constants, batch)
+    inverse_weights_rows = (1.0 / per_trajectory(lambda p: settling_weights(p[1], dtype), params, constants, batch)).T
+    levels = settling.levels_for(tol)
+    ladder = levels[:, None]
+    first_start, second_start = window_bounds(plan)
+
+    def size(x_rows):
+        return settling_norm_of_rows(x_rows, inverse_weights_rows, norm)
+
+    step_functions = tuple(
+        (lambda x, f=_rows_step(stepper, system, phase, constants): f(params, x, steps))
+        for phase in range(len(law.phase_feedbacks()))
+    )
+
+    def body(state, phase):
+        # a trajectory whose step leaves the finite states or the blow-up bound is frozen at its
+        # last good state; the size the ladder sees is then the frozen state's (carried, not recomputed)
+        x, k, carry, diverged, previous_size = state
+        x_new = step_functions[phase](x)
+        new_size, largest = size(x_new)
+        diverged = diverged | ~jnp.isfinite(largest) | (largest > blowup)
+        x_new = jnp.where(diverged[None, :], x, x_new)
+        new_size = jnp.where(diverged, previous_size, new_size)
+        k = k + 1
+        carry = settling.update_ladder(
+            carry, k, previous_size, new_size, ladder, (k > first_start) & (k <= second_start), k > second_start
+        )
+        return (x_new, k, carry, diverged, new_size), None
+
+    x0_rows = x0.T
+    size0 = size(x0_rows)[0]
+    state = (x0_rows, jnp.int32(0), settling.init_ladder(size0, ladder), jnp.zeros(size0.shape, bool), size0)
+    (x_final_rows, _, carry, diverged, final_size), _ = run_schedule(
+        fixed_steps(body, plan.steps_per_phase), state, plan
+    )
+    diverged = diverged | ~jnp.isfinite(size0)
+    by_trajectory = jax.tree.map(lambda a: a.T if a.ndim == 2 else a, carry)
+    return jax.vmap(metrics_from_ladder, in_axes=(0, 0, 0, 0, None, 0, 0))(
+        by_trajectory, diverged, x_final_rows.T, final_size, levels, steps, steps * plan.total_steps
+    )
+
+
+def lowered_batch(system, law, x0, *, method="rk4", tol=1e-6, norm="homogeneous", blowup=1e6, **horizon):
+    """The compiled batch for these inputs, lowered: a ``jax.stages.Lowered`` (``.compile().as_text()``
+    gives its optimised HLO).
+
+    A documented internal entry point for benchmarks: the same function and arguments that
+    ``simulate`` calls for one chunk of ``x0`` (scalar parameters only; ``horizon``: the
+    keyword arguments of :func:`~stabjax.simulation.plan.plan_steps`).
+    """
+    stepper = resolve_method(method).for_system(system)
+    plan, _, t1 = plan_steps(law, **horizon)
+    x0 = jnp.asarray(x0)
+    params, constants, _ = split_params((system, law), (), x0.dtype)
+    params = jax.tree.map(lambda leaf: jnp.broadcast_to(leaf, (x0.shape[0],)), params)
+    scalars = dict(horizon=jnp.asarray(float(t1), x0.dtype), tol=jnp.asarray(tol, x0.dtype),
+                   blowup=jnp.asarray(blowup, x0.dtype))
+    return simulate_batch.lower(params, constants, x0, plan=plan, stepper=stepper, norm=norm, **scalars).lowered

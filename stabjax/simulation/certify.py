@@ -1,0 +1,55 @@
+"""Certification: re-run (all or a sample of) the pairs at dt/2 and compare with the run at dt."""
+
+from __future__ import annotations
+
+import numpy as np
+
+#: certification also requires settling-time error estimates within this fraction of the time
+CERTIFY_ERROR_RTOL = 0.1
+
+
+def certification_sample(total: int, certify, seed: int) -> np.ndarray:
+    """The pair indices to re-run: all (``certify=True``) or a seeded sample of ``certify`` of them."""
+    if certify is True:
+        return np.arange(total)
+    if not (isinstance(certify, (int, np.integer)) and not isinstance(certify, bool) and certify >= 1):
+        raise ValueError(f"certify must be True, False or a positive sample size, got {certify!r}")
+    rng = np.random.default_rng(seed)
+    return np.sort(rng.choice(total, size=min(int(certify), total), replace=False))
+
+
+def certify_pairs(run, plan, metrics, certify, rtol, seed, pair_param, pair_state, dt_values, n_states):
+    """Re-run the chosen pairs at dt/2; returns ``(certified, refined time, refined status, refined floor)``.
+
+    A pair is certified when both runs have the same status and, where both settled, their
+    settling times agree (relative ``rtol``, or within half a coarse step) and both error
+    estimates are within ``CERTIFY_ERROR_RTOL`` of the time (or half a step). Unchecked
+    pairs get -1 / NaN.
+    """
+    total = pair_param.size
+    chosen = certification_sample(total, certify, seed)
+    refined = run(plan.refined(), pairs=(pair_param[chosen], pair_state[chosen]), report=None)
+    coarse_time = np.asarray(metrics.settling_time)[chosen]
+    coarse_status = np.asarray(metrics.status)[chosen]
+    step = np.broadcast_to(np.asarray(dt_values, dtype=float), (total // n_states,)) if np.ndim(dt_values) else None
+    h = step[pair_param[chosen]] if step is not None else float(dt_values)
+    same_status = coarse_status == refined.status
+    both_settled = np.isfinite(coarse_time) & np.isfinite(refined.settling_time)
+    time_gap = np.abs(coarse_time - refined.settling_time)
+    allowed = np.maximum(rtol * np.abs(refined.settling_time), 0.5 * h)
+    # agreement is not enough: where the ladder could not extrapolate (error estimate as large
+    # as the tail) both runs report nearly the same exit time, and the shared bias goes unseen
+    # (di_g2 at h = 0.25: 3.06 s at h and h/2, 4.10 s in truth, error estimate 0.81 s)
+    coarse_error = np.asarray(metrics.settling_time_error)[chosen]
+    error_allowed = np.maximum(CERTIFY_ERROR_RTOL * np.abs(refined.settling_time), 0.5 * h)
+    resolved = (coarse_error <= error_allowed) & (refined.settling_time_error <= error_allowed)
+    time_ok = np.where(both_settled, (time_gap <= allowed) & resolved, True)
+    certified = np.full(total, -1, dtype=np.int8)
+    certified[chosen] = (same_status & time_ok).astype(np.int8)
+    refined_time = np.full(total, np.nan)
+    refined_time[chosen] = refined.settling_time
+    refined_status = np.full(total, -1, dtype=np.int8)
+    refined_status[chosen] = refined.status
+    refined_floor = np.full(total, np.nan)
+    refined_floor[chosen] = refined.floor
+    return certified, refined_time, refined_status, refined_floor

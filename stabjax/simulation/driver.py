@@ -1,0 +1,215 @@
+"""``simulate``: many initial conditions × many parameter points, settling metrics on the fly.
+
+The closed loop ẋ = f(x, u(t, x)) is integrated with a fixed step aligned to the law's
+switching times (``plan``), in chunks of (parameter point, initial state) pairs
+(``pairs``) through one compiled batch (``batch``, or ``reference_batch`` for the adaptive
+reference), optionally re-run at dt/2 (``certify``). Nothing per step is stored.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from typing import Callable
+
+import jax.numpy as jnp
+import numpy as np
+
+from ..config import x64_enabled
+from ..integrators import registry
+from ..laws.base import FeedbackLaw
+from ..norms import check_norm
+from ..status import Status
+from ..systems import ControlSystem
+from ..tolerance import DTYPES, default_tolerance, residual_estimate
+from .batch import simulate_batch
+from .certify import certify_pairs
+from .pairs import batch_shape as parameter_batch_shape
+from .pairs import flatten_params, run_pairs, split_params
+from .plan import plan_steps
+from .reference_batch import reference_batch
+from .result import SimulationResult
+
+#: trajectories per compiled call, by default
+DEFAULT_CHUNK_SIZE = 16384
+
+
+def check_inputs(system, law, x0, dtype):
+    """Validate the system, the law, the dtype and ``x0``; returns ``x0`` as a float array (N, n)."""
+    if not isinstance(system, ControlSystem):
+        raise ValueError(f"system must be a stabjax.systems.ControlSystem, got {type(system).__name__}")
+    if not isinstance(law, FeedbackLaw):
+        raise ValueError(f"law must be a stabjax.laws.FeedbackLaw, got {type(law).__name__}")
+    if law.n_states != system.n_states or law.n_controls != system.n_controls:
+        raise ValueError(
+            f"law {law.name} (n={law.n_states}, m={law.n_controls}) does not fit system {system.name} "
+            f"(n={system.n_states}, m={system.n_controls})"
+        )
+    if dtype not in DTYPES:
+        raise ValueError(f"dtype must be 'float64' or 'float32', got {dtype!r}")
+    if dtype == "float64" and not x64_enabled():
+        raise ValueError(
+            "dtype='float64' needs jax_enable_x64 (stabjax.configure(x64=True), or unset "
+            "STABJAX_ENABLE_X64=0), or pass dtype='float32'"
+        )
+    x0 = np.asarray(x0, dtype=float)
+    if x0.ndim == 1:
+        x0 = x0[None, :]
+    if x0.ndim != 2 or x0.shape[1] != system.n_states:
+        raise ValueError(f"x0 must have shape (N, {system.n_states}) for {system.name}, got {x0.shape}")
+    if x0.shape[0] == 0:
+        raise ValueError("x0 holds no initial state")
+    if not np.all(np.isfinite(x0)):
+        raise ValueError("x0 must be finite")
+    return x0
+
+
+def simulate(
+    system: ControlSystem,
+    law: FeedbackLaw,
+    x0,
+    *,
+    t1=None,
+    periods=None,
+    dt=None,
+    steps_per_half_period=None,
+    steps=None,
+    method="rk4",
+    tol: float | None = None,
+    norm: str = "homogeneous",
+    dtype: str = "float64",
+    certify=False,
+    certify_rtol: float = 0.01,
+    chunk_size: int = DEFAULT_CHUNK_SIZE,
+    blowup: float = 1e6,
+    seed: int = 0,
+    progress: Callable[[int, int], None] | None = None,
+) -> SimulationResult:
+    """Simulate ``law`` on ``system`` from every initial state in ``x0`` (shape ``(N, n)``).
+
+    Args:
+        system, law: the control system and feedback law; the law's (and system's)
+            parameters may carry batch axes, which are broadcast together (shape B).
+        x0: initial states, shape ``(N, n)``.
+        t1, periods: horizon; for periodic laws in periods of T (or t1, a multiple of T/2).
+        dt, steps_per_half_period, steps: the step; for periodic laws steps are counted per
+            half period so that no step straddles kT or kT + T/2.
+        method: a name in ``stabjax.integrators.METHOD_NAMES`` (``"euler"``, ``"heun"``,
+            ``"rk4"``, ``"semi_implicit_euler"``, ``"reference"``) or a stepper object
+            (``stabjax.integrators.RK4()``, ``Reference(rtol=1e-12)``, …).
+        tol: settling tolerance in the settling norm (default: ``stabjax.tolerance``,
+            float64: 1e-8 in ρ̄, 1e-6 in |x|_inf; float32: 1e-3; raised to 10x the a priori
+            residual estimate when that is larger).
+        norm: ``"homogeneous"`` (default): ρ̄(x) = Σ|x_i|^{1/r_i} (``defrhobar``) with
+            ``law.settling_weights()``; ``"max"``: |x|_inf.
+        certify: re-run at dt/2 — ``True`` for every trajectory, an int for a random sample of
+            that many, ``False`` for none — and report whether status and settling time agree
+            (relative ``certify_rtol``, or within half a coarse step) and both runs' settling
+            time error estimates are within ``CERTIFY_ERROR_RTOL`` (10 %) of the time.
+        chunk_size: trajectories per compiled call; memory is bounded by it, independent of
+            the number of steps.
+        blowup: |x|_inf beyond this counts as divergence.
+
+    Unbatched (scalar) parameters are compiled in as constants (exponents such as 1/2 or 3
+    then cost a sqrt or two multiplies instead of exp and log): a new scalar value means a
+    new compilation (about 2 s). To sweep values, give them as a batch axis (one compiled
+    call for the whole sweep, and no recompilation when only the values change).
+
+    Returns:
+        A :class:`SimulationResult`.
+    """
+    stepper = registry.resolve_method(method).for_system(system)
+    method_name = stepper.method_name
+    check_norm(norm)
+    x0 = check_inputs(system, law, x0, dtype)
+    if not (isinstance(chunk_size, int) and chunk_size >= 1):
+        raise ValueError(f"chunk_size must be a positive integer, got {chunk_size!r}")
+    plan, dt_values, horizon = plan_steps(
+        law, t1=t1, periods=periods, dt=dt, steps_per_half_period=steps_per_half_period, steps=steps
+    )
+    residual = residual_estimate(law, dt_values, norm)
+    tol = default_tolerance(law, dt_values, dtype, norm) if tol is None else float(tol)
+    if not (tol > 0 and math.isfinite(tol)):
+        raise ValueError(f"tol must be a finite positive number, got {tol}")
+    if stepper.fixed_step and tol < residual:
+        warnings.warn(
+            f"tol = {tol:.3g} is below the a priori residual (h^(r_i/-κ) per coordinate) = {residual:.3g} that "
+            f"{method_name} leaves near the origin at this step: trajectories may never settle numerically",
+            stacklevel=2,
+        )
+
+    params = (system, law)
+    shape = parameter_batch_shape(params)
+    float_dtype = jnp.float64 if dtype == "float64" else jnp.float32
+    if stepper.fixed_step:
+        params_flat, constants, n_points = split_params(params, shape, float_dtype)
+    else:
+        params_flat, n_points = flatten_params(params, shape, float_dtype)
+        chunk_size = min(chunk_size, type(stepper).max_chunk)
+    n_states = x0.shape[0]
+    pair_param = np.repeat(np.arange(n_points), n_states)
+    pair_state = np.tile(np.arange(n_states), n_points)
+    x0_device = jnp.asarray(x0, dtype=float_dtype)
+    scalars = dict(
+        horizon=jnp.asarray(horizon, float_dtype) if np.ndim(horizon) == 0 else jnp.asarray(0.0, float_dtype),
+        tol=jnp.asarray(tol, float_dtype),
+        blowup=jnp.asarray(blowup, float_dtype),
+    )
+
+    def run(plan_, pairs=(pair_param, pair_state), report=progress):
+        if stepper.fixed_step:
+            def chunk_fn(p, x):
+                return simulate_batch(p, constants, x, plan=plan_, stepper=stepper, norm=norm, **scalars)
+        else:
+            def chunk_fn(p, x):
+                return reference_batch(p, x, plan=plan_, reference=stepper, norm=norm, **scalars)
+        return run_pairs(chunk_fn, params_flat, x0_device, pairs[0], pairs[1], chunk_size, report)
+
+    metrics = run(plan)
+    result_shape = shape + (n_states,)
+
+    def shaped(a):
+        return np.asarray(a).reshape(result_shape + np.shape(a)[1:])
+
+    certified = refined_time = refined_status = refined_floor = None
+    if certify:
+        certified, refined_time, refined_status, refined_floor = map(shaped, certify_pairs(
+            run, plan, metrics, certify, certify_rtol, seed, pair_param, pair_state, dt_values, n_states
+        ))
+
+    status = shaped(metrics.status)
+    counts = np.bincount(status.ravel(), minlength=len(Status))
+    if stepper.fixed_step and counts[Status.CHATTERING]:
+        warnings.warn(
+            f"{counts[Status.CHATTERING]} trajectories stalled on a floor above tol = {tol:.3g} "
+            f"(largest floor {np.max(shaped(metrics.floor)[status == Status.CHATTERING]):.3g}): raise tol above "
+            "it, refine the step, use method='semi_implicit_euler', or certify to tell a numerical floor from a real one",
+            stacklevel=2,
+        )
+    return SimulationResult(
+        settling_time=shaped(metrics.settling_time),
+        settling_time_error=shaped(metrics.settling_time_error),
+        settling_time_at_tol=shaped(metrics.settling_time_at_tol),
+        converged=status == Status.SETTLED,
+        status=status,
+        final_state=shaped(metrics.final_state),
+        final_norm=shaped(metrics.final_norm),
+        max_norm=shaped(metrics.max_norm),
+        floor=shaped(metrics.floor),
+        certified=certified,
+        settling_time_refined=refined_time,
+        status_refined=refined_status,
+        floor_refined=refined_floor,
+        tol=tol,
+        norm=norm,
+        norm_weights=np.stack(
+            [np.broadcast_to(np.asarray(w, dtype=float), shape) for w in law.settling_weights()], -1
+        ),
+        dt=np.asarray(dt_values, dtype=float).reshape(np.shape(dt_values)),
+        method=method_name,
+        t1=np.asarray(horizon, dtype=float),
+        dtype=dtype,
+        steps=plan.total_steps,
+        steps_per_half_period=plan.steps_per_phase if plan.periodic else None,
+        batch_shape=shape,
+    )

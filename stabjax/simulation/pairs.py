@@ -1,0 +1,91 @@
+"""Batching: parameter points × initial states as pairs, in chunks of one shape, sharded over devices."""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+
+def batch_shape(params) -> tuple:
+    """The broadcast shape of every parameter leaf of ``params`` (``ValueError`` if they do not broadcast)."""
+    shapes = [jnp.shape(leaf) for leaf in jax.tree.leaves(params)]
+    try:
+        return tuple(np.broadcast_shapes(*shapes)) if shapes else ()
+    except ValueError as error:
+        raise ValueError(
+            f"law/system parameters have incompatible batch shapes {shapes}: they must broadcast together"
+        ) from error
+
+
+def split_params(params, shape, dtype):
+    """Split the parameters into batched leaves, flattened to (P,), and constants.
+
+    Unbatched (shape ()) leaves become Python numbers (rounded to ``dtype``), so that jit
+    treats them as static: the laws' exponents are then known at trace time and the signed
+    powers specialise (sqrt, multiplies, see ``signed_power``). Returns
+    ``(batched, constants, P)``, two pytrees with ``None`` where the other holds the leaf.
+    """
+    batched, constants = eqx.partition(params, lambda leaf: eqx.is_array(leaf) and jnp.ndim(leaf) > 0)
+
+    def constant(leaf):
+        array = jnp.asarray(leaf)
+        if jnp.issubdtype(array.dtype, jnp.floating):
+            array = array.astype(dtype)
+        return array.item()
+
+    batched_flat, size = flatten_params(batched, shape, dtype)
+    return batched_flat, jax.tree.map(constant, constants), size
+
+
+def flatten_params(params, shape, dtype):
+    """Broadcast every numeric leaf to the batch shape and flatten it to (P,); returns ``(params, P)``."""
+    size = int(np.prod(shape, dtype=int))
+
+    def flat(leaf):
+        array = jnp.asarray(leaf)
+        if jnp.issubdtype(array.dtype, jnp.floating):
+            array = array.astype(dtype)
+        return jnp.broadcast_to(array, shape).reshape(size)
+
+    return jax.tree.map(flat, params), size
+
+
+def device_sharding():
+    """``(sharding, device count)``: a 1-d sharding over the local devices, or ``(None, 1)``."""
+    devices = jax.local_devices()
+    if len(devices) < 2:
+        return None, 1
+    mesh = jax.sharding.Mesh(np.array(devices), ("batch",))
+    return jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("batch")), len(devices)
+
+
+def run_pairs(chunk_fn, params_flat, x0, pair_param, pair_state, chunk_size, progress):
+    """Evaluate ``chunk_fn(params, states)`` on every (parameter, state) pair, ``chunk_size`` at a time.
+
+    The last chunk is padded so that every call has the same shape (one compilation), and
+    chunks are sharded over the local devices when there are several.
+    """
+    sharding, n_devices = device_sharding()
+    chunk_size = max(n_devices, (chunk_size // n_devices) * n_devices)
+    total = pair_param.size
+    chunk_size = min(chunk_size, _round_up(total, n_devices))
+    outputs = []
+    for start in range(0, total, chunk_size):
+        stop = min(start + chunk_size, total)
+        index = np.arange(start, start + chunk_size) % total  # pad with wrapped pairs
+        p_idx, s_idx = pair_param[index], pair_state[index]
+        chunk_params = jax.tree.map(lambda leaf: leaf[p_idx], params_flat)
+        chunk_states = x0[s_idx]
+        if sharding is not None:
+            chunk_params, chunk_states = jax.device_put((chunk_params, chunk_states), sharding)
+        result = chunk_fn(chunk_params, chunk_states)
+        outputs.append(jax.tree.map(lambda a: np.asarray(a)[: stop - start], result))
+        if progress is not None:
+            progress(stop, total)
+    return jax.tree.map(lambda *parts: np.concatenate(parts, 0), *outputs)
+
+
+def _round_up(value, multiple):
+    return -(-value // multiple) * multiple

@@ -1,0 +1,110 @@
+"""The step plan: how many steps in each phase and how many phases, from the user's horizon and step.
+
+Steps are aligned with the law's switching times kT and kT + T/2: a periodic law's
+steps are counted per half period (static), so that dt = T/(2·steps_per_half_period)
+follows a batched, traced T without recompiling.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+
+@dataclasses.dataclass(frozen=True)
+class StepPlan:
+    """Static step structure: how many steps in each phase and how many phases.
+
+    Periodic laws: ``n_half_periods`` half periods of ``steps_per_phase`` steps, phase 1
+    first; autonomous laws: one phase of ``steps_per_phase`` steps.
+    """
+
+    periodic: bool
+    steps_per_phase: int
+    n_half_periods: int
+
+    @property
+    def total_steps(self) -> int:
+        return self.steps_per_phase * (self.n_half_periods if self.periodic else 1)
+
+    @property
+    def window(self) -> int:
+        """Steps in the final window that measures the chattering floor."""
+        if self.periodic:
+            return self.steps_per_phase
+        return max(2, self.total_steps // 10)
+
+    def refined(self) -> "StepPlan":
+        """The same horizon at half the step."""
+        return dataclasses.replace(self, steps_per_phase=2 * self.steps_per_phase)
+
+
+def plan_steps(law, *, t1=None, periods=None, dt=None, steps_per_half_period=None, steps=None):
+    """Turn the user's horizon and step options into ``(StepPlan, dt, horizon)``.
+
+    ``dt`` and the horizon are arrays over a batch of periods T (periodic laws), else floats.
+    Raises ``ValueError`` naming the option when they are missing, contradictory, or do not
+    align the steps with the law's switching times.
+    """
+    period = law.period
+    if period is None:
+        if periods is not None or steps_per_half_period is not None:
+            raise ValueError(f"{law.name} is autonomous: give t1 and dt (or steps), not periods/steps_per_half_period")
+        if t1 is None:
+            raise ValueError("t1 (the horizon) is required for an autonomous law")
+        t1 = float(t1)
+        if not (t1 > 0 and math.isfinite(t1)):
+            raise ValueError(f"t1 must be a finite positive time, got {t1}")
+        if (dt is None) == (steps is None):
+            raise ValueError("give exactly one of dt and steps")
+        if steps is None:
+            steps = _whole(t1 / float(dt), "t1/dt", f"t1 = {t1}, dt = {dt}")
+        if int(steps) < 2:
+            raise ValueError(f"steps must be >= 2, got {steps}")
+        return StepPlan(False, int(steps), 1), t1 / int(steps), t1
+
+    T = np.asarray(period, dtype=float)
+    T_values = np.unique(T)
+    if periods is not None and t1 is not None:
+        raise ValueError("give t1 or periods, not both")
+    if periods is None and t1 is None:
+        raise ValueError(f"{law.name} is periodic: give the horizon as periods (number of periods T) or t1")
+    if periods is not None:
+        n_half = _whole(2 * float(periods), "2*periods", f"periods = {periods}")
+    else:
+        if T_values.size != 1:
+            raise ValueError("t1 with a batch of periods T is ambiguous: give the horizon as periods")
+        n_half = _whole(2 * float(t1) / T_values[0], "t1/(T/2)", f"t1 = {t1}, T = {T_values[0]}")
+    if n_half < 1:
+        raise ValueError(f"the horizon must cover at least half a period, got {n_half} half periods")
+    given = sum(v is not None for v in (dt, steps_per_half_period, steps))
+    if given != 1:
+        raise ValueError("give exactly one of dt, steps_per_half_period and steps")
+    if steps_per_half_period is None:
+        if steps is not None:
+            steps_per_half_period = _whole(int(steps) / n_half, "steps per half period", f"steps = {steps}")
+        else:
+            if T_values.size != 1:
+                raise ValueError(
+                    "dt with a batch of periods T would need a different step count per T: "
+                    "give steps_per_half_period instead (dt = T/(2·steps_per_half_period) then follows T)"
+                )
+            steps_per_half_period = _whole(
+                T_values[0] / 2 / float(dt), "(T/2)/dt", f"T = {T_values[0]}, dt = {dt}"
+            )
+    if int(steps_per_half_period) < 2:
+        raise ValueError(f"steps_per_half_period must be >= 2, got {steps_per_half_period}")
+    plan = StepPlan(True, int(steps_per_half_period), n_half)
+    return plan, T / (2 * plan.steps_per_phase), n_half * T / 2
+
+
+def _whole(ratio: float, what: str, context: str) -> int:
+    nearest = round(ratio)
+    if nearest < 1 or abs(ratio - nearest) > 1e-9 * max(1.0, abs(ratio)):
+        raise ValueError(
+            f"{what} = {ratio:.12g} is not a whole number ({context}): steps must align with the "
+            f"horizon and the switching times kT, kT + T/2; for example use {max(1, nearest)} steps"
+        )
+    return int(nearest)

@@ -1,0 +1,61 @@
+"""The reference path: adaptive solves phase by phase, sampled on the fixed-step grid, same metrics.
+
+Each phase interval is one ``Reference.solve_interval`` (diffrax Tsit5 + PID), driven by
+the same phase schedule as the fixed-step paths (``schedule.run_schedule``). The states
+saved at t_k = k h then go through the same settling carry as a fixed-step run, so the
+two are directly comparable.
+"""
+
+from __future__ import annotations
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+
+from .. import settling
+from ..norms import settling_norm
+from .batch import phase_fields, settling_weights, step_size
+from .metrics import metrics_from_carry, window_bounds
+from .plan import StepPlan
+from .schedule import run_schedule
+
+
+def _reference_one(params, x0, horizon, tol, blowup, plan: StepPlan, norm, reference):
+    system, law = params
+    fields = phase_fields(system, law)
+    step = step_size(params, plan, horizon)
+    S = plan.steps_per_phase
+
+    def advance(state, phase):
+        x, k, ok = state
+        ys, solved = reference.solve_interval(fields[phase], x, k.astype(x.dtype) * step, step, S)
+        return (ys[-1], k + S, ok & solved), ys
+
+    (_, _, solver_ok), xs = run_schedule(advance, (x0, jnp.int32(0), jnp.bool_(True)), plan)
+
+    levels = settling.levels_for(tol)
+    total = plan.total_steps
+    first_start, second_start = window_bounds(plan)
+    weights = settling_weights(law, x0.dtype)
+    norms = settling_norm(xs, weights, norm)
+    finite = jnp.all(jnp.isfinite(xs), axis=-1) & (jnp.max(jnp.abs(xs), axis=-1) <= blowup)
+
+    def observe(carry, inputs):
+        k, size = inputs
+        t = k.astype(step.dtype) * step
+        carry = settling.update_carry(carry, t, size, levels, (k > first_start) & (k <= second_start), k > second_start)
+        return carry, None
+
+    carry, _ = jax.lax.scan(
+        observe,
+        settling.init_carry(settling_norm(x0, weights, norm), levels),
+        (jnp.arange(1, total + 1), jnp.where(finite, norms, blowup)),
+    )
+    carry = carry._replace(diverged=~jnp.all(finite))
+    return metrics_from_carry(carry, xs[-1], norms[-1], levels, step, total * step, solver_ok)
+
+
+@eqx.filter_jit
+def reference_batch(params, x0, horizon, tol, blowup, plan: StepPlan, reference, norm: str):
+    """``vmap`` of the reference solve over (parameter point, initial state) pairs (all parameters traced)."""
+    return jax.vmap(lambda p, x: _reference_one(p, x, horizon, tol, blowup, plan, norm, reference))(params, x0)
