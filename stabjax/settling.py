@@ -65,6 +65,7 @@ class SettlingCarry(NamedTuple):
     window_first: jnp.ndarray  # peak norm over the first half of the final window
     window_second: jnp.ndarray  # peak norm over its second half (the floor)
     diverged: jnp.ndarray
+    n_end: jnp.ndarray  # (LEVELS,) norm at the end of the phase interval of each level's exit
 
 
 def levels_for(tol):
@@ -85,6 +86,7 @@ def init_carry(norm0, levels):
         window_first=jnp.zeros_like(norm0),
         window_second=jnp.zeros_like(norm0),
         diverged=~jnp.isfinite(norm0),
+        n_end=zeros,
     )
 
 
@@ -101,6 +103,7 @@ def update_carry(carry: SettlingCarry, t, norm, levels, in_first_half, in_second
         window_first=jnp.where(in_first_half, jnp.maximum(carry.window_first, norm), carry.window_first),
         window_second=jnp.where(in_second_half, jnp.maximum(carry.window_second, norm), carry.window_second),
         diverged=carry.diverged,
+        n_end=carry.n_end,
     )
 
 
@@ -119,6 +122,7 @@ class LadderCarry(NamedTuple):
     max_norm: jnp.ndarray
     window_first: jnp.ndarray
     window_second: jnp.ndarray
+    n_end: jnp.ndarray  # (LEVELS, ...) norm at the end of the phase interval of the latest exit
 
 
 def init_ladder(norm0, levels):
@@ -132,6 +136,7 @@ def init_ladder(norm0, levels):
         max_norm=norm0,
         window_first=jnp.zeros_like(norm0),
         window_second=jnp.zeros_like(norm0),
+        n_end=zeros,
     )
 
 
@@ -145,7 +150,20 @@ def update_ladder(carry: LadderCarry, k, previous, norm, levels, in_first_half, 
         max_norm=jnp.maximum(carry.max_norm, norm),
         window_first=jnp.where(in_first_half, jnp.maximum(carry.window_first, norm), carry.window_first),
         window_second=jnp.where(in_second_half, jnp.maximum(carry.window_second, norm), carry.window_second),
+        n_end=carry.n_end,
     )
+
+
+def close_interval(carry, exited_in_interval, norm):
+    """At the end of a phase interval: record ``norm`` for the levels whose latest exit lies in it.
+
+    ``exited_in_interval``: per level, whether its latest exit happened since the interval
+    started (``step_above >= k - steps`` in a :class:`LadderCarry`, ``t_above`` past the
+    interval start in a :class:`SettlingCarry`). Whether the norm stalled above the floor by
+    the end of the tail's interval tells a descent that arrived there from one whose last
+    coordinate is left to the next phase (:func:`settling_estimate`).
+    """
+    return carry._replace(n_end=jnp.where(exited_in_interval, norm, carry.n_end))
 
 
 def settling_carry(ladder: LadderCarry, last_norm, levels, h, diverged) -> SettlingCarry:
@@ -165,6 +183,7 @@ def settling_carry(ladder: LadderCarry, last_norm, levels, h, diverged) -> Settl
         window_first=ladder.window_first,
         window_second=ladder.window_second,
         diverged=diverged,
+        n_end=ladder.n_end,
     )
 
 
@@ -215,7 +234,7 @@ def _triple_ok(times, min_gap):
     return jnp.concatenate([ok, jnp.zeros(2, bool)])
 
 
-def extrapolated_settling_time(times, usable=None, min_gap=0.0, lower_bound=0.0):
+def extrapolated_settling_time(times, usable=None, min_gap=0.0, lower_bound=0.0, tail_fallback=False):
     """Extrapolate exit times t(ε_j) to ε → 0: (settling time, error estimate).
 
     Every usable window of four consecutive levels j … j+3 gives two Aitken estimates,
@@ -225,8 +244,11 @@ def extrapolated_settling_time(times, usable=None, min_gap=0.0, lower_bound=0.0)
     where the ladder is geometric to many digits, on their best levels, and the spiralling
     ones (a staircase t(ε)) on the levels where the staircase happens to look geometric.
     Without such a window: the lowest valid triple with its whole Aitken correction as the
-    error, else the exit time at tolerance with error |t(tol) - t(10 tol)|. An estimate
-    below ``lower_bound`` (a known exit time) is raised to it, the gap added to the error.
+    error, else the exit time at tolerance with error |t(tol) - t(10 tol)|. With
+    ``tail_fallback`` (the usable levels are those of one phase interval, whose tail may be a
+    few steps long) the last fallback is instead the deepest usable exit, with the time the
+    usable levels span as its error. An estimate below ``lower_bound`` (a known exit time) is
+    raised to it, the gap added to the error.
     """
     count = times.shape[0]
     if usable is None:
@@ -241,11 +263,19 @@ def extrapolated_settling_time(times, usable=None, min_gap=0.0, lower_bound=0.0)
     lowest = jnp.argmax(triple)
     has_triple = jnp.any(triple)
     t0, t1 = times[TOL_INDEX], times[TOL_INDEX + 1]
-    estimate = jnp.where(has_window, aitken_all[best], jnp.where(has_triple, aitken_all[lowest], t0))
+    last_estimate, last_error = t0, jnp.abs(t0 - t1)
+    if tail_fallback:
+        in_tail = usable & jnp.isfinite(times)
+        deepest = jnp.max(jnp.where(in_tail, times, -jnp.inf))
+        earliest = jnp.min(jnp.where(in_tail, times, jnp.inf))
+        found = jnp.any(in_tail)
+        last_estimate = jnp.where(found, deepest, t0)
+        last_error = jnp.where(found, deepest - earliest, last_error)
+    estimate = jnp.where(has_window, aitken_all[best], jnp.where(has_triple, aitken_all[lowest], last_estimate))
     error = jnp.where(
         has_window,
         ERROR_SAFETY * disagreement[best],
-        jnp.where(has_triple, jnp.abs(aitken_all[lowest] - times[lowest]), jnp.abs(t0 - t1)),
+        jnp.where(has_triple, jnp.abs(aitken_all[lowest] - times[lowest]), last_error),
     )
     error = jnp.where(estimate < lower_bound, jnp.maximum(error, lower_bound - estimate), error)
     estimate = jnp.maximum(estimate, lower_bound)
@@ -268,21 +298,43 @@ def decay_exponent(times, usable, min_gap=0.0, default=1.0):
     return jnp.where(found, jnp.clip(exponent, MIN_EXPONENT, MAX_EXPONENT), default)
 
 
-def settling_estimate(carry: SettlingCarry, levels, h, passes=2, horizon=None):
-    """(time at tol, extrapolated settling time, its error estimate) of one trajectory.
+def tail_interval_levels(carry: SettlingCarry, usable, h, interval):
+    """The usable levels whose exits lie in the same phase interval as the deepest usable exit.
 
-    An extrapolated time beyond ``horizon`` (t1) is reported as t1, its excess added to the
-    error: the run did not see the arrival (ρ̄ shrinking by a factor per period instead of
-    reaching 0 gave 834 s on an 8 s horizon).
-
-    The first pass interpolates the norm linearly within the crossing step; its ladder
-    gives the decay exponent p, and the later passes interpolate n^p instead, which removes
-    the O(h²) interpolation bias the linear pass leaves at the lowest levels (where the
-    curve n(t) ~ (T-t)^{1/p} is most curved relative to the step).
+    A periodic law's closed loop changes at every switch kT, kT + T/2 (phase 1 steers the
+    underactuated part, phase 2 the rest), so exit times on either side of a switch do not
+    follow one power law t(ε) = T* - C ε^p: the final descent to the origin is the tail, and
+    it lives in one interval. Returns ``(restricted usable levels, index of that interval)``;
+    with ``interval = None`` (autonomous laws: one phase) the levels are returned unchanged.
     """
-    usable = usable_levels(carry, levels)
+    if interval is None:
+        return usable, jnp.zeros((), jnp.int32)
+    index = jnp.floor((carry.t_above + 0.5 * h) / interval)
+    deepest = jnp.argmax(usable)  # the lowest usable level (levels are in increasing order)
+    return usable & (index == index[deepest]), index[deepest].astype(jnp.int32)
+
+
+def settling_estimate(carry: SettlingCarry, levels, h, passes=2, horizon=None, interval=None,
+                      arrival_phase=None, n_phases=2):
+    """(time at tol, extrapolated settling time, its error estimate, tail spans a switch).
+
+    Periodic laws (``interval``: the length T/2 of their phase intervals; ``None`` for
+    autonomous laws) arrive at the origin in their ``arrival_phase`` (phase 2 of the paper's
+    laws: phase 1 steers the underactuated part and leaves x1 to phase 2). The extrapolation
+    uses only the levels exited within the interval of the final descent
+    (:func:`tail_interval_levels`). The time is not extrapolated across a switch; instead
+    the flag is set and:
+
+    - the final descent ended in another phase (the remaining coordinates contribute less
+      than the deepest usable level, so their arrival leaves no trace on the ladder): the
+      arrival is taken at the start of the next arrival-phase interval or the latest known
+      exit if later, its error the time from that start (at least one step);
+    - a single level was exited in the tail's interval: that exit, its error the time the
+      tail has spent in the interval.
+    """
     times = exit_times(carry, levels, h)
     time_at_tol = times[TOL_INDEX]
+    usable, tail_index = tail_interval_levels(carry, usable_levels(carry, levels) & jnp.isfinite(times), h, interval)
     for _ in range(passes - 1):
         times = exit_times(carry, levels, h, decay_exponent(times, usable, GAP_STEPS * h))
     # the state reaches the origin only after leaving every ball for good: the exit time at tol
@@ -292,16 +344,40 @@ def settling_estimate(carry: SettlingCarry, levels, h, passes=2, horizon=None):
     # floor a 2-cycle straddling a level, or a reference solver's own residual, delays its exit
     trusted = usable & jnp.isfinite(times)
     latest_exit = jnp.maximum(time_at_tol, jnp.max(jnp.where(trusted, times, 0.0)))
-    settling_time, error = extrapolated_settling_time(times, usable, GAP_STEPS * h, latest_exit)
+    settling_time, error = extrapolated_settling_time(times, usable, GAP_STEPS * h, latest_exit,
+                                                      tail_fallback=interval is not None)
     # the ladder measures the tail, not the integrator's own error; a floor of STEP_ERROR
     # steps keeps the estimate honest where the ladder is geometric to many digits (the DI
     # laws in the homogeneous norm: ladder 1.7e-7, actual RK4 error 9.4e-7 at h = 1e-3)
     error = jnp.maximum(error, STEP_ERROR * h)
+    spans_switch = jnp.bool_(False)
+    if interval is not None:
+        found = jnp.any(usable)
+        single = found & (jnp.sum(usable) < 2)
+        interval_start = tail_index.astype(h.dtype) * interval
+        settling_time = jnp.where(single, latest_exit, settling_time)
+        error = jnp.where(single, jnp.maximum(error, latest_exit - interval_start), error)
+        spans_switch = single
+        if arrival_phase is not None:
+            # the descent ended in a phase that leaves a coordinate to the arrival phase (x1 of the
+            # unicycle, whose share of ρ̄ can be below every level) when the norm sat above the
+            # floor at the end of that interval; at the floor, it arrived there (x1 = 0 already)
+            deepest = jnp.argmax(usable)
+            stalled = carry.n_end[deepest] > FLOOR_MARGIN * carry.window_second
+            wrong_phase = found & (tail_index % n_phases != arrival_phase) & stalled
+            ahead = (arrival_phase - tail_index) % n_phases
+            arrival_start = (tail_index + ahead).astype(h.dtype) * interval
+            # not before a known exit (tol's, crossed as x1 leaves the ball in phase 2)
+            arrival = jnp.maximum(arrival_start, latest_exit)
+            settling_time = jnp.where(wrong_phase, arrival, settling_time)
+            error = jnp.where(wrong_phase, jnp.maximum(h, arrival - arrival_start), error)
+            spans_switch = spans_switch | wrong_phase
     if horizon is not None:
         beyond = jnp.isfinite(settling_time) & (settling_time > horizon)
         error = jnp.where(beyond, jnp.maximum(error, settling_time - horizon), error)
         settling_time = jnp.where(beyond, horizon, settling_time)
-    return time_at_tol, settling_time, error
+    return time_at_tol, settling_time, error, spans_switch
+
 
 
 def classify(carry: SettlingCarry, time_at_tol, chatter_ratio=0.1, decrease_ratio=0.5):

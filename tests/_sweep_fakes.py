@@ -16,7 +16,8 @@ def fake_simulate(system, law, x0, **kwargs):
     fields = dict(
         converged=converged, status=status, settling_time=np.where(converged, product, np.inf),
         settling_time_error=0.01 * product, settling_time_at_tol=0.9 * product, max_norm=product + 1,
-        final_norm=0 * product, floor=0 * product + 1e-9,
+        final_norm=0 * product, floor=0 * product + 1e-9, reexcited=np.zeros(product.shape, np.int8),
+        tail_spans_switch=np.zeros(product.shape, np.int8),
         certified=converged.astype(np.int8), settling_time_refined=np.where(converged, product, np.inf),
         status_refined=status,
     )

@@ -1,5 +1,6 @@
 """Settling times against exact answers and an independent DOP853 reference."""
 
+import jax.numpy as jnp
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
@@ -127,9 +128,10 @@ def test_di_modified_against_diffrax_reference():
     assert np.all(relative < 5e-3), relative
 
 
-def test_extrapolation_beyond_the_horizon_is_capped_and_flagged():
+def test_kappa2_near_zero_on_the_slice_stays_within_the_horizon_with_an_honest_bar():
     # κ2 = -0.05 on the paper's slice: ρ̄ shrinks by a factor per period instead of reaching 0
-    # within 4T, so the ladder's Aitken estimate ran to 834 s on an 8 s horizon before the cap
+    # within 4T; a ladder spanning the switches once extrapolated to 834 s on an 8 s horizon.
+    # Extrapolating within the final descent's phase interval keeps the time inside it.
     law = laws.unicycle(T=2, nu=0.5, kappa1=-0.5, kappa2=-0.05, l=3, k1=10, k2=5, k3=5)
     x0 = np.array([[0.0, 0.15, -0.15], [0.0, -0.3, 0.15], [0.0, 0.3, 0.3]])
     result = simulate(systems.unicycle(), law, x0, periods=4, steps_per_half_period=200,
@@ -138,7 +140,27 @@ def test_extrapolation_beyond_the_horizon_is_capped_and_flagged():
     assert np.any(settled)
     assert np.all(result.settling_time[settled] <= 8.0)
     assert np.all(result.settling_time_at_tol[settled] <= result.settling_time[settled])
-    capped = result.settling_time[settled] == 8.0
-    assert np.any(capped)
+    # the tail could not be resolved within one interval: flagged, and the bar reaches back to
+    # the start of the phase-2 interval it was placed in
+    flagged = result.tail_spans_switch[settled] == 1
+    assert np.all(flagged)
+    start = np.floor(result.settling_time[settled] / 1.0) * 1.0
+    assert np.all(result.settling_time_error[settled] >= result.settling_time[settled] - start - 1e-12)
+
+
+def test_extrapolation_beyond_the_horizon_is_capped_and_flagged():
+    # a synthetic tail n(t) = (10 - t)^5 seen until t1 = 8: three ladder exits before t1 are
+    # geometric enough for Aitken to place the arrival near 10, after the horizon
+    h, horizon = 0.01, 8.0
+    levels = settling.levels_for(jnp.asarray(100.0))
+    carry = settling.init_carry(jnp.asarray(10.0**5), levels)
+    for k in range(1, int(horizon / h) + 1):
+        t = k * h
+        carry = settling.update_carry(carry, t, jnp.asarray((10.0 - t) ** 5), levels, False, False)
+    time_at_tol, settling_time, error, _ = settling.settling_estimate(carry, levels, jnp.asarray(h), horizon=horizon)
+    assert float(time_at_tol) == pytest.approx(10 - 10**0.4, abs=h)
+    assert float(settling_time) == horizon  # capped
     # where capped, the error estimate says the arrival was not seen (it spans past the horizon)
-    assert np.all(result.settling_time_error[settled][capped] > 8.0 - result.settling_time_at_tol[settled][capped])
+    assert float(error) > horizon - float(time_at_tol)
+    uncapped = settling.settling_estimate(carry, levels, jnp.asarray(h))[1]
+    assert float(uncapped) > horizon

@@ -232,6 +232,12 @@ class TwoPhasePeriodicLaw(FeedbackLaw):
     Subclasses have a parameter ``T`` and define ``phase_1(x)`` and ``phase_2(x)``.
     """
 
+    #: the phase (0-based) whose closed loop brings the state to the origin: phase 2 for the
+    #: paper's laws (phase 1 steers the underactuated part, the drift coordinate x1 is left to
+    #: phase 2); the settling estimate does not place an arrival elsewhere unless the state was
+    #: already at its floor (``stabjax.settling.settling_estimate``)
+    arrival_phase = 1
+
     @property
     def period(self):
         return self.T

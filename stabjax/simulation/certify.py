@@ -6,6 +6,11 @@ import numpy as np
 
 #: certification also requires settling-time error estimates within this fraction of the time
 CERTIFY_ERROR_RTOL = 0.1
+#: the step's share of a checked settling time's error: this times |t(h) - t(h/2)|. For order p
+#: the error of t(h) is 2^p/(2^p - 1) |t(h) - t(h/2)|: 2 at p = 1, 2.9 at p = 0.6. At the non-smooth
+#: origin the observed order of settling times is about 1 for every method (RK4 included: 0.98 at
+#: the paper's unicycle point), so 3 leaves room for an order down to 0.6
+STEP_ERROR_FACTOR = 3.0
 
 
 def certification_sample(total: int, certify, seed: int) -> np.ndarray:
@@ -19,12 +24,15 @@ def certification_sample(total: int, certify, seed: int) -> np.ndarray:
 
 
 def certify_pairs(run, plan, metrics, certify, rtol, seed, pair_param, pair_state, dt_values, n_states):
-    """Re-run the chosen pairs at dt/2; returns ``(certified, refined time, refined status, refined floor)``.
+    """Re-run the chosen pairs at dt/2.
+
+    Returns ``(certified, refined time, refined status, refined floor, step error)``.
 
     A pair is certified when both runs have the same status and, where both settled, their
     settling times agree (relative ``rtol``, or within half a coarse step) and both error
     estimates are within ``CERTIFY_ERROR_RTOL`` of the time (or half a step). Unchecked
-    pairs get -1 / NaN.
+    pairs get -1 / NaN. ``step error`` is ``STEP_ERROR_FACTOR`` |t(h) - t(h/2)| where both
+    runs settled (NaN elsewhere): the part of the coarse time's error the ladder cannot see.
     """
     total = pair_param.size
     chosen = certification_sample(total, certify, seed)
@@ -52,4 +60,6 @@ def certify_pairs(run, plan, metrics, certify, rtol, seed, pair_param, pair_stat
     refined_status[chosen] = refined.status
     refined_floor = np.full(total, np.nan)
     refined_floor[chosen] = refined.floor
-    return certified, refined_time, refined_status, refined_floor
+    step_error = np.full(total, np.nan)
+    step_error[chosen] = np.where(both_settled, STEP_ERROR_FACTOR * time_gap, np.nan)
+    return certified, refined_time, refined_status, refined_floor, step_error

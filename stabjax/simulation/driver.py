@@ -172,10 +172,14 @@ def simulate(
         return np.asarray(a).reshape(result_shape + np.shape(a)[1:])
 
     certified = refined_time = refined_status = refined_floor = None
+    settling_time_error = shaped(metrics.settling_time_error)
     if certify:
-        certified, refined_time, refined_status, refined_floor = map(shaped, certify_pairs(
+        certified, refined_time, refined_status, refined_floor, step_error = map(shaped, certify_pairs(
             run, plan, metrics, certify, certify_rtol, seed, pair_param, pair_state, dt_values, n_states
         ))
+        # where the step was halved, the error bar covers the step as well as the ladder
+        settling_time_error = np.where(np.isfinite(step_error), np.fmax(settling_time_error, step_error),
+                                       settling_time_error)
 
     status = shaped(metrics.status)
     counts = np.bincount(status.ravel(), minlength=len(Status))
@@ -188,7 +192,7 @@ def simulate(
         )
     return SimulationResult(
         settling_time=shaped(metrics.settling_time),
-        settling_time_error=shaped(metrics.settling_time_error),
+        settling_time_error=settling_time_error,
         settling_time_at_tol=shaped(metrics.settling_time_at_tol),
         converged=status == Status.SETTLED,
         status=status,
@@ -196,6 +200,8 @@ def simulate(
         final_norm=shaped(metrics.final_norm),
         max_norm=shaped(metrics.max_norm),
         floor=shaped(metrics.floor),
+        reexcited=shaped(metrics.reexcited),
+        tail_spans_switch=shaped(metrics.tail_spans_switch),
         certified=certified,
         settling_time_refined=refined_time,
         status_refined=refined_status,

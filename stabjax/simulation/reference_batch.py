@@ -15,7 +15,7 @@ import jax.numpy as jnp
 from .. import settling
 from ..norms import settling_norm
 from .batch import phase_fields, settling_weights, step_size
-from .metrics import metrics_from_carry, window_bounds
+from .metrics import SETTLING_CANDIDATES, choose_first_settling, metrics_from_carry, new_candidate, window_bounds
 from .plan import StepPlan
 from .schedule import run_schedule
 
@@ -40,19 +40,42 @@ def _reference_one(params, x0, horizon, tol, blowup, plan: StepPlan, norm, refer
     norms = settling_norm(xs, weights, norm)
     finite = jnp.all(jnp.isfinite(xs), axis=-1) & (jnp.max(jnp.abs(xs), axis=-1) <= blowup)
 
-    def observe(carry, inputs):
+    period_steps = 2 * S
+
+    def observe(state, inputs):
+        carry, candidates, sizes, count = state
         k, size = inputs
         t = k.astype(step.dtype) * step
         carry = settling.update_carry(carry, t, size, levels, (k > first_start) & (k <= second_start), k > second_start)
-        return carry, None
+        if plan.periodic:
+            interval_end = k % S == 0
+            exited_here = interval_end & (carry.t_above >= (k - S).astype(step.dtype) * step - 0.5 * step)
+            carry = settling.close_interval(carry, exited_here, size)
+            # a period end within tol: a first-settling candidate (see ``metrics``)
+            newly = (k % period_steps == 0) & new_candidate(size, tol, count) & ~carry.diverged
+            slot = (jnp.arange(SETTLING_CANDIDATES) == count) & newly
+            candidates = jax.tree.map(
+                lambda slots, now: jnp.where(slot.reshape((-1,) + (1,) * jnp.ndim(now)), now[None], slots),
+                candidates, carry,
+            )
+            sizes = jnp.where(slot, size, sizes)
+            count = count + newly.astype(jnp.int32)
+        return (carry, candidates, sizes, count), None
 
-    carry, _ = jax.lax.scan(
-        observe,
-        settling.init_carry(settling_norm(x0, weights, norm), levels),
-        (jnp.arange(1, total + 1), jnp.where(finite, norms, blowup)),
-    )
-    carry = carry._replace(diverged=~jnp.all(finite))
-    return metrics_from_carry(carry, xs[-1], norms[-1], levels, step, total * step, solver_ok)
+    carry0 = settling.init_carry(settling_norm(x0, weights, norm), levels)
+    candidates0 = jax.tree.map(lambda a: jnp.zeros((SETTLING_CANDIDATES,) + jnp.shape(a), jnp.result_type(a)), carry0)
+    sizes0 = jnp.zeros((SETTLING_CANDIDATES,), carry0.max_norm.dtype)
+    state0 = (carry0, candidates0, sizes0, jnp.int32(0))
+    sizes = jnp.where(finite, norms, blowup)
+    (carry, candidates, kept_sizes, count), _ = jax.lax.scan(observe, state0, (jnp.arange(1, total + 1), sizes))
+    diverged = ~jnp.all(finite)
+    carry = carry._replace(diverged=diverged)
+    first, _, settled_once = choose_first_settling(candidates, kept_sizes, count, levels, carry.window_second)
+    first = first._replace(diverged=diverged)
+    interval = S * step if plan.periodic else None
+    return metrics_from_carry(carry, xs[-1], norms[-1], levels, step, total * step, solver_ok, first=first,
+                              settled_once=settled_once, interval=interval,
+                              arrival_phase=getattr(law, "arrival_phase", None) if plan.periodic else None)
 
 
 @eqx.filter_jit

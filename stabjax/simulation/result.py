@@ -18,6 +18,12 @@ class SimulationResult:
 
     Arrays have shape ``batch_shape + (N,)`` (``final_state``: ``batch_shape + (N, n)``),
     where ``batch_shape`` is the broadcast shape of the law's (and system's) parameters.
+
+    ``settling_time`` is the arrival at the origin, extrapolated within the phase interval of
+    the final descent of the first settling (``simulation.metrics``); ``settling_time_at_tol``
+    the time after which the trajectory stays within tol until t1; ``reexcited`` (int8) marks
+    trajectories that left the tol ball after their first settling, ``tail_spans_switch``
+    (int8) those whose tail could not be extrapolated within one phase interval.
     """
 
     settling_time: np.ndarray
@@ -29,6 +35,8 @@ class SimulationResult:
     final_norm: np.ndarray
     max_norm: np.ndarray
     floor: np.ndarray
+    reexcited: np.ndarray
+    tail_spans_switch: np.ndarray
     certified: np.ndarray | None
     settling_time_refined: np.ndarray | None
     status_refined: np.ndarray | None
@@ -54,8 +62,9 @@ class SimulationResult:
             "steps": self.steps,
             "settling_levels": f"tol*10**j, j=-{settling.BELOW_TOL}..{settling.LEVELS_ABOVE - 1}",
             "settling_extrapolation": (
-                "Aitken delta-squared over the exit times of the lowest three ladder levels "
-                f"above {settling.FLOOR_MARGIN:g} x floor, power-law interpolation within the step"
+                "Aitken delta-squared over the exit times of the ladder levels above "
+                f"{settling.FLOOR_MARGIN:g} x floor exited within the phase interval of the final descent of "
+                "the first settling (first period end within tol), power-law interpolation within the step"
             ),
         }
         if self.steps_per_half_period is not None:

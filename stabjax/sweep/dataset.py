@@ -21,9 +21,13 @@ from .runner import SweepResult
 from .spec import build_system
 
 _VARIABLES = {
-    "settling_time": ("s", "settling time (extrapolated to tolerance 0; inf when not settled)"),
+    "settling_time": ("s", "settling time: first arrival at the origin, extrapolated to tolerance 0 within the "
+                           "phase interval of the final descent (inf when not settled)"),
     "settling_time_error": ("s", "error estimate of the settling time"),
-    "settling_time_at_tol": ("s", "last exit time from the tolerance ball"),
+    "settling_time_at_tol": ("s", "last exit time from the tolerance ball: settled from then until the horizon"),
+    "reexcited": ("1", "left the tolerance ball again after the first settling (1) or not (0)"),
+    "tail_spans_switch": ("1", "the final descent could not be extrapolated within one phase interval (1): "
+                               "time placed at the arrival phase or the latest exit, error bar to match"),
     "converged": ("1", "settled within tolerance by the horizon"),
     "status": ("1", "trajectory status"),
     "max_norm": ("1", "peak settling norm (attribute norm) along the trajectory"),

@@ -32,11 +32,11 @@ from .spec import Spec, SpecError, build_system
 
 #: per-trajectory result fields copied from ``SimulationResult``
 FIELDS = ("settling_time", "settling_time_error", "settling_time_at_tol", "converged", "status",
-          "max_norm", "final_norm", "floor")
+          "max_norm", "final_norm", "floor", "reexcited", "tail_spans_switch")
 #: extra fields when certification is on
 CERTIFY_FIELDS = ("certified", "settling_time_refined", "status_refined")
 MANIFEST = "manifest.json"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # 2: reexcited, tail_spans_switch
 
 
 def source_digest(package_dir=None) -> str:
@@ -328,7 +328,8 @@ def execute(plan: SweepPlan, simulate=None, partial_dir=None, progress=None, aft
 
 
 def _dtype(name):
-    return np.int8 if name in ("converged", "status", "certified", "status_refined") else np.float64
+    return np.int8 if name in ("converged", "status", "certified", "status_refined", "reexcited",
+                               "tail_spans_switch") else np.float64
 
 
 def _bisect(plan, law_plan, results, simulate, partial_dir):

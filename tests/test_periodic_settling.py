@@ -1,0 +1,79 @@
+"""Settling times of the periodic laws: the phase-aware estimate against an independent reference,
+certification, and horizons longer than the settling."""
+
+import warnings
+
+import numpy as np
+import pytest
+
+from stabjax import laws, simulate, systems
+
+from _unicycle_reference import reference_settling_times
+
+# the paper's planned figure (fig:simu1): T = 2, ν = 0.5, κ1 = -0.5, κ2 = -0.1, l = 3, k1 = 10, k2 = k3 = 5
+PAPER = dict(T=2.0, nu=0.5, kappa1=-0.5, kappa2=-0.1, l=3.0, k1=10.0, k2=5.0, k3=5.0)
+TOL = 1e-4
+#: the ladder reaches tol·10^-4; the reference resolves the arrival to the same depth
+DEPTH = TOL * 1e-4
+
+
+@pytest.fixture(scope="module")
+def paper_point():
+    x0 = np.random.default_rng(1).uniform(-0.2, 0.2, size=(24, 3))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        result = simulate(systems.unicycle(), laws.unicycle(**PAPER), x0, periods=5, steps_per_half_period=500,
+                          method="semi_implicit_euler", tol=TOL, certify=True)
+    # numpy RK4 at a step 8x finer, the exact phase-2 tail of x1 (tests/_unicycle_reference.py)
+    reference = reference_settling_times(PAPER, x0, periods=5, steps_per_half_period=8 * 500, depth=DEPTH)
+    return x0, result, reference
+
+
+def test_paper_point_intervals_contain_the_reference(paper_point):
+    _, result, reference = paper_point
+    assert np.all(np.isfinite(reference)) and np.all(result.converged)
+    gap = np.abs(result.settling_time - reference)
+    contains = gap <= result.settling_time_error
+    # measured: 23 of 24 here, 59 of 60 on 60 states (the miss: a phase 1 that ends with x3 ~ 1e-5,
+    # where the step decides whether x2 is left for the next period)
+    assert contains.mean() >= 0.95, (gap, result.settling_time_error)
+    assert np.mean(gap <= 5e-3 * reference) >= 0.95
+    # the bars are not vacuous: a few milliseconds on times of 3 to 7 s
+    assert np.median(result.settling_time_error) < 2e-2
+
+
+def test_paper_point_times_are_certified(paper_point):
+    _, result, _ = paper_point
+    assert np.mean(result.certified[result.converged] == 1) >= 0.95
+
+
+def test_paper_point_arrivals_are_in_phase_2(paper_point):
+    # x1 is not steered in phase 1 (ẋ1 = |x2|^ν cos x3 >= 0 there): the arrivals lie in (kT + T/2, (k+1)T]
+    _, result, reference = paper_point
+    phase_2 = np.mod(result.settling_time, PAPER["T"]) >= PAPER["T"] / 2 - 1e-12
+    assert np.all(phase_2[np.isfinite(reference)])
+    # and the time after which the state stays in the tol ball is not after the arrival
+    assert np.all(result.settling_time_at_tol <= result.settling_time + 1e-12)
+
+
+def test_a_longer_horizon_does_not_move_the_settling_time():
+    # RK4 at h = 5e-3 leaves floors that the next phase 1 re-excites (x1 driven by |x2|^ν):
+    # the first settling is kept, and the re-excited trajectories are flagged
+    x0 = np.random.default_rng(1).uniform(-0.2, 0.2, size=(60, 3))
+    runs = {}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        for periods in (3, 6):
+            runs[periods] = simulate(systems.unicycle(), laws.unicycle(**PAPER), x0, periods=periods,
+                                     steps_per_half_period=200, method="rk4", tol=1e-6)
+    short, long = runs[3], runs[6]
+    settled_early = short.converged & (short.settling_time < 5.5)
+    assert settled_early.sum() >= 10
+    assert np.all(long.converged[settled_early])
+    np.testing.assert_allclose(long.settling_time[settled_early], short.settling_time[settled_early],
+                               atol=1e-9, rtol=0)
+    reexcited = long.reexcited == 1
+    assert reexcited.any()  # measured: 8 of 60
+    # re-excited: the ball is left again after the arrival, so "stays settled from" comes later
+    assert np.all(long.settling_time_at_tol[reexcited] > long.settling_time[reexcited] + PAPER["T"] / 2)
+    assert np.all(long.reexcited[~long.converged] == 0)
