@@ -15,7 +15,7 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 run: $(STAMP)
-	$(BIN)/stabjax sweep sweeps/unicycle_paper.toml -o results/unicycle_paper.nc
+	$(BIN)/stabjax sweep sweeps/unicycle_paper.toml -o results/unicycle_paper.nc --overwrite
 	$(BIN)/stabjax plot results/unicycle_paper.nc -o results/unicycle_paper.png
 	@echo "wrote results/unicycle_paper.nc and results/unicycle_paper.png"
 

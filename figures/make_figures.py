@@ -46,7 +46,7 @@ def sweep_figures(spec_path: Path, force: bool) -> list[Path]:
     result.parent.mkdir(exist_ok=True)
     if force or not result.exists():
         print(f"sweep {spec_path.name} -> {result.relative_to(ROOT)}", flush=True)
-        sweep_to_file(spec_path, result)
+        sweep_to_file(spec_path, result, overwrite=True)
     ds = open_result(result)
     kind = plots.choose_kind(ds)
     if stem in FACETS:

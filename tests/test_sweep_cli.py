@@ -149,3 +149,45 @@ def test_two_devices_match_one(tmp_path):
     assert outputs[1].attrs["device"] == "cpu x2" and outputs[0].attrs["device"] == "cpu x1"
     for name in ("settling_time", "status", "max_norm", "final_norm"):
         np.testing.assert_array_equal(outputs[0][name].values, outputs[1][name].values)
+
+
+def test_an_existing_output_is_refused_and_a_foreign_one_never_replaced(tmp_path):
+    spec = write(tmp_path, TINY)
+    runner = CliRunner()
+    # a folder named like a Zarr output, holding someone's files: never removed
+    foreign = tmp_path / "mine.zarr"
+    foreign.mkdir()
+    (foreign / "notes.txt").write_text("not stabjax's")
+    for extra in ([], ["--overwrite"]):
+        result = runner.invoke(main, ["sweep", str(spec), "-o", str(foreign), "-q", *extra])
+        assert result.exit_code == 2, result.output
+        assert str(foreign) in result.output and "Traceback" not in result.output
+        assert (foreign / "notes.txt").read_text() == "not stabjax's"
+    assert not (tmp_path / "mine.zarr.partial").exists()  # refused before any work
+    # a foreign file under a NetCDF name: refused with and without --overwrite
+    text = tmp_path / "table.nc"
+    text.write_text("x,y\n1,2\n")
+    for extra in ([], ["--overwrite"]):
+        result = runner.invoke(main, ["sweep", str(spec), "-o", str(text), "-q", *extra])
+        assert result.exit_code == 2 and str(text) in result.output, result.output
+        assert text.read_text() == "x,y\n1,2\n"
+    # our own result: refused without --overwrite, replaced with it
+    out = tmp_path / "tiny.nc"
+    assert runner.invoke(main, ["sweep", str(spec), "-o", str(out), "-q"]).exit_code == 0
+    stamp = out.stat().st_mtime_ns
+    again = runner.invoke(main, ["sweep", str(spec), "-o", str(out), "-q"])
+    assert again.exit_code == 2 and "--overwrite" in again.output and out.stat().st_mtime_ns == stamp
+    replaced = runner.invoke(main, ["sweep", str(spec), "-o", str(out), "-q", "--overwrite"])
+    assert replaced.exit_code == 0, replaced.output
+    assert open_result(out)["settling_time"].shape == (3, 40)
+
+
+def test_a_foreign_partial_directory_is_never_removed(tmp_path):
+    spec = write(tmp_path, TINY)
+    partial = tmp_path / "tiny.nc.partial"
+    partial.mkdir()
+    (partial / "keep.me").write_text("data")
+    for extra in ([], ["--restart"]):
+        result = CliRunner().invoke(main, ["sweep", str(spec), "-o", str(tmp_path / "tiny.nc"), "-q", *extra])
+        assert result.exit_code == 2 and "not a stabjax partial" in result.output
+        assert (partial / "keep.me").read_text() == "data"

@@ -19,8 +19,9 @@ from ._errors import translate_errors
 @click.option("--restart", is_flag=True, help="Discard an unfinished run in OUT.partial/ instead of resuming it (needed when the "
                    "spec or the stabjax source changed since it started).")
 @click.option("--check", is_flag=True, help="Only validate the spec and print the plan.")
+@click.option("--overwrite", is_flag=True, help="Replace OUT if it exists and is a stabjax result (never another file).")
 @translate_errors
-def command(spec, output, quiet, restart, check):
+def command(spec, output, quiet, restart, check, overwrite):
     """Run every parameter point × initial condition of the sweep described in SPEC.
 
     SPEC is a TOML file (see docs/sweeps.md and the examples in sweeps/). Results are
@@ -28,8 +29,6 @@ def command(spec, output, quiet, restart, check):
     same command again to continue from the finished chunks. The final file is written
     under a temporary name and renamed when complete. Exit status 2 on a bad spec.
     """
-    import shutil
-
     from .. import sweep as sweep_lib
 
     loaded = sweep_lib.load_spec(spec)
@@ -40,10 +39,9 @@ def command(spec, output, quiet, restart, check):
                    f"({sum(law.n_points for law in plan.laws)} parameter points x {len(plan.initial_conditions.x0)} "
                    "initial conditions)")
         return
+    sweep_lib.check_output(output, overwrite)  # before any work
     partial = sweep_lib.partial_path(output)
-    if restart and partial.exists():
-        shutil.rmtree(partial)
-    resuming = partial.exists()
+    resuming = partial.exists() and not restart
     show = not quiet and sys.stderr.isatty()
     bar = None
     if show:
@@ -60,7 +58,7 @@ def command(spec, output, quiet, restart, check):
         with warnings.catch_warnings():
             if quiet:
                 warnings.simplefilter("ignore")
-            dataset = sweep_lib.sweep_to_file(loaded, output, progress=progress)
+            dataset = sweep_lib.sweep_to_file(loaded, output, progress=progress, restart=restart, overwrite=overwrite)
     except KeyboardInterrupt:
         if bar is not None:
             bar.close()

@@ -43,7 +43,9 @@ def certify_pairs(run, plan, metrics, certify, rtol, seed, pair_param, pair_stat
     h = step[pair_param[chosen]] if step is not None else float(dt_values)
     same_status = coarse_status == refined.status
     both_settled = np.isfinite(coarse_time) & np.isfinite(refined.settling_time)
-    time_gap = np.abs(coarse_time - refined.settling_time)
+    time_gap = np.full(coarse_time.shape, np.inf)  # inf - inf would warn where neither settled
+    np.subtract(coarse_time, refined.settling_time, out=time_gap, where=both_settled)
+    time_gap = np.abs(time_gap)
     allowed = np.maximum(rtol * np.abs(refined.settling_time), 0.5 * h)
     # agreement is not enough: where the ladder could not extrapolate (error estimate as large
     # as the tail) both runs report nearly the same exit time, and the shared bias goes unseen

@@ -184,10 +184,11 @@ def simulate(
     status = shaped(metrics.status)
     counts = np.bincount(status.ravel(), minlength=len(Status))
     if stepper.fixed_step and counts[Status.CHATTERING]:
+        stiff_advice = "" if method_name == "semi_implicit_euler" else ", use method='semi_implicit_euler'"
         warnings.warn(
             f"{counts[Status.CHATTERING]} trajectories stalled on a floor above tol = {tol:.3g} "
             f"(largest floor {np.max(shaped(metrics.floor)[status == Status.CHATTERING]):.3g}): raise tol above "
-            "it, refine the step, use method='semi_implicit_euler', or certify to tell a numerical floor from a real one",
+            f"it, refine the step{stiff_advice}, or certify to tell a numerical floor from a real one",
             stacklevel=2,
         )
     return SimulationResult(

@@ -17,7 +17,7 @@ from .basin import (
     settling_time_quantiles,
     wilson_interval,
 )
-from .dataset import build_dataset, open_result, write_dataset
+from .dataset import OutputExistsError, build_dataset, check_output, is_stabjax_result, open_result, write_dataset
 from .runner import execute, plan_sweep, source_digest
 from .spec import Spec, SpecError, load_spec, parse_spec
 
@@ -40,32 +40,50 @@ def partial_path(out) -> Path:
     return out.with_name(out.name.rstrip("/") + ".partial")
 
 
-def sweep_to_file(spec, out, *, simulate=None, progress=None, after_chunk=None, restart=False):
+def _remove_partial(partial: Path) -> None:
+    """Remove a partial-results directory, only if it is one of ours (it holds our manifest)."""
+    if not partial.exists():
+        return
+    if not (partial / "manifest.json").is_file():
+        raise OutputExistsError(f"{partial} exists and is not a stabjax partial-results directory "
+                                "(no manifest.json); stabjax never removes what it did not write")
+    shutil.rmtree(partial)
+
+
+def sweep_to_file(spec, out, *, simulate=None, progress=None, after_chunk=None, restart=False, overwrite=False):
     """Run (or resume) a sweep and write it to ``out``; returns the Dataset.
 
     Finished chunks live in ``OUT.partial/`` until the final file has been written
     (to a temporary name, then renamed), so an interrupted run resumes where it stopped.
     A partial run from another spec or another stabjax source raises :class:`SpecError`;
-    ``restart=True`` discards it first.
+    ``restart=True`` discards it first. An existing ``out`` raises :class:`OutputExistsError`
+    before anything runs, unless ``overwrite=True`` and it is a stabjax result.
     """
+    check_output(out, overwrite)
     partial = partial_path(out)
     if restart:
-        shutil.rmtree(partial, ignore_errors=True)
+        _remove_partial(partial)
+    elif partial.exists() and not (partial / "manifest.json").is_file():
+        raise OutputExistsError(f"{partial} exists and is not a stabjax partial-results directory "
+                                "(no manifest.json): choose another output")
     dataset = run_sweep(spec, simulate=simulate, partial_dir=partial, progress=progress,
                         after_chunk=after_chunk)
-    write_dataset(dataset, out)
-    shutil.rmtree(partial, ignore_errors=True)
+    write_dataset(dataset, out, overwrite=overwrite)
+    _remove_partial(partial)
     return dataset
 
 
 __all__ = [
+    "OutputExistsError",
     "Spec",
     "SpecError",
     "basin_fraction",
     "basin_radius_from_grid",
     "build_dataset",
+    "check_output",
     "execute",
     "load_spec",
+    "is_stabjax_result",
     "open_result",
     "parse_spec",
     "partial_path",

@@ -259,20 +259,59 @@ def is_zarr(path) -> bool:
     return str(path).rstrip("/").endswith(".zarr")
 
 
-def write_dataset(dataset: xr.Dataset, path):
-    """Write to a temporary name next to ``path``, then rename (a partial file never looks complete)."""
+class OutputExistsError(ValueError):
+    """The output path exists and may not be replaced (names the path and what to do)."""
+
+
+def is_stabjax_result(path) -> bool:
+    """Whether ``path`` holds a results file stabjax wrote (its ``stabjax_version`` attribute)."""
     path = Path(path)
+    try:
+        if is_zarr(path):
+            with xr.open_zarr(path) as dataset:
+                return "stabjax_version" in dataset.attrs
+        if not path.is_file():
+            return False
+        with xr.open_dataset(path, engine="h5netcdf") as dataset:
+            return "stabjax_version" in dataset.attrs
+    except Exception:  # noqa: BLE001 - anything unreadable is not ours
+        return False
+
+
+def check_output(path, overwrite: bool = False) -> None:
+    """Refuse an existing output unless ``overwrite``, and never one stabjax did not write."""
+    path = Path(path)
+    if not path.exists():
+        return
+    if not overwrite:
+        raise OutputExistsError(f"output {path} exists; choose another output or pass --overwrite "
+                                "(library: overwrite=True) to replace a stabjax result")
+    if not is_stabjax_result(path):
+        raise OutputExistsError(f"output {path} exists and is not a stabjax result file; stabjax never "
+                                "replaces what it did not write: choose another output")
+
+
+def write_dataset(dataset: xr.Dataset, path, overwrite: bool = False):
+    """Write to a temporary name next to ``path``, then rename (a partial file never looks complete).
+
+    An existing ``path`` is replaced only with ``overwrite`` and only when it is a stabjax result
+    (:func:`check_output`); a foreign file or folder is never touched.
+    """
+    path = Path(path)
+    check_output(path, overwrite)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.writing")
-    if tmp.exists():
+    if tmp.exists():  # a previous write of ours that was interrupted
         shutil.rmtree(tmp) if tmp.is_dir() else tmp.unlink()
     if is_zarr(path):
         dataset.to_zarr(tmp, mode="w")
+        check_output(path, overwrite)
         if path.exists():
             shutil.rmtree(path)
         os.replace(tmp, path)
     else:
         dataset.to_netcdf(tmp, engine="h5netcdf")
+        check_output(path, overwrite)
         os.replace(tmp, path)
 
 
