@@ -8,6 +8,7 @@ import pytest
 import xarray as xr
 
 from stabjax.sweep import SpecError, load_spec, open_result, partial_path, run_sweep, sweep_to_file
+from stabjax.sweep import partial as partial_module
 from stabjax.sweep import runner
 
 from _sweep_fakes import fake_simulate
@@ -29,7 +30,8 @@ def interrupt_after(k):
 
 @pytest.fixture
 def fixed_clock(monkeypatch):
-    monkeypatch.setattr(runner, "_now", lambda: "2026-01-01T00:00:00+00:00")
+    monkeypatch.setattr(partial_module, "now", lambda: "2026-01-01T00:00:00+00:00")
+    monkeypatch.setattr(runner, "now", lambda: "2026-01-01T00:00:00+00:00")
 
 
 def test_resume_gives_identical_file(tmp_path, fixed_clock):
@@ -59,10 +61,10 @@ def test_resume_gives_identical_file(tmp_path, fixed_clock):
 def test_created_comes_from_the_first_start(tmp_path, monkeypatch):
     spec = write(tmp_path, SMALL_CHUNKS)
     out = tmp_path / "out.nc"
-    monkeypatch.setattr(runner, "_now", lambda: "2026-01-01T00:00:00+00:00")
+    monkeypatch.setattr(partial_module, "now", lambda: "2026-01-01T00:00:00+00:00")
     with pytest.raises(Interrupt):
         sweep_to_file(spec, out, simulate=fake_simulate, after_chunk=interrupt_after(1))
-    monkeypatch.setattr(runner, "_now", lambda: "2027-06-01T00:00:00+00:00")
+    monkeypatch.setattr(partial_module, "now", lambda: "2027-06-01T00:00:00+00:00")
     dataset = sweep_to_file(spec, out, simulate=fake_simulate)
     assert dataset.attrs["created"] == "2026-01-01T00:00:00+00:00"
     assert open_result(out).attrs["history"].startswith("2026-01-01")
@@ -83,9 +85,9 @@ def test_refuses_to_resume_chunks_of_another_stabjax_source(tmp_path, monkeypatc
     out = tmp_path / "out.nc"
     with pytest.raises(Interrupt):
         sweep_to_file(spec, out, simulate=fake_simulate, after_chunk=interrupt_after(1))
-    manifest = json.loads((partial_path(out) / runner.MANIFEST).read_text())
-    assert manifest["source_digest"] == runner.source_digest()
-    monkeypatch.setattr(runner, "source_digest", lambda: "0" * 64)  # as if a .py file had changed
+    manifest = json.loads((partial_path(out) / partial_module.MANIFEST).read_text())
+    assert manifest["source_digest"] == partial_module.source_digest()
+    monkeypatch.setattr(partial_module, "source_digest", lambda: "0" * 64)  # as if a .py file had changed
     with pytest.raises(SpecError, match="stabjax source.*--restart"):
         sweep_to_file(spec, out, simulate=fake_simulate)
     calls = []
@@ -189,3 +191,94 @@ def test_rays_basin_radius_by_bisection(tmp_path):
     total = 2.0 + 0.5 - 0.5 + 3 + 10 + 5 + ds.k3.values[:, None] + ds.kappa2.values[None, :]
     np.testing.assert_allclose(ds["basin_radius"].values[..., 0], np.sqrt(3 / total), rtol=1e-5)
     np.testing.assert_allclose(ds["basin_radius"].values[..., 1], 3 / total, rtol=1e-5)
+
+
+def _interrupted(tmp_path, spec, name, chunks=3):
+    out = tmp_path / name
+    with pytest.raises(Interrupt):
+        sweep_to_file(spec, out, simulate=fake_simulate, after_chunk=interrupt_after(chunks))
+    return out, sorted(partial_path(out).glob("L0_*.npz"))
+
+
+def test_damaged_or_foreign_chunks_are_recomputed_the_rest_kept(tmp_path, fixed_clock):
+    spec = write(tmp_path, SMALL_CHUNKS)
+    whole = tmp_path / "whole.nc"
+    sweep_to_file(spec, whole, simulate=fake_simulate)
+    out, chunks = _interrupted(tmp_path, spec, "damaged.nc")
+    assert len(chunks) == 3
+    data = chunks[0].read_bytes()
+    chunks[0].write_bytes(data[: len(data) // 2])  # truncated
+    flipped = bytearray(chunks[1].read_bytes())
+    flipped[len(flipped) // 2] ^= 0x40  # one bit
+    chunks[1].write_bytes(bytes(flipped))
+    calls = []
+
+    def counting(*args, **kwargs):
+        calls.append(1)
+        return fake_simulate(*args, **kwargs)
+
+    with pytest.warns(UserWarning, match="recomputing chunk") as caught:
+        sweep_to_file(spec, out, simulate=counting)
+    named = {str(w.message).split(":")[0] for w in caught if "recomputing chunk" in str(w.message)}
+    assert named == {f"recomputing chunk {chunks[0]}", f"recomputing chunk {chunks[1]}"}
+    plan = runner.plan_sweep(load_spec(spec))
+    assert len(calls) == len(plan.chunks) - 1  # only the third chunk was kept
+    assert out.read_bytes() == whole.read_bytes()
+
+    # a chunk file copied over another (valid file, wrong place): detected by its identity
+    out, chunks = _interrupted(tmp_path, spec, "copied.nc")
+    chunks[1].write_bytes(chunks[0].read_bytes())
+    manifest_path = partial_path(out) / partial_module.MANIFEST
+    manifest = json.loads(manifest_path.read_text())
+    manifest["chunks"][chunks[1].stem] = manifest["chunks"][chunks[0].stem]  # even with a matching checksum
+    manifest_path.write_text(json.dumps(manifest))
+    with pytest.warns(UserWarning, match="holds chunk L0_00000"):
+        sweep_to_file(spec, out, simulate=fake_simulate)
+    assert out.read_bytes() == whole.read_bytes()
+
+
+def test_a_damaged_manifest_names_the_file(tmp_path, fixed_clock):
+    spec = write(tmp_path, SMALL_CHUNKS)
+    out, _ = _interrupted(tmp_path, spec, "manifest.nc")
+    manifest = partial_path(out) / partial_module.MANIFEST
+    manifest.write_text(manifest.read_text()[:40])
+    with pytest.raises(SpecError, match="manifest.json"):
+        sweep_to_file(spec, out, simulate=fake_simulate)
+
+
+def test_a_second_run_on_the_same_output_is_refused_and_a_dead_lock_taken_over(tmp_path, fixed_clock):
+    import os
+    import socket
+    import subprocess
+    import sys
+
+    spec = write(tmp_path, SMALL_CHUNKS)
+    out, _ = _interrupted(tmp_path, spec, "locked.nc")
+    lock = partial_path(out) / partial_module.LOCK
+    # a live process of this host holds the lock: refused, nothing touched
+    holder = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    try:
+        lock.write_text(json.dumps({"host": socket.gethostname(), "pid": holder.pid}))
+        before = sorted(p.name for p in partial_path(out).iterdir())
+        with pytest.raises(SpecError, match=f"pid {holder.pid}"):
+            sweep_to_file(spec, out, simulate=fake_simulate)
+        assert sorted(p.name for p in partial_path(out).iterdir()) == before
+    finally:
+        holder.kill()
+        holder.wait()
+    # the holder is gone: its lock is taken over and the run completes
+    sweep_to_file(spec, out, simulate=fake_simulate)
+    assert out.exists() and not partial_path(out).exists()
+    assert os.getpid() > 0
+
+
+def test_a_run_that_fails_before_its_first_chunk_leaves_nothing(tmp_path):
+    spec = write(tmp_path, SMALL_CHUNKS)
+    out = tmp_path / "failed.nc"
+
+    def broken(*args, **kwargs):
+        raise ValueError("integration.dt: broken on purpose")
+
+    with pytest.raises(ValueError, match="broken on purpose"):
+        sweep_to_file(spec, out, simulate=broken)
+    assert not partial_path(out).exists() and not out.exists()

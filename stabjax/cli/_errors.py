@@ -6,7 +6,7 @@ import click
 
 
 def translate_errors(function):
-    """Decorator for CLI commands: ``ValueError``, ``KeyError``, ``FileNotFoundError`` → ``click.UsageError``."""
+    """Decorator for CLI commands: ``ValueError``, ``KeyError``, ``OSError`` → ``click.UsageError`` (exit 2)."""
 
     @functools.wraps(function)
     def wrapper(*args, **kwargs):
@@ -19,5 +19,8 @@ def translate_errors(function):
         except (ValueError, KeyError) as error:
             message = error.args[0] if error.args else str(error)
             raise click.UsageError(str(message)) from None
+        except OSError as error:  # a full disk, a read-only or missing directory: the path and the cause
+            where = error.filename or "output"
+            raise click.UsageError(f"{where}: {error.strerror or error}") from None
 
     return wrapper

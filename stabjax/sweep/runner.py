@@ -3,24 +3,18 @@
 The work is cut into chunks (a block of parameter points × a block of initial
 conditions, at most ``integration.chunk_size`` trajectories, padded to one shape so one
 compiled function serves them all). With a ``partial_dir`` every finished chunk is saved
-there as an ``.npz`` file (written to a temporary name, then renamed) next to a
-``manifest.json`` holding the spec digest, a digest of the stabjax source and the time the
-run first started; a rerun loads the finished chunks instead of recomputing them, and
-refuses chunks written from another spec or by another stabjax source (``--restart``).
+there (``partial.PartialDirectory``: checksums and identities in the manifest, a lock); a
+rerun loads the finished chunks instead of recomputing them, recomputes damaged or foreign
+ones, and refuses chunks written from another spec or by another stabjax source (``--restart``).
 """
 
 from __future__ import annotations
 
 import dataclasses
-import datetime
-import hashlib
-import json
-import os
-from pathlib import Path
+from contextlib import nullcontext
 
 import numpy as np
 
-from .._version import __version__
 from ..laws import LAWS
 from ..norms import dilate
 from ..simulation import plan_steps
@@ -28,6 +22,7 @@ from ..simulation import simulate as stabjax_simulate
 from ..tolerance import default_tolerance
 from . import basin
 from .initial_conditions import InitialConditions, from_spec
+from .partial import PartialDirectory, now, source_digest  # noqa: F401  (source_digest: re-exported)
 from .spec import Spec, SpecError, build_system
 
 #: per-trajectory result fields copied from ``SimulationResult``
@@ -35,28 +30,6 @@ FIELDS = ("settling_time", "settling_time_error", "settling_time_at_tol", "conve
           "max_norm", "final_norm", "floor", "reexcited", "tail_spans_switch")
 #: extra fields when certification is on
 CERTIFY_FIELDS = ("certified", "settling_time_refined", "status_refined")
-MANIFEST = "manifest.json"
-FORMAT_VERSION = 2  # 2: reexcited, tail_spans_switch
-
-
-def source_digest(package_dir=None) -> str:
-    """SHA-256 over the ``.py`` files of the stabjax package (relative path and bytes, in order).
-
-    Chunks computed by one version of the simulator must not be mixed with chunks of
-    another, even at the same ``__version__`` (an edited checkout), so the resume check
-    hashes the source itself. ``package_dir`` defaults to the installed ``stabjax``.
-    """
-    if package_dir is None:
-        package_dir = Path(__file__).resolve().parent.parent
-    package_dir = Path(package_dir)
-    digest = hashlib.sha256()
-    for path in sorted(package_dir.rglob("*.py")):
-        relative = path.relative_to(package_dir).as_posix()
-        if "__pycache__" in relative:
-            continue
-        digest.update(relative.encode() + b"\0")
-        digest.update(hashlib.sha256(path.read_bytes()).digest())
-    return digest.hexdigest()
 
 
 @dataclasses.dataclass(frozen=True)
@@ -84,6 +57,11 @@ class Chunk:
     @property
     def name(self) -> str:
         return f"L{self.law}_{self.number:05d}"
+
+    @property
+    def identity(self) -> str:
+        """What the chunk covers (a chunk file records it: a file copied over another is detected)."""
+        return f"{self.name}:points {self.points.start}-{self.points.stop}:ics {self.ics.start}-{self.ics.stop}"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -222,69 +200,11 @@ class SweepResult:
     device: str
 
 
-def _now() -> str:
-    return datetime.datetime.now(datetime.timezone.utc).replace(microsecond=0).isoformat()
-
-
 def _device() -> str:
     import jax
 
     devices = jax.local_devices()
     return f"{devices[0].platform} x{len(devices)}"
-
-
-def _save_npz(path: Path, arrays: dict):
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "wb") as handle:
-        np.savez(handle, **arrays)
-        handle.flush()
-        os.fsync(handle.fileno())
-    os.replace(tmp, path)
-
-
-def _load_npz(path: Path):
-    try:
-        with np.load(path) as data:
-            return {k: data[k] for k in data.files}
-    except (OSError, ValueError, EOFError):
-        return None  # damaged: recompute
-
-
-def open_partial(partial_dir: Path, spec: Spec) -> dict:
-    """Create or check the partial-results directory; returns its manifest.
-
-    Raises :class:`SpecError` when the unfinished run there was started from another spec,
-    another manifest format or another stabjax source (``source_digest``).
-    """
-    partial_dir = Path(partial_dir)
-    manifest_path = partial_dir / MANIFEST
-    source = source_digest()
-    if manifest_path.exists():
-        manifest = json.loads(manifest_path.read_text())
-        discard = (f"run again with --restart (library: sweep_to_file(..., restart=True)) to discard "
-                   f"{partial_dir}, or write to another output")
-        if manifest.get("spec_digest") != spec.digest() or manifest.get("format") != FORMAT_VERSION:
-            raise SpecError(
-                spec.source, "(resume)",
-                f"a spec matching the unfinished run in {partial_dir} (it was started from "
-                f"{manifest.get('spec_file')!r} with a different content); {discard}",
-            )
-        if manifest.get("source_digest") != source:
-            raise SpecError(
-                spec.source, "(resume)",
-                f"the stabjax source that wrote the unfinished run in {partial_dir} (started "
-                f"{manifest.get('created')} by stabjax {manifest.get('stabjax_version', '?')}, source "
-                f"{str(manifest.get('source_digest'))[:12]}; this one is {__version__}, source "
-                f"{source[:12]}): its chunks may have been computed by a different simulator; {discard}",
-            )
-        return manifest
-    partial_dir.mkdir(parents=True, exist_ok=True)
-    manifest = {"format": FORMAT_VERSION, "spec_digest": spec.digest(), "spec_file": spec.source,
-                "stabjax_version": __version__, "source_digest": source, "created": _now()}
-    tmp = manifest_path.with_name(MANIFEST + ".tmp")
-    tmp.write_text(json.dumps(manifest, indent=1))
-    os.replace(tmp, manifest_path)
-    return manifest
 
 
 def execute(plan: SweepPlan, simulate=None, partial_dir=None, progress=None, after_chunk=None) -> SweepResult:
@@ -299,32 +219,33 @@ def execute(plan: SweepPlan, simulate=None, partial_dir=None, progress=None, aft
     """
     simulate = simulate or stabjax_simulate
     spec = plan.spec
-    manifest = open_partial(partial_dir, spec) if partial_dir is not None else {"created": _now()}
-    n_ics = len(plan.initial_conditions.x0)
-    fields = FIELDS + (CERTIFY_FIELDS if spec.integration.certify else ())
-    results = [
-        {name: np.empty((law.n_points, n_ics), dtype=_dtype(name)) for name in fields} for law in plan.laws
-    ]
-    total = plan.n_trajectories
-    done = 0
-    computed = 0
-    for chunk in plan.chunks:
-        path = Path(partial_dir) / f"{chunk.name}.npz" if partial_dir is not None else None
-        arrays = _load_npz(path) if path is not None and path.exists() else None
-        if arrays is None or set(arrays) != set(fields):
-            arrays = run_chunk(plan, chunk, simulate)
-            if path is not None:
-                _save_npz(path, arrays)
-            computed += 1
-            if after_chunk is not None:
-                after_chunk(computed)
-        for name in fields:
-            results[chunk.law][name][chunk.points, chunk.ics] = arrays[name]
-        done += (chunk.points.stop - chunk.points.start) * (chunk.ics.stop - chunk.ics.start)
-        if progress is not None:
-            progress(done, total)
-    bisection = [_bisect(plan, law, results[law.index], simulate, partial_dir) for law in plan.laws]
-    return SweepResult(plan, results, bisection, manifest["created"], _device())
+    partial = PartialDirectory(partial_dir, spec) if partial_dir is not None else None
+    with partial if partial is not None else nullcontext():
+        created = partial.manifest["created"] if partial is not None else now()
+        n_ics = len(plan.initial_conditions.x0)
+        fields = FIELDS + (CERTIFY_FIELDS if spec.integration.certify else ())
+        results = [
+            {name: np.empty((law.n_points, n_ics), dtype=_dtype(name)) for name in fields} for law in plan.laws
+        ]
+        total = plan.n_trajectories
+        done = 0
+        computed = 0
+        for chunk in plan.chunks:
+            arrays = partial.load(chunk.name, chunk.identity, fields) if partial is not None else None
+            if arrays is None:
+                arrays = run_chunk(plan, chunk, simulate)
+                if partial is not None:
+                    partial.save(chunk.name, chunk.identity, arrays)
+                computed += 1
+                if after_chunk is not None:
+                    after_chunk(computed)
+            for name in fields:
+                results[chunk.law][name][chunk.points, chunk.ics] = arrays[name]
+            done += (chunk.points.stop - chunk.points.start) * (chunk.ics.stop - chunk.ics.start)
+            if progress is not None:
+                progress(done, total)
+        bisection = [_bisect(plan, law, results[law.index], simulate, partial) for law in plan.laws]
+    return SweepResult(plan, results, bisection, created, _device())
 
 
 def _dtype(name):
@@ -332,7 +253,7 @@ def _dtype(name):
                                "tail_spans_switch") else np.float64
 
 
-def _bisect(plan, law_plan, results, simulate, partial_dir):
+def _bisect(plan, law_plan, results, simulate, partial):
     """Refine the basin radius along each ray by bisection (``bisection_steps`` > 0)."""
     ic = plan.spec.initial_conditions
     ics = plan.initial_conditions
@@ -342,8 +263,8 @@ def _bisect(plan, law_plan, results, simulate, partial_dir):
     lower, upper = basin.basin_radius_from_grid(results["converged"].reshape(shape).astype(bool),
                                                 ics.coords["radius"])
     for step in range(ic.bisection_steps):
-        path = Path(partial_dir) / f"L{law_plan.index}_bisect_{step:03d}.npz" if partial_dir else None
-        arrays = _load_npz(path) if path is not None and path.exists() else None
+        name = f"L{law_plan.index}_bisect_{step:03d}"
+        arrays = partial.load(name, name, ("lower", "upper")) if partial is not None else None
         if arrays is None:
             mid = 0.5 * (lower + np.where(np.isfinite(upper), upper, lower))
             converged = np.empty(lower.shape, dtype=bool)
@@ -351,8 +272,8 @@ def _bisect(plan, law_plan, results, simulate, partial_dir):
                 x0 = dilate(ics.weights, mid[point], ics.directions)
                 converged[point] = simulate_converged(plan, law_plan.index, point, x0, simulate)
             lower, upper = basin.bisection_step(lower, upper, converged)
-            if path is not None:
-                _save_npz(path, {"lower": lower, "upper": upper})
+            if partial is not None:
+                partial.save(name, name, {"lower": lower, "upper": upper})
         else:
             lower, upper = arrays["lower"], arrays["upper"]
     return lower, upper

@@ -1,0 +1,227 @@
+"""The partial-results directory ``OUT.partial/`` of a resumable sweep: manifest, lock, chunks.
+
+``manifest.json`` holds the spec digest, a digest of the stabjax source, the time the run first
+started and, per finished chunk, the SHA-256 of its file. Each chunk file (``.npz``, written to
+a temporary name, synced, then renamed) also records its own identity. A rerun loads a chunk
+only when its checksum and identity match; a truncated, bit-flipped or foreign chunk (a file
+copied over another) is recomputed with a warning naming it, the others are kept. A lock file
+(``lock``: host and process id) keeps two runs from writing the same directory; the lock of a
+process that no longer exists on this host is taken over.
+"""
+
+from __future__ import annotations
+
+import datetime
+import hashlib
+import json
+import os
+import socket
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from .._version import __version__
+from .checker import SpecError
+
+MANIFEST = "manifest.json"
+LOCK = "lock"
+FORMAT_VERSION = 2  # 2: reexcited, tail_spans_switch; chunk checksums and identities
+_IDENTITY = "_chunk_identity"
+
+
+def now() -> str:
+    return datetime.datetime.now(datetime.timezone.utc).replace(microsecond=0).isoformat()
+
+
+def source_digest(package_dir=None) -> str:
+    """SHA-256 over the ``.py`` files of the stabjax package (relative path and bytes, in order).
+
+    Chunks computed by one version of the simulator must not be mixed with chunks of
+    another, even at the same ``__version__`` (an edited checkout), so the resume check
+    hashes the source itself. ``package_dir`` defaults to the installed ``stabjax``.
+    """
+    if package_dir is None:
+        package_dir = Path(__file__).resolve().parent.parent
+    package_dir = Path(package_dir)
+    digest = hashlib.sha256()
+    for path in sorted(package_dir.rglob("*.py")):
+        relative = path.relative_to(package_dir).as_posix()
+        if "__pycache__" in relative:
+            continue
+        digest.update(relative.encode() + b"\0")
+        digest.update(hashlib.sha256(path.read_bytes()).digest())
+    return digest.hexdigest()
+
+
+def _file_digest(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def _write_json(path: Path, content: dict) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "w") as handle:
+        handle.write(json.dumps(content, indent=1))
+        handle.flush()
+        os.fsync(handle.fileno())
+    os.replace(tmp, path)
+
+
+class PartialDirectory:
+    """An open, locked ``OUT.partial/``: load and save chunks, release the lock when done."""
+
+    def __init__(self, path, spec):
+        self.path = Path(path)
+        self.spec = spec
+        self.created_here = not self.path.exists()
+        self.path.mkdir(parents=True, exist_ok=True)
+        self._lock()
+        try:
+            self.manifest = self._open_manifest()
+        except BaseException:
+            self.release()
+            raise
+
+    # -- lock ---------------------------------------------------------------------------
+    def _lock(self):
+        lock = self.path / LOCK
+        me = {"host": socket.gethostname(), "pid": os.getpid()}
+        for _ in range(2):
+            try:
+                fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+            except FileExistsError:
+                holder = self._holder(lock)
+                if holder is not None and _alive(holder):
+                    raise SpecError(self.spec.source, "(output)",
+                                    f"a run that another process holds ({holder.get('host')}, pid {holder.get('pid')}): "
+                                    f"{self.path} is locked by it; wait for it to finish or write to another output") from None
+                lock.unlink(missing_ok=True)  # the lock of a dead process: take it over
+                continue
+            with os.fdopen(fd, "w") as handle:
+                handle.write(json.dumps(me))
+            self._lock_path = lock
+            return
+        raise SpecError(self.spec.source, "(output)", f"could not take the lock {lock}")
+
+    @staticmethod
+    def _holder(lock: Path):
+        try:
+            return json.loads(lock.read_text())
+        except (OSError, ValueError):
+            return None
+
+    def release(self):
+        lock = getattr(self, "_lock_path", None)
+        if lock is not None:
+            holder = self._holder(lock)
+            if holder is not None and holder.get("pid") == os.getpid():
+                lock.unlink(missing_ok=True)
+            self._lock_path = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, exc_type, *exc):
+        self.release()
+        if exc_type is not None and exc_type is not KeyboardInterrupt:
+            self._discard_if_empty()
+
+    def _discard_if_empty(self):
+        """A run that failed before its first chunk leaves nothing behind (only what it created)."""
+        if not self.created_here or self.manifest_or_none() is None or self.manifest["chunks"]:
+            return
+        for name in (MANIFEST, LOCK):
+            (self.path / name).unlink(missing_ok=True)
+        try:
+            self.path.rmdir()  # only if empty: never remove files stabjax did not write
+        except OSError:
+            pass
+
+    def manifest_or_none(self):
+        return getattr(self, "manifest", None)
+
+    # -- manifest -------------------------------------------------------------------------
+    def _open_manifest(self) -> dict:
+        spec, path = self.spec, self.path / MANIFEST
+        source = source_digest()
+        discard = (f"run again with --restart (library: sweep_to_file(..., restart=True)) to discard "
+                   f"{self.path}, or write to another output")
+        if path.exists():
+            try:
+                manifest = json.loads(path.read_text())
+                if not isinstance(manifest, dict):
+                    raise ValueError("not a JSON object")
+            except (OSError, ValueError) as error:
+                raise SpecError(spec.source, "(resume)", f"a readable {path} (it is damaged: {error}); {discard}") from None
+            if manifest.get("spec_digest") != spec.digest() or manifest.get("format") != FORMAT_VERSION:
+                raise SpecError(
+                    spec.source, "(resume)",
+                    f"a spec matching the unfinished run in {self.path} (it was started from "
+                    f"{manifest.get('spec_file')!r} with a different content or format); {discard}",
+                )
+            if manifest.get("source_digest") != source:
+                raise SpecError(
+                    spec.source, "(resume)",
+                    f"the stabjax source that wrote the unfinished run in {self.path} (started "
+                    f"{manifest.get('created')} by stabjax {manifest.get('stabjax_version', '?')}, source "
+                    f"{str(manifest.get('source_digest'))[:12]}; this one is {__version__}, source "
+                    f"{source[:12]}): its chunks may have been computed by a different simulator; {discard}",
+                )
+            manifest.setdefault("chunks", {})
+            return manifest
+        manifest = {"format": FORMAT_VERSION, "spec_digest": spec.digest(), "spec_file": spec.source,
+                    "stabjax_version": __version__, "source_digest": source, "created": now(), "chunks": {}}
+        _write_json(path, manifest)
+        return manifest
+
+    # -- chunks ---------------------------------------------------------------------------
+    def load(self, name: str, identity: str, fields) -> dict | None:
+        """The arrays of chunk ``name`` when present, intact and of this identity; else ``None``."""
+        path = self.path / f"{name}.npz"
+        if not path.exists():
+            return None
+        expected = self.manifest["chunks"].get(name)
+        problem = None
+        if expected is None:
+            problem = "it is not recorded in the manifest"
+        elif _file_digest(path) != expected:
+            problem = "its checksum does not match the manifest (truncated or altered)"
+        else:
+            try:
+                with np.load(path) as data:
+                    arrays = {k: data[k] for k in data.files}
+            except Exception as error:  # noqa: BLE001 - any unreadable chunk is recomputed
+                problem = f"it cannot be read ({type(error).__name__}: {error})"
+            else:
+                found = str(arrays.pop(_IDENTITY, ""))
+                if found != identity:
+                    problem = f"it holds chunk {found or '?'} instead"
+                elif set(arrays) != set(fields):
+                    problem = "its fields differ"
+                else:
+                    return arrays
+        warnings.warn(f"recomputing chunk {path}: {problem}", stacklevel=3)
+        return None
+
+    def save(self, name: str, identity: str, arrays: dict) -> None:
+        path = self.path / f"{name}.npz"
+        tmp = path.with_name(path.name + ".tmp")
+        with open(tmp, "wb") as handle:
+            np.savez(handle, **arrays, **{_IDENTITY: np.array(identity)})
+            handle.flush()
+            os.fsync(handle.fileno())
+        os.replace(tmp, path)
+        self.manifest["chunks"][name] = _file_digest(path)
+        _write_json(self.path / MANIFEST, self.manifest)
+
+
+def _alive(holder: dict) -> bool:
+    if holder.get("host") != socket.gethostname():
+        return True  # another machine's process: cannot tell, assume it runs
+    try:
+        os.kill(int(holder.get("pid", -1)), 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, ValueError, TypeError):
+        return True
+    return True
