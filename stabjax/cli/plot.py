@@ -10,20 +10,10 @@ from ._errors import translate_errors
 
 
 def open_dataset(path):
-    """Open a sweep result: ``stabjax.sweep.open_result`` when available, else xarray directly."""
-    if not os.path.exists(path):
-        raise FileNotFoundError(path)
-    try:
-        from ..sweep import open_result
-    except ImportError:
-        open_result = None
-    if open_result is not None:
-        return open_result(path)
-    import xarray as xr
+    """Open a sweep result (``stabjax.sweep.open_result``: a clear error naming a file that is not one)."""
+    from ..sweep import open_result
 
-    if path.rstrip("/").endswith(".zarr"):
-        return xr.open_zarr(path)
-    return xr.open_dataset(path)
+    return open_result(path)
 
 
 @click.command()

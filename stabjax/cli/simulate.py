@@ -65,6 +65,10 @@ def command(law, system, params, x0, periods, t1, steps_per_half_period, dt, ste
     Example: stabjax simulate unicycle --system unicycle --param T=2 --param k2=1
     --x0 0.1,0.05,-0.02 --periods 2 --steps-per-half-period 500
     """
+    if save_every < 1:
+        raise click.BadParameter(f"a positive whole number of steps, got {save_every}", param_hint="--save-every")
+    if trajectory_path:
+        _check_writable(trajectory_path)
     built = default_law(law, **dict(_parse_param(p) for p in params))
     try:
         plant = resolve_system(built, system)
@@ -112,6 +116,17 @@ def command(law, system, params, x0, periods, t1, steps_per_half_period, dt, ste
         traj = trajectory_fn(plant, built, states, method=method, save_every=save_every, **options)
         _write_trajectory(traj, plant, built, trajectory_path)
         click.echo(f"wrote {trajectory_path}")
+
+
+def _check_writable(path):
+    """``--trajectory``: its folder exists and is writable, checked before the simulation runs."""
+    import os
+    from pathlib import Path
+
+    folder = Path(path).resolve().parent
+    if not folder.is_dir() or not os.access(folder, os.W_OK):
+        raise click.BadParameter(f"{path}: the folder {folder} does not exist or is not writable",
+                                 param_hint="--trajectory")
 
 
 def _write_trajectory(traj, plant, law, path):

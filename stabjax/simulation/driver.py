@@ -64,6 +64,20 @@ def check_inputs(system, law, x0, dtype):
     return x0
 
 
+def warn_unmet_hypotheses(law) -> None:
+    """Warn (once per message) naming the hypotheses of the law's theorem that fail; the run goes on."""
+    try:
+        with np.errstate(invalid="ignore", divide="ignore"):  # bounds of out-of-range parameters may be NaN
+            report = law.theory()
+    except (NotImplementedError, ValueError, TypeError):
+        return
+    failing = [c for c in report.conditions if c.holds is not None and not np.all(np.asarray(c.holds))]
+    if failing:
+        names = ", ".join(f"{c.name} ({c.label})" for c in failing)
+        warnings.warn(f"{law.name}: outside the hypotheses of {report.theorem}: {names}; the run goes on, "
+                      "the theorem's claims need not hold here (law.theory() has both sides)", stacklevel=3)
+
+
 def simulate(
     system: ControlSystem,
     law: FeedbackLaw,
@@ -124,6 +138,9 @@ def simulate(
     x0 = check_inputs(system, law, x0, dtype)
     if not (isinstance(chunk_size, int) and chunk_size >= 1):
         raise ValueError(f"chunk_size must be a positive integer, got {chunk_size!r}")
+    if not (float(blowup) > 0 and math.isfinite(float(blowup))):
+        raise ValueError(f"blowup must be a finite positive bound on |x|_inf, got {blowup!r}")
+    warn_unmet_hypotheses(law)
     plan, dt_values, horizon = plan_steps(
         law, t1=t1, periods=periods, dt=dt, steps_per_half_period=steps_per_half_period, steps=steps
     )

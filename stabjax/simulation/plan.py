@@ -48,6 +48,12 @@ def plan_steps(law, *, t1=None, periods=None, dt=None, steps_per_half_period=Non
     Raises ``ValueError`` naming the option when they are missing, contradictory, or do not
     align the steps with the law's switching times.
     """
+    for name, value in (("t1", t1), ("periods", periods), ("dt", dt)):
+        if value is not None and not (float(value) > 0 and math.isfinite(float(value))):
+            raise ValueError(f"{name} must be a finite positive number, got {value}")
+    for name, value in (("steps", steps), ("steps_per_half_period", steps_per_half_period)):
+        if value is not None and not (float(value) >= 1 and float(value) == int(value)):
+            raise ValueError(f"{name} must be a positive whole number, got {value}")
     period = law.period
     if period is None:
         if periods is not None or steps_per_half_period is not None:

@@ -278,9 +278,16 @@ def is_stabjax_result(path) -> bool:
         return False
 
 
+#: results file suffixes: NetCDF (h5netcdf) and Zarr
+OUTPUT_SUFFIXES = (".nc", ".zarr")
+
+
 def check_output(path, overwrite: bool = False) -> None:
-    """Refuse an existing output unless ``overwrite``, and never one stabjax did not write."""
+    """Refuse an output of another format, an existing one unless ``overwrite``, and never one stabjax did not write."""
     path = Path(path)
+    if Path(str(path).rstrip("/")).suffix not in OUTPUT_SUFFIXES:
+        raise OutputExistsError(f"output {path}: the name must end in .nc (NetCDF) or .zarr (Zarr), "
+                                f"got {Path(str(path).rstrip('/')).suffix or 'no suffix'!r}")
     if not path.exists():
         return
     if not overwrite:
@@ -320,7 +327,12 @@ def open_result(path) -> xr.Dataset:
     path = Path(path)
     if not path.exists():
         raise FileNotFoundError(path)
-    if is_zarr(path):
-        return xr.open_zarr(path).load()
-    with xr.open_dataset(path, engine="h5netcdf") as dataset:
-        return dataset.load()
+    if not is_zarr(path) and path.is_dir():
+        raise ValueError(f"{path}: a folder, not a results file (NetCDF .nc, or a Zarr store ending in .zarr)")
+    try:
+        if is_zarr(path):
+            return xr.open_zarr(path).load()
+        with xr.open_dataset(path, engine="h5netcdf") as dataset:
+            return dataset.load()
+    except Exception as error:  # noqa: BLE001 - whatever the engines raise, the user needs the file named
+        raise ValueError(f"{path}: not a readable stabjax results file ({type(error).__name__}: {error})") from None

@@ -96,6 +96,7 @@ def plan_sweep(spec: Spec) -> SweepPlan:
         values = {p: np.full(n_points, float(spec.fixed[p])) for p in names if p in spec.fixed}
         values.update({p: g.ravel().astype(float) for p, g in zip(relevant, grids)})
         law_plans.append(LawPlan(index, name, relevant, shape, values))
+    _check_step_plan(spec, law_plans)
     system = build_system(spec, spec.laws[0])
     weights = _dilation_weights(spec, law_plans)
     ics = from_spec(spec.initial_conditions, system.state_names, weights)
@@ -128,6 +129,20 @@ def _tolerance(spec, law_plans) -> float:
         _, dt_values, _ = plan_steps(law, **horizon)
         tolerances.append(default_tolerance(law, dt_values, spec.integration.dtype, spec.integration.norm))
     return float(max(tolerances))
+
+
+def _check_step_plan(spec, law_plans) -> None:
+    """The run's step planning, done at planning time (``--check`` included): ``SpecError`` naming the key."""
+    horizon = {k: v for k, v in spec.integration.simulate_kwargs().items()
+               if k in ("t1", "periods", "dt", "steps_per_half_period", "steps")}
+    for plan in law_plans:
+        try:
+            plan_steps(LAWS[plan.name](**plan.values), **horizon)
+        except ValueError as error:
+            key = next((k for k in ("dt", "steps", "steps_per_half_period", "periods", "t1")
+                        if k in horizon and k.split("_")[0] in str(error)), "integration")
+            raise SpecError(spec.source, key if key == "integration" else f"integration.{key}",
+                            f"steps that fit law {plan.name}: {error}") from None
 
 
 def _dilation_weights(spec, law_plans):
