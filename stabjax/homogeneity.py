@@ -271,6 +271,13 @@ def audit_law(law, system=None, *, n_samples: int = 1000, seed: int = 0, rtol: f
         if np.ndim(value) != 0 and not hasattr(value, "n_inputs"):
             raise ValueError(f"audit_law needs scalar parameters; {law.name}.{key} has shape {np.shape(value)}")
     phases = []
+    for index, stated in enumerate(law.homogeneity()):
+        weights = np.asarray([float(w) for w in stated.weights])
+        if not np.all(np.isfinite(weights) & (weights > 0)):
+            parameters = ", ".join(f"{k} = {float(v):g}" for k, v in law.parameters.items() if np.ndim(v) == 0)
+            raise ValueError(f"{law.name}: the weights of phase {index + 1} ({stated.stated}) are "
+                             f"{weights.tolist()}, not all > 0 (deflambdar), at {parameters}: the closed loop has no "
+                             "homogeneity to audit there")
     for index, (feedback, stated) in enumerate(zip(law.phase_feedbacks(), law.homogeneity())):
         phases.append(
             audit(

@@ -108,3 +108,22 @@ def test_the_readme_cli_example_settles_as_shown():
     assert row[-3] == "settled" and row[-1] == "yes"
     assert float(row[-2]) == pytest.approx(1.0430, abs=5e-4)
     assert np.isfinite(float(row[-2]))
+
+
+def test_a_sweep_too_large_for_memory_is_refused_under_check(tmp_path):
+    spec = write(tmp_path, TINY.replace('kind = "box"', 'kind = "box"').replace("count = 40", "count = 10000000000"))
+    result = CliRunner().invoke(main, ["sweep", str(spec), "-o", str(tmp_path / "big.nc"), "--check"])
+    assert result.exit_code == 2, result.output
+    assert "initial_conditions.count" in result.output and "GiB" in result.output and "Traceback" not in result.output
+
+
+def test_audit_names_the_parameter_behind_non_positive_weights():
+    result = CliRunner().invoke(main, ["audit", "unicycle", "--param", "kappa2=0.5"])
+    assert result.exit_code == 2, result.output
+    assert "kappa2 = 0.5" in result.output and "phase 1" in result.output
+
+
+def test_an_unwritable_output_folder_is_named(tmp_path):
+    spec = write(tmp_path, TINY)
+    result = CliRunner().invoke(main, ["sweep", str(spec), "-o", "/proc/x.nc", "-q"])
+    assert result.exit_code == 2 and "/proc" in result.output and ".partial" not in result.output

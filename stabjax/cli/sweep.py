@@ -11,6 +11,23 @@ import click
 from ._errors import translate_errors
 
 
+def _check_output_folder(output: Path) -> None:
+    """The output's folder can be created and written (``-o /proc/x.nc``): said before any work.
+
+    Probed with a temporary file of our own in that folder (removed at once).
+    """
+    import tempfile
+
+    folder = output.resolve().parent
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=folder, prefix=".stabjax-probe-"):
+            pass
+    except OSError as error:
+        raise click.BadParameter(f"{output}: cannot write in {folder} ({error.strerror or error})",
+                                 param_hint="-o/--output") from None
+
+
 @click.command(context_settings={"help_option_names": ["-h", "--help"]})
 @click.argument("spec", type=click.Path(dir_okay=False))
 @click.option("-o", "--output", "output", type=click.Path(), default=None,
@@ -40,6 +57,7 @@ def command(spec, output, quiet, restart, check, overwrite):
                    "initial conditions)")
         return
     sweep_lib.check_output(output, overwrite)  # before any work
+    _check_output_folder(output)
     partial = sweep_lib.partial_path(output)
     resuming = partial.exists() and not restart
     show = not quiet and sys.stderr.isatty()

@@ -11,6 +11,7 @@ ones, and refuses chunks written from another spec or by another stabjax source 
 from __future__ import annotations
 
 import dataclasses
+import os
 from contextlib import nullcontext
 
 import numpy as np
@@ -98,6 +99,7 @@ def plan_sweep(spec: Spec) -> SweepPlan:
         law_plans.append(LawPlan(index, name, relevant, shape, values))
     _check_step_plan(spec, law_plans)
     system = build_system(spec, spec.laws[0])
+    _check_memory(spec, law_plans, system.n_states)
     weights = _dilation_weights(spec, law_plans)
     ics = from_spec(spec.initial_conditions, system.state_names, weights)
     n_ics = len(ics.x0)
@@ -129,6 +131,40 @@ def _tolerance(spec, law_plans) -> float:
         _, dt_values, _ = plan_steps(law, **horizon)
         tolerances.append(default_tolerance(law, dt_values, spec.integration.dtype, spec.integration.norm))
     return float(max(tolerances))
+
+
+#: bytes per trajectory the in-process runner holds: its result fields (and certification's) as
+#: float64, plus the initial state
+BYTES_PER_TRAJECTORY = 8 * (len(FIELDS) + len(CERTIFY_FIELDS))
+
+
+def _ic_count(ic) -> tuple[int, str]:
+    if ic.kind == "grid":
+        return int(np.prod(ic.resolution, dtype=np.int64)), "initial_conditions.resolution"
+    if ic.kind in ("box", "ball"):
+        return int(ic.count), "initial_conditions.count"
+    directions = ic.directions if isinstance(ic.directions, int) else len(ic.directions)
+    return int(directions) * len(ic.radii), "initial_conditions.radii"
+
+
+def _available_memory() -> int:
+    try:
+        return int(os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
+    except (ValueError, OSError, AttributeError):
+        return 8 * 2**30
+
+
+def _check_memory(spec, law_plans, n_states) -> None:
+    """Refuse, before allocating anything, a sweep whose results do not fit in memory (``--check`` too)."""
+    n_ics, key = _ic_count(spec.initial_conditions)
+    n_points = sum(plan.n_points for plan in law_plans)
+    needed = n_points * n_ics * BYTES_PER_TRAJECTORY + n_ics * n_states * 8
+    available = _available_memory()
+    if needed > available // 2:
+        raise SpecError(spec.source, key,
+                        f"a sweep whose results fit in memory: {n_points} parameter points x {n_ics} initial conditions "
+                        f"need about {needed / 2**30:.1f} GiB, more than half of the {available / 2**30:.1f} GiB "
+                        "available; reduce it (or the swept values)")
 
 
 def _check_step_plan(spec, law_plans) -> None:
