@@ -164,3 +164,33 @@ def test_extrapolation_beyond_the_horizon_is_capped_and_flagged():
     assert float(error) > horizon - float(time_at_tol)
     uncapped = settling.settling_estimate(carry, levels, jnp.asarray(h))[1]
     assert float(uncapped) > horizon
+
+@pytest.mark.parametrize("name", ["di_g1", "di_desingularized"])
+def test_di_laws_one_state_against_dop853_reference(name):
+    # the fast-suite share of the slow test above: the spiralling di_g1 and the desingularized law
+    _check_against_reference(name, np.array([[0.3, 1.0]]))
+
+
+@pytest.mark.slow  # the diffrax reference takes ~130 s on ẋ1 = |x1|^ν x2 (2 cores)
+def test_di_modified_one_state_against_diffrax_reference():
+    params = DEFAULT_PARAMETERS["di_modified"]
+    law, system = laws.di_modified(**params), systems.modified_double_integrator(params["nu"])
+    x0 = np.array([[0.3, 1.0]])
+    fixed = simulate(system, law, x0, t1=8.0, dt=1e-3)
+    reference = simulate(system, law, x0, t1=8.0, dt=1e-3, method="reference")
+    relative = np.abs(fixed.settling_time - reference.settling_time) / reference.settling_time
+    assert np.all(fixed.converged) and np.all(relative < 5e-3), relative
+
+
+@pytest.mark.slow  # the diffrax reference takes ~6 min over 3 periods here (2 cores)
+def test_unicycle_fixed_step_against_reference_one_state():
+    # a periodic law through the reference's phase-by-phase solves: the same statuses and times
+    law = laws.unicycle(T=2, nu=0.5, kappa1=-0.5, kappa2=-0.1, l=3, k1=10, k2=5, k3=5)
+    x0 = np.array([[-0.1, 0.1, -0.1]])
+    kwargs = dict(periods=3, steps_per_half_period=500, tol=1e-4)
+    fixed = simulate(systems.unicycle(), law, x0, method="semi_implicit_euler", **kwargs)
+    reference = simulate(systems.unicycle(), law, x0, method="reference", **kwargs)
+    assert np.array_equal(fixed.status, reference.status) and np.all(fixed.converged)
+    # semi-implicit Euler is first order: 2e-3 s at h = 2e-3 (docs/numerics.md); the bar covers it
+    assert np.abs(fixed.settling_time - reference.settling_time)[0] < 5e-3
+    assert np.abs(fixed.settling_time - reference.settling_time)[0] <= fixed.settling_time_error[0] + reference.settling_time_error[0] + 5e-3
