@@ -20,7 +20,7 @@ import jax.numpy as jnp
 from .. import settling
 from ..integrators.registry import resolve_method
 from ..norms import settling_norm_of_rows
-from .metrics import SETTLING_CANDIDATES, metrics_from_ladders, new_candidate, window_bounds
+from .metrics import keep_candidate, metrics_from_ladders, no_candidates, window_bounds
 from .pairs import split_params
 from .plan import StepPlan, plan_steps
 from .schedule import fixed_steps, run_schedule
@@ -94,7 +94,7 @@ def simulate_batch(params, constants, x0, horizon, tol, blowup, plan: StepPlan, 
     def body(state, phase):
         # a trajectory whose step leaves the finite states or the blow-up bound is frozen at its
         # last good state; the size the ladder sees is then the frozen state's (carried, not recomputed)
-        x, k, carry, diverged, previous_size, first = state
+        x, k, carry, diverged, previous_size, kept = state
         x_new = step_functions[phase](x)
         new_size, largest = size(x_new)
         diverged = diverged | ~jnp.isfinite(largest) | (largest > blowup)
@@ -104,7 +104,7 @@ def simulate_batch(params, constants, x0, horizon, tol, blowup, plan: StepPlan, 
         carry = settling.update_ladder(
             carry, k, previous_size, new_size, ladder, (k > first_start) & (k <= second_start), k > second_start
         )
-        return (x_new, k, carry, diverged, new_size, first), None
+        return (x_new, k, carry, diverged, new_size, kept), None
 
     steps_of_phase = fixed_steps(body, plan.steps_per_phase)
     last_phase = len(step_functions) - 1
@@ -112,30 +112,24 @@ def simulate_batch(params, constants, x0, horizon, tol, blowup, plan: StepPlan, 
     def advance(state, phase):
         state, out = steps_of_phase(state, phase)
         if plan.periodic:
-            x, k, carry, diverged, size_now, first = state
+            x, k, carry, diverged, size_now, kept = state
             carry = settling.close_interval(carry, carry.step_above >= k - plan.steps_per_phase, size_now)
-            state = (x, k, carry, diverged, size_now, first)
-            if phase == last_phase:
-                state = _keep_first_settling(state, tol)
+            state = (x, k, carry, diverged, size_now, kept)
+            if phase == last_phase:  # a period end within tol: a first-settling candidate (``metrics``)
+                state = state[:5] + (keep_candidate(state[5], carry, size_now, tol, ~diverged),)
         return state, out
 
     x0_rows = x0.T
     size0 = size(x0_rows)[0]
     carry0 = settling.init_ladder(size0, ladder)
-    no = jnp.zeros(size0.shape, bool)
-    candidates = jax.tree.map(lambda a: jnp.zeros((SETTLING_CANDIDATES,) + a.shape, a.dtype), carry0)
-    kept = (candidates, jnp.zeros((SETTLING_CANDIDATES,) + size0.shape, size0.dtype), jnp.zeros(size0.shape, jnp.int32))
-    state = (x0_rows, jnp.int32(0), carry0, no, size0, kept)
+    state = (x0_rows, jnp.int32(0), carry0, jnp.zeros(size0.shape, bool), size0, no_candidates(carry0, size0))
     (x_final_rows, _, carry, diverged, final_size, (candidates, sizes, count)), _ = run_schedule(
         advance, state, plan
     )
     diverged = diverged | ~jnp.isfinite(size0)
 
-    def by_trajectory(ladder_carry):
-        return jax.tree.map(lambda a: a.T if a.ndim == 2 else a, ladder_carry)
-
-    def candidates_by_trajectory(slots):  # (K, LEVELS, B) -> (B, K, LEVELS); (K, B) -> (B, K)
-        return jax.tree.map(lambda a: jnp.moveaxis(a, -1, 0), slots)
+    def by_trajectory(tree):  # trajectories last -> first: (LEVELS, B) -> (B, LEVELS), (K, LEVELS, B) -> (B, K, LEVELS)
+        return jax.tree.map(lambda a: jnp.moveaxis(a, -1, 0), tree)
 
     interval = steps * plan.steps_per_phase if plan.periodic else None
     arrival_phase = getattr(law, "arrival_phase", None) if plan.periodic else None
@@ -144,22 +138,9 @@ def simulate_batch(params, constants, x0, horizon, tol, blowup, plan: StepPlan, 
         return metrics_from_ladders(*args, arrival_phase=arrival_phase)
 
     return jax.vmap(metrics, in_axes=(0, 0, 0, 0, 0, 0, 0, None, 0, 0, 0 if plan.periodic else None))(
-        by_trajectory(carry), candidates_by_trajectory(candidates), sizes.T, count, diverged, x_final_rows.T, final_size,
+        by_trajectory(carry), by_trajectory(candidates), sizes.T, count, diverged, x_final_rows.T, final_size,
         levels, steps, steps * plan.total_steps, interval,
     )
-
-
-def _keep_first_settling(state, tol):
-    """At the end of a period: keep the ladder as a first-settling candidate (``metrics``) where within tol."""
-    x, k, carry, diverged, size, (candidates, sizes, count) = state
-    newly = new_candidate(size, tol, count) & ~diverged
-    slot = (jnp.arange(SETTLING_CANDIDATES)[:, None] == count[None, :]) & newly[None, :]  # (K, B)
-    candidates = jax.tree.map(
-        lambda slots, now: jnp.where(slot.reshape(slot.shape[:1] + (1,) * (now.ndim - 1) + slot.shape[1:]), now[None], slots),
-        candidates, carry,
-    )
-    sizes = jnp.where(slot, size[None, :], sizes)
-    return x, k, carry, diverged, size, (candidates, sizes, count + newly.astype(jnp.int32))
 
 
 def lowered_batch(system, law, x0, *, method="rk4", tol=1e-6, norm="homogeneous", blowup=1e6, **horizon):

@@ -29,9 +29,27 @@ from ..status import Status
 SETTLING_CANDIDATES = 4
 
 
-def new_candidate(size, tol, count):
-    """Whether a period end with settling norm ``size`` is kept as a candidate (slot ``count``)."""
-    return (size <= tol) & (count < SETTLING_CANDIDATES)
+def no_candidates(carry, size):
+    """``(slots, norms, count)`` with nothing kept; slots have a leading axis of ``SETTLING_CANDIDATES``."""
+    slots = jax.tree.map(lambda a: jnp.zeros((SETTLING_CANDIDATES,) + jnp.shape(a), jnp.result_type(a)), carry)
+    return slots, jnp.zeros((SETTLING_CANDIDATES,) + jnp.shape(size), jnp.result_type(size)), jnp.zeros(jnp.shape(size), jnp.int32)
+
+
+def keep_candidate(kept, carry, size, tol, eligible=True):
+    """At a period end: where ``size`` is within tol (and ``eligible``), copy ``carry`` into the next free slot.
+
+    Works for one trajectory (``size`` a scalar) and for a batch laid out with the
+    trajectories last (``size`` (B,), carry leaves (..., B)).
+    """
+    slots, sizes, count = kept
+    newly = (size <= tol) & (count < SETTLING_CANDIDATES) & eligible
+    slot = (jnp.arange(SETTLING_CANDIDATES).reshape((-1,) + (1,) * jnp.ndim(size)) == count) & newly  # (K,) + size.shape
+
+    def put(stored, now):
+        mask = slot.reshape(slot.shape[:1] + (1,) * (jnp.ndim(now) - jnp.ndim(size)) + slot.shape[1:])
+        return jnp.where(mask, now[None], stored)
+
+    return jax.tree.map(put, slots, carry), jnp.where(slot, size, sizes), count + newly.astype(jnp.int32)
 
 
 def choose_first_settling(candidates, sizes, count, levels, floor):

@@ -15,7 +15,7 @@ import jax.numpy as jnp
 from .. import settling
 from ..norms import settling_norm
 from .batch import phase_fields, settling_weights, step_size
-from .metrics import SETTLING_CANDIDATES, choose_first_settling, metrics_from_carry, new_candidate, window_bounds
+from .metrics import choose_first_settling, keep_candidate, metrics_from_carry, no_candidates, window_bounds
 from .plan import StepPlan
 from .schedule import run_schedule
 
@@ -43,7 +43,7 @@ def _reference_one(params, x0, horizon, tol, blowup, plan: StepPlan, norm, refer
     period_steps = 2 * S
 
     def observe(state, inputs):
-        carry, candidates, sizes, count = state
+        carry, kept = state
         k, size = inputs
         t = k.astype(step.dtype) * step
         carry = settling.update_carry(carry, t, size, levels, (k > first_start) & (k <= second_start), k > second_start)
@@ -52,22 +52,14 @@ def _reference_one(params, x0, horizon, tol, blowup, plan: StepPlan, norm, refer
             exited_here = interval_end & (carry.t_above >= (k - S).astype(step.dtype) * step - 0.5 * step)
             carry = settling.close_interval(carry, exited_here, size)
             # a period end within tol: a first-settling candidate (see ``metrics``)
-            newly = (k % period_steps == 0) & new_candidate(size, tol, count) & ~carry.diverged
-            slot = (jnp.arange(SETTLING_CANDIDATES) == count) & newly
-            candidates = jax.tree.map(
-                lambda slots, now: jnp.where(slot.reshape((-1,) + (1,) * jnp.ndim(now)), now[None], slots),
-                candidates, carry,
-            )
-            sizes = jnp.where(slot, size, sizes)
-            count = count + newly.astype(jnp.int32)
-        return (carry, candidates, sizes, count), None
+            kept = keep_candidate(kept, carry, size, tol, (k % period_steps == 0) & ~carry.diverged)
+        return (carry, kept), None
 
     carry0 = settling.init_carry(settling_norm(x0, weights, norm), levels)
-    candidates0 = jax.tree.map(lambda a: jnp.zeros((SETTLING_CANDIDATES,) + jnp.shape(a), jnp.result_type(a)), carry0)
-    sizes0 = jnp.zeros((SETTLING_CANDIDATES,), carry0.max_norm.dtype)
-    state0 = (carry0, candidates0, sizes0, jnp.int32(0))
     sizes = jnp.where(finite, norms, blowup)
-    (carry, candidates, kept_sizes, count), _ = jax.lax.scan(observe, state0, (jnp.arange(1, total + 1), sizes))
+    (carry, (candidates, kept_sizes, count)), _ = jax.lax.scan(
+        observe, (carry0, no_candidates(carry0, carry0.max_norm)), (jnp.arange(1, total + 1), sizes)
+    )
     diverged = ~jnp.all(finite)
     carry = carry._replace(diverged=diverged)
     first, _, settled_once = choose_first_settling(candidates, kept_sizes, count, levels, carry.window_second)

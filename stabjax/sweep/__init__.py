@@ -40,14 +40,19 @@ def partial_path(out) -> Path:
     return out.with_name(out.name.rstrip("/") + ".partial")
 
 
-def _remove_partial(partial: Path) -> None:
-    """Remove a partial-results directory, only if it is one of ours (it holds our manifest)."""
-    if not partial.exists():
-        return
-    if not (partial / "manifest.json").is_file():
+def _require_ours(partial: Path) -> None:
+    """``OutputExistsError`` when ``partial`` exists but holds no stabjax manifest (we never touch it)."""
+    if partial.exists() and not (partial / "manifest.json").is_file():
         raise OutputExistsError(f"{partial} exists and is not a stabjax partial-results directory "
-                                "(no manifest.json); stabjax never removes what it did not write")
-    shutil.rmtree(partial)
+                                "(no manifest.json); stabjax never removes what it did not write: "
+                                "choose another output")
+
+
+def _remove_partial(partial: Path) -> None:
+    """Remove a partial-results directory, only if it is one of ours."""
+    _require_ours(partial)
+    if partial.exists():
+        shutil.rmtree(partial)
 
 
 def sweep_to_file(spec, out, *, simulate=None, progress=None, after_chunk=None, restart=False, overwrite=False):
@@ -61,11 +66,9 @@ def sweep_to_file(spec, out, *, simulate=None, progress=None, after_chunk=None, 
     """
     check_output(out, overwrite)
     partial = partial_path(out)
+    _require_ours(partial)
     if restart:
         _remove_partial(partial)
-    elif partial.exists() and not (partial / "manifest.json").is_file():
-        raise OutputExistsError(f"{partial} exists and is not a stabjax partial-results directory "
-                                "(no manifest.json): choose another output")
     dataset = run_sweep(spec, simulate=simulate, partial_dir=partial, progress=progress,
                         after_chunk=after_chunk)
     write_dataset(dataset, out, overwrite=overwrite)

@@ -123,8 +123,7 @@ def _tolerance(spec, law_plans) -> float:
     results do not depend on how the sweep is cut into chunks."""
     if spec.integration.tol is not None:
         return spec.integration.tol
-    horizon = {k: v for k, v in spec.integration.simulate_kwargs().items()
-               if k in ("t1", "periods", "dt", "steps_per_half_period", "steps")}
+    horizon = spec.integration.step_kwargs()
     tolerances = []
     for plan in law_plans:
         law = LAWS[plan.name](**plan.values)
@@ -169,8 +168,7 @@ def _check_memory(spec, law_plans, n_states) -> None:
 
 def _check_step_plan(spec, law_plans) -> None:
     """The run's step planning, done at planning time (``--check`` included): ``SpecError`` naming the key."""
-    horizon = {k: v for k, v in spec.integration.simulate_kwargs().items()
-               if k in ("t1", "periods", "dt", "steps_per_half_period", "steps")}
+    horizon = spec.integration.step_kwargs()
     for plan in law_plans:
         try:
             plan_steps(LAWS[plan.name](**plan.values), **horizon)

@@ -45,15 +45,15 @@ class IntegrationSpec:
     chunk_size: int = 16384
     blowup: float = 1e6
 
+    def step_kwargs(self) -> dict:
+        """The horizon and step options, as ``plan_steps`` takes them (unset ones left out)."""
+        keys = ("steps_per_half_period", "dt", "steps", "periods", "t1")
+        return {key: getattr(self, key) for key in keys if getattr(self, key) is not None}
+
     def simulate_kwargs(self) -> dict:
         """Keyword arguments for ``stabjax.simulate`` (unset ones left out)."""
-        out = {"method": self.method, "tol": self.tol, "norm": self.norm, "dtype": self.dtype,
-               "certify": self.certify, "blowup": self.blowup}
-        for key in ("steps_per_half_period", "dt", "steps", "periods", "t1"):
-            value = getattr(self, key)
-            if value is not None:
-                out[key] = value
-        return out
+        return {"method": self.method, "tol": self.tol, "norm": self.norm, "dtype": self.dtype,
+                "certify": self.certify, "blowup": self.blowup, **self.step_kwargs()}
 
 
 @dataclasses.dataclass(frozen=True)
