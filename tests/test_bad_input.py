@@ -127,3 +127,36 @@ def test_an_unwritable_output_folder_is_named(tmp_path):
     spec = write(tmp_path, TINY)
     result = CliRunner().invoke(main, ["sweep", str(spec), "-o", "/proc/x.nc", "-q"])
     assert result.exit_code == 2 and "/proc" in result.output and ".partial" not in result.output
+
+
+def test_a_bound_on_two_parameters_names_both_keys(tmp_path):
+    # nu = 2 breaks 1+κ2-ν > 0 (unicycle-u-2-0-T/2) for every swept kappa2: the fixed nu is named too
+    spec = write(tmp_path, UNICYCLE_SPEC.replace("dt = 0.3", "dt = 0.01").replace("nu = 0.5", "nu = 2.0")
+                 .replace("kappa2 = -0.1\n", "") + "[sweep]\nkappa2 = [-0.2, -0.1]\n")
+    result = CliRunner().invoke(main, ["sweep", str(spec), "-o", str(tmp_path / "x.nc"), "--check"])
+    assert result.exit_code == 2 and "Traceback" not in result.output
+    assert "parameters.nu" in result.output and "sweep.kappa2" in result.output
+    assert "kappa2 = [-0.2 -0.1] with nu = 2 violates 1+κ2-ν > 0" in result.output
+    with pytest.raises(laws.LawParameterError, match="with nu = 2 violates") as error:
+        laws.default_law("unicycle").replace(nu=2.0)
+    assert error.value.parameters == ("kappa2", "nu")
+
+
+def test_a_full_disk_is_refused_before_the_first_chunk(tmp_path, monkeypatch):
+    # HDF5 segfaulted on a real full disk in the final write: stabjax checks the space first
+    from collections import namedtuple
+
+    import stabjax.sweep.dataset as dataset_module
+
+    usage = namedtuple("usage", "total used free")
+    monkeypatch.setattr(dataset_module.shutil, "disk_usage", lambda folder: usage(2**30, 2**30 - 4096, 4096))
+    spec = write(tmp_path, TINY)
+    out = tmp_path / "full.nc"
+    result = CliRunner().invoke(main, ["sweep", str(spec), "-o", str(out), "-q"])
+    assert result.exit_code == 2, result.output
+    assert str(out) in result.output and "not enough disk space" in result.output and "MiB" in result.output
+    assert not out.exists() and not (tmp_path / "full.nc.partial").exists()
+    assert "Traceback" not in result.output
+    monkeypatch.undo()
+    again = CliRunner().invoke(main, ["sweep", str(spec), "-o", str(out), "-q"])
+    assert again.exit_code == 0, again.output

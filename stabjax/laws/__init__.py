@@ -4,7 +4,7 @@
 imported (``registry``), so a new law is one new module plus one import line below.
 """
 
-from .base import AutonomousLaw, FeedbackLaw, PhaseHomogeneity, TwoPhasePeriodicLaw
+from .base import AutonomousLaw, FeedbackLaw, LawParameterError, PhaseHomogeneity, TwoPhasePeriodicLaw
 from .registry import DEFAULT_PARAMETERS, LAWS, default_law, law_class
 
 # one import line per law module, in the order ``LAWS`` lists them
@@ -41,6 +41,7 @@ __all__ = [
     "DoubleIntegratorG1",
     "DoubleIntegratorG2",
     "FeedbackLaw",
+    "LawParameterError",
     "IntegratorPowerLaw",
     "ModifiedDoubleIntegratorLaw",
     "PhaseHomogeneity",

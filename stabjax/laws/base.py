@@ -180,14 +180,32 @@ class FeedbackLaw(eqx.Module):
             if array is not None and not np.all(np.isfinite(array)):
                 raise ValueError(f"{self.name}: parameter {key} = {array} must be finite")
 
-    def _require(self, parameter: str, value, ok: Callable, bound: str, label: str):
-        """Raise ``ValueError`` when a concrete ``value`` violates ``bound``."""
+    def _require(self, parameter: str, value, ok: Callable, bound: str, label: str, also=()):
+        """Raise ``LawParameterError`` when a concrete ``value`` violates ``bound``.
+
+        ``also`` names the other parameters the bound involves; the message and the error's
+        ``parameters`` name them too, so that a spec can point at every key that takes part.
+        """
         array = concrete(value)
         if array is not None and not np.all(ok(array)):
-            raise ValueError(
-                f"{self.name}: {parameter} = {_short(array)} violates {bound}, "
-                f"needed for ({label}) to be defined and continuous"
+            failing = ~np.broadcast_to(ok(array), np.shape(array))
+            others = "".join(
+                f" with {name} = {_short(_where(concrete(getattr(self, name)), failing))}"
+                for name in also
             )
+            raise LawParameterError(
+                f"{self.name}: {parameter} = {_short(_where(array, failing))}{others} violates {bound}, "
+                f"needed for ({label}) to be defined and continuous",
+                parameters=(parameter, *also),
+            )
+
+
+class LawParameterError(ValueError):
+    """A parameter value for which a law is not defined; ``parameters`` names those involved."""
+
+    def __init__(self, message: str, parameters=()):
+        super().__init__(message)
+        self.parameters = tuple(parameters)
 
 
 #: generic long names of the paper's parameter symbols
@@ -205,6 +223,15 @@ def parameter_long_name(name: str) -> str:
     if name.startswith("k") and name[1:].isdigit():
         return f"gain k{name[1:]}"
     return name
+
+
+def _where(array, failing):
+    """The distinct values of ``array`` where a bound fails (all of a scalar)."""
+    array = np.asarray(array)
+    if array.ndim == 0 or np.shape(failing) != array.shape:
+        return np.unique(array) if array.ndim else array
+    values = np.unique(array[failing])
+    return values[0] if values.size == 1 else values
 
 
 def _short(array) -> str:

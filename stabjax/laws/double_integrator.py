@@ -173,8 +173,8 @@ class ModifiedDoubleIntegratorLaw(AutonomousLaw):
         nu, kappa = concrete(self.nu), concrete(self.kappa)
         if nu is None or kappa is None:
             return
-        self._require("kappa", kappa, lambda k: 1 + k - nu > 0, f"1+κ-ν > 0 (κ > ν-1 = {float((nu - 1).max()):.6g})", "eq:FLDImdif")
-        self._require("kappa", kappa, lambda k: 1 + 2 * k - nu > 0, f"1+2κ-ν > 0 (κ > (ν-1)/2 = {float(((nu - 1) / 2).max()):.6g})", "FLDImodif")
+        self._require("kappa", kappa, lambda k: 1 + k - nu > 0, f"1+κ-ν > 0 (κ > ν-1 = {float((nu - 1).max()):.6g})", "eq:FLDImdif", also=("nu",))
+        self._require("kappa", kappa, lambda k: 1 + 2 * k - nu > 0, f"1+2κ-ν > 0 (κ > (ν-1)/2 = {float(((nu - 1) / 2).max()):.6g})", "FLDImodif", also=("nu",))
 
     def feedback(self, x):
         nu, kappa, l = self.nu, self.kappa, self.l

@@ -99,7 +99,7 @@ class SliderLaw(TwoPhasePeriodicLaw):
             return
         names = ("r4", "r5", "r6", "r7")
         for name, value in zip(names, slider_weights(0.0, kappa2, mu)[3:]):
-            self._require("kappa2", kappa2, lambda _k, v=value: v > 0, f"{name} > 0 (derri), here {name} = {float(value.min()):.6g}", "defbarx4-defbarx6, def_u-2-part-1")
+            self._require("kappa2", kappa2, lambda _k, v=value: v > 0, f"{name} > 0 (derri), here {name} = {float(value.min()):.6g}", "defbarx4-defbarx6, def_u-2-part-1", also=("mu",))
 
     def _weights(self):
         return slider_weights(self.kappa1, self.kappa2, self.mu)

@@ -241,6 +241,21 @@ def _tolerance(check, key, value):
 _PARAMETER_IN_MESSAGE = re.compile(r"^[\w ]+: (\w+) = ")
 
 
+def _parameter_in(message: str) -> tuple:
+    match = _PARAMETER_IN_MESSAGE.match(message)
+    return (match.group(1),) if match else ()
+
+
+def _keys_of(parameters, spec, swept) -> str:
+    """The spec keys of the parameters a law's error names ("parameters" when it names none)."""
+    keys = [
+        f"sweep.{p}" if p in swept else f"parameters.{p}"
+        for p in parameters
+        if p in swept or p in spec.fixed
+    ]
+    return ", ".join(keys) or "parameters"
+
+
 def _build_law(law, spec, values):
     return LAWS[law](**{p: values[p] for p in LAWS[law].parameter_names()})
 
@@ -257,14 +272,7 @@ def _check_laws(check, spec):
             built = LAWS[law](**{p: values[p] for p in names})
         except ValueError as error:
             message = str(error)
-            match = _PARAMETER_IN_MESSAGE.match(message)
-            parameter = match.group(1) if match else None
-            if parameter in swept:
-                key = f"sweep.{parameter}"
-            elif parameter in spec.fixed:
-                key = f"parameters.{parameter}"
-            else:
-                key = "parameters"
+            key = _keys_of(getattr(error, "parameters", None) or _parameter_in(message), spec, swept)
             check.fail(key, f"a value for which law {law} is defined: {message}")
         if spec.system != "auto" and spec.system not in built.systems:
             check.fail("system", f"a system law {law} is written for: one of {list(built.systems)} or 'auto'")
