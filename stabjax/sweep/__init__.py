@@ -17,8 +17,18 @@ from .basin import (
     settling_time_quantiles,
     wilson_interval,
 )
-from .dataset import OutputExistsError, build_dataset, check_output, is_stabjax_result, open_result, write_dataset
-from .runner import execute, plan_sweep, source_digest
+from .dataset import (
+    DISK_MARGIN,
+    DISK_SLACK,
+    OutputExistsError,
+    build_dataset,
+    check_output,
+    is_stabjax_result,
+    open_result,
+    require_disk_space,
+    write_dataset,
+)
+from .runner import BYTES_PER_TRAJECTORY, execute, plan_sweep, source_digest
 from .spec import Spec, SpecError, load_spec, parse_spec
 
 
@@ -69,8 +79,12 @@ def sweep_to_file(spec, out, *, simulate=None, progress=None, after_chunk=None, 
     _require_ours(partial)
     if restart:
         _remove_partial(partial)
-    dataset = run_sweep(spec, simulate=simulate, partial_dir=partial, progress=progress,
-                        after_chunk=after_chunk)
+    plan = plan_sweep(_as_spec(spec))
+    # the chunks in OUT.partial/ and the final file, before the first chunk runs
+    require_disk_space(out, int(2 * plan.n_trajectories * BYTES_PER_TRAJECTORY * DISK_SLACK) + DISK_MARGIN,
+                       f"a sweep of {plan.n_trajectories} trajectories (its chunks and the results file)")
+    result = execute(plan, simulate=simulate, partial_dir=partial, progress=progress, after_chunk=after_chunk)
+    dataset = build_dataset(result)
     write_dataset(dataset, out, overwrite=overwrite)
     _remove_partial(partial)
     return dataset

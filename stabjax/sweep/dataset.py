@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import errno
 import importlib.metadata
 import json
 import os
@@ -298,6 +299,26 @@ def check_output(path, overwrite: bool = False) -> None:
                                 "replaces what it did not write: choose another output")
 
 
+def require_disk_space(path, needed: int, what: str) -> None:
+    """``OSError`` (ENOSPC, naming ``path``) when the folder of ``path`` has less than ``needed`` bytes free.
+
+    Checked before writing: HDF5 does not always survive a full disk (a segfault in the final write
+    was seen), so stabjax refuses before it starts rather than hoping the library fails cleanly.
+    """
+    folder = Path(path).parent
+    while not folder.exists() and folder != folder.parent:
+        folder = folder.parent
+    free = shutil.disk_usage(folder).free
+    if free < needed:
+        raise OSError(errno.ENOSPC, f"not enough disk space for {what}: about {needed / 2**20:.1f} MiB "
+                      f"needed, {free / 2**20:.1f} MiB free in {folder}", str(path))
+
+
+#: slack on a size estimate before writing (HDF5/Zarr metadata, attributes, coordinates)
+DISK_SLACK = 1.2
+DISK_MARGIN = 16 * 2**20
+
+
 def write_dataset(dataset: xr.Dataset, path, overwrite: bool = False):
     """Write to a temporary name next to ``path``, then rename (a partial file never looks complete).
 
@@ -308,6 +329,7 @@ def write_dataset(dataset: xr.Dataset, path, overwrite: bool = False):
     check_output(path, overwrite)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.writing")
+    require_disk_space(path, int(dataset.nbytes * DISK_SLACK) + DISK_MARGIN, "the results file")
     if tmp.exists():  # a previous write of ours that was interrupted
         shutil.rmtree(tmp) if tmp.is_dir() else tmp.unlink()
     if is_zarr(path):
