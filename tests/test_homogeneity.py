@@ -270,3 +270,48 @@ def test_cli_usage_errors(args, fragment):
     assert result.exit_code == 2, result.output
     assert fragment in result.output
     assert "Traceback" not in result.output
+
+
+# -- the paper's stated weights and degrees, transcribed here (not read from law.homogeneity()) ---
+def _stated(name, p):
+    """Per phase: {state index: weight} stated by the paper, and the degree."""
+    if name == "integrator_power":
+        return [({0: 1.0}, p["kappa"])]
+    if name in ("di_g1", "di_g2", "di_desingularized"):
+        return [({0: 1.0, 1: 1 + p["kappa"]}, p["kappa"])]  # deflambdar: r2 = 1+κ (FLDI)
+    if name == "di_modified":
+        return [({0: 1.0, 1: 1 + p["kappa"] - p["nu"]}, p["kappa"])]  # r2 = 1+κ-ν (FLDImodif)
+    if name == "unicycle":
+        # phase 1: (r2, r3) = (1, 1+κ2-ν) on the (x2, x3) subsystem (thm:DI_modif_nu), degree κ2;
+        # phase 2: ẋ1 = -k1{x1}^{1+κ1}, r1 = 1, degree κ1 (u1u2_unicycle_en0_fast4)
+        return [({1: 1.0, 2: 1 + p["kappa2"] - p["nu"]}, p["kappa2"]), ({0: 1.0}, p["kappa1"])]
+    if name in ("slider", "slider_homogeneous"):
+        r3 = 1.0  # derri
+        r4 = r3 + p["kappa2"]
+        r5 = (r4 + p["kappa2"]) * (1 - p["mu"])
+        r6 = r5 + p["kappa2"]
+        # phase 2: (r1, r2) = (1, 1+κ1), degree κ1 (slider-surT2T)
+        return [({2: r3, 3: r4, 4: r5, 5: r6}, p["kappa2"]), ({0: 1.0, 1: 1 + p["kappa1"]}, p["kappa1"])]
+    raise AssertionError(name)
+
+
+OTHER_PARAMETERS = dict(
+    integrator_power=dict(kappa=-0.3), di_g1=dict(kappa=-0.4), di_g2=dict(kappa=-0.1),
+    di_desingularized=dict(kappa=-0.35), di_modified=dict(nu=0.6, kappa=-0.15),
+    unicycle=dict(nu=0.2, kappa1=-0.3, kappa2=-0.3), slider=dict(kappa1=-0.4, kappa2=-0.05, mu=0.3),
+    slider_homogeneous=dict(kappa1=-0.1, kappa2=-0.15, mu=0.2),
+)
+
+
+@pytest.mark.parametrize("name", sorted(LAWS))
+@pytest.mark.parametrize("which", ["defaults", "other"])
+def test_stated_weights_and_degrees_are_the_papers(name, which):
+    law = default_law(name, **(OTHER_PARAMETERS[name] if which == "other" else {}))
+    parameters = {k: float(v) for k, v in law.parameters.items()}
+    stated = _stated(name, parameters)
+    phases = law.homogeneity()
+    assert len(phases) == len(stated)
+    for phase, (weights, degree) in zip(phases, stated):
+        assert float(phase.degree) == pytest.approx(degree, abs=1e-12)
+        for index, weight in weights.items():
+            assert float(phase.weights[index]) == pytest.approx(weight, abs=1e-12), (name, index)

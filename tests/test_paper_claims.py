@@ -20,8 +20,12 @@ def test_di_settling_time_scales_with_dilation(name, rng):
     assert np.allclose(x0_dilated, x0 * lam ** np.array([1.0, 1 + kappa]))  # deflambdar
     result = simulate(systems.double_integrator(), law, np.concatenate([x0, x0_dilated]), t1=10.0, dt=1e-3)
     base, dilated = result.settling_time[:3], result.settling_time[3:]
-    # T(Λ_r(λ, x0)) = λ^{-κ} T(x0) within 1%
-    assert np.allclose(dilated, lam ** (-kappa) * base, rtol=1e-2)
+    # T(Λ_r(λ, x0)) = λ^{-κ} T(x0): within the two error bars, and 1e-4 relative
+    # (measured gaps: 1e-6 for di_g2, 2e-5 for di_desingularized)
+    errors = result.settling_time_error
+    gap = np.abs(dilated - lam ** (-kappa) * base)
+    assert np.all(gap <= errors[3:] + lam ** (-kappa) * errors[:3])
+    assert np.allclose(dilated, lam ** (-kappa) * base, rtol=1e-4)
 
 
 # the stiff example: k3 = 1200 > h(4, -0.2, 0.5, 5) ≈ 1126, so thm:unicycle_LFTS_1 holds

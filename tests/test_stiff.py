@@ -47,5 +47,11 @@ def test_semi_implicit_euler_settles_where_rk4_chatters():
     assert np.all(result.status == Status.SETTLED)
     assert np.all(result.floor < 1e-12)
     exact = 1.5 * np.abs([0.1, -0.4]) ** (2 / 3) / STIFF["k3"]  # |x3|^{1-β}/(k3 (1-β)), β = 1/3
-    # implicit Euler is first order: within a few (four) steps of the exact time
-    assert np.all(np.abs(result.settling_time - exact) < 4e-4)
+    # at h = 1e-4 the exact times are 2.7 and 6.8 steps: the reported time is first order in h,
+    # measured at h = 1e-5 (11% and 4.6% high) and 5e-6 (5.8% and 2.4%), its error bar containing exact
+    fine, finer = _run(1e-5, "semi_implicit_euler"), _run(5e-6, "semi_implicit_euler")
+    error_fine, error_finer = fine.settling_time - exact, finer.settling_time - exact
+    assert np.all(np.abs(error_fine) < 0.15 * exact)
+    assert np.all(np.abs(error_fine) <= fine.settling_time_error)
+    assert np.all(np.abs(error_finer) <= finer.settling_time_error)
+    assert np.all((error_fine / error_finer > 1.6) & (error_fine / error_finer < 2.4))

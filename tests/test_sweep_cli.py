@@ -52,7 +52,7 @@ def test_cli_round_trip_and_agreement_with_simulate(tmp_path):
     # away from the horizon, and from the origin where the settling ladder has few levels
     settles = (exact < 3.0 - 0.1) & (np.abs(x0[:, 0]) > 0.2)[None, :]
     np.testing.assert_array_equal(ds["converged"].values.astype(bool)[settles], True)
-    np.testing.assert_allclose(ds["settling_time"].values[settles], exact[settles], rtol=2e-2, atol=1e-2)
+    np.testing.assert_allclose(ds["settling_time"].values[settles], exact[settles], rtol=1e-5)  # measured 7.3e-7
     assert ds["basin_fraction"].values == pytest.approx(ds["converged"].values.mean(-1))
     # the same points simulated directly
     law = stabjax.laws.integrator_power(kappa=-0.5, k=ds.k.values)
