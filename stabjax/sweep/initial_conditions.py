@@ -16,25 +16,60 @@ from ..norms import dilate, homogeneous_norm
 
 @dataclasses.dataclass(frozen=True)
 class InitialConditions:
-    """Initial states ``x0`` (N, n), laid out on the dimensions ``dims`` (product = N, C order)."""
+    """Initial states laid out on the dimensions ``dims`` (product = ``count``, C order).
+
+    States are made on demand, by flat index range (``rows``), so that a sweep of 10^8 states
+    never holds them all: a grid computes its rows from the index, a box advances its seeded
+    PCG64 stream to the first row (each uniform double takes one 64-bit draw, so any range equals
+    the same rows of the whole sample). Balls and rays are drawn whole at construction (``_x0``).
+    """
 
     kind: str
-    x0: np.ndarray
+    count: int
     dims: tuple
     coords: dict  # dim -> coordinate values
     state_names: tuple
     fixed: dict = dataclasses.field(default_factory=dict)  # grid: values of the other states
     weights: tuple | None = None  # ball, rays
     directions: np.ndarray | None = None  # rays: (D, n) with ρ̄ = 1
+    _x0: np.ndarray | None = None  # ball, rays: every state
+    _grid: tuple | None = None  # grid: (base state, index of coordinate 0, index of coordinate 1)
+    _box: tuple | None = None  # box: (low, high, seed)
 
     @property
     def shape(self) -> tuple:
         return tuple(len(self.coords[d]) for d in self.dims)
 
     @property
+    def n_states(self) -> int:
+        return len(self.state_names)
+
+    def rows(self, start: int, stop: int) -> np.ndarray:
+        """States ``start`` … ``stop - 1`` of the C-order layout, shape (stop - start, n)."""
+        if self._x0 is not None:
+            return self._x0[start:stop]
+        if self._grid is not None:
+            base, first, second = self._grid
+            index = np.arange(start, stop)
+            a, b = self.coords[self.dims[0]], self.coords[self.dims[1]]
+            x0 = np.broadcast_to(base, (stop - start, self.n_states)).copy()
+            x0[:, first] = a[index // len(b)]
+            x0[:, second] = b[index % len(b)]
+            return x0
+        low, high, seed = self._box
+        rng = np.random.default_rng(seed)
+        rng.bit_generator.advance(start * self.n_states)
+        return rng.uniform(low, high, size=(stop - start, self.n_states))
+
+    @property
+    def x0(self) -> np.ndarray:
+        """Every state, (count, n): for sweeps that fit in memory."""
+        return self.rows(0, self.count)
+
+    @property
     def grid_shaped(self) -> np.ndarray:
         """``x0`` reshaped to ``shape + (n,)``."""
-        return self.x0.reshape(self.shape + (self.x0.shape[-1],))
+        return self.x0.reshape(self.shape + (self.n_states,))
 
 
 def slice_grid(state_names, coordinates, ranges, resolution, fixed=()):
@@ -45,21 +80,18 @@ def slice_grid(state_names, coordinates, ranges, resolution, fixed=()):
     fixed = dict(fixed)
     for name, value in fixed.items():
         base[state_names.index(name)] = value
-    a, b = np.meshgrid(*axes, indexing="ij")
-    x0 = np.broadcast_to(base, a.shape + (n,)).copy()
-    x0[..., state_names.index(coordinates[0])] = a
-    x0[..., state_names.index(coordinates[1])] = b
     return InitialConditions(
-        "grid", x0.reshape(-1, n), tuple(coordinates), dict(zip(coordinates, axes)), tuple(state_names),
+        "grid", int(len(axes[0]) * len(axes[1])), tuple(coordinates), dict(zip(coordinates, axes)),
+        tuple(state_names),
         fixed={s: float(base[i]) for i, s in enumerate(state_names) if s not in coordinates},
+        _grid=(base, state_names.index(coordinates[0]), state_names.index(coordinates[1])),
     )
 
 
 def uniform_box(state_names, low, high, count, seed):
-    """``count`` states uniform in the box [low, high] (seeded)."""
-    rng = np.random.default_rng(seed)
-    x0 = rng.uniform(np.asarray(low, float), np.asarray(high, float), size=(count, len(state_names)))
-    return InitialConditions("samples", x0, ("sample",), {"sample": np.arange(count)}, tuple(state_names))
+    """``count`` states uniform in the box [low, high] (seeded PCG64; made by range, see ``rows``)."""
+    return InitialConditions("samples", int(count), ("sample",), {"sample": np.arange(count)}, tuple(state_names),
+                             _box=(np.asarray(low, float), np.asarray(high, float), seed))
 
 
 def uniform_homogeneous_ball(state_names, radius, weights, count, seed):
@@ -73,8 +105,8 @@ def uniform_homogeneous_ball(state_names, radius, weights, count, seed):
     y = radius * rng.dirichlet(np.append(weights, 1.0), size=count)[:, :-1]
     signs = rng.choice([-1.0, 1.0], size=y.shape)
     x0 = signs * y**weights
-    return InitialConditions("samples", x0, ("sample",), {"sample": np.arange(count)}, tuple(state_names),
-                             weights=tuple(weights.tolist()))
+    return InitialConditions("samples", int(count), ("sample",), {"sample": np.arange(count)}, tuple(state_names),
+                             weights=tuple(weights.tolist()), _x0=x0)
 
 
 def unit_directions(weights, directions, seed):
@@ -98,9 +130,9 @@ def rays(state_names, weights, directions, radii, seed):
     radii = np.asarray(radii, float)
     x0 = dilate(weights, radii[None, :], unit[:, None, :])  # (D, R, n)
     return InitialConditions(
-        "rays", x0.reshape(-1, len(state_names)), ("direction", "radius"),
+        "rays", int(len(unit) * len(radii)), ("direction", "radius"),
         {"direction": np.arange(len(unit)), "radius": radii}, tuple(state_names),
-        weights=tuple(np.asarray(weights, float).tolist()), directions=unit,
+        weights=tuple(np.asarray(weights, float).tolist()), directions=unit, _x0=x0.reshape(-1, len(state_names)),
     )
 
 
