@@ -146,7 +146,7 @@ def test_a_full_disk_is_refused_before_the_first_chunk(tmp_path, monkeypatch):
     # HDF5 segfaulted on a real full disk in the final write: stabjax checks the space first
     from collections import namedtuple
 
-    import stabjax.sweep.dataset as dataset_module
+    import stabjax.sweep.files as dataset_module
 
     usage = namedtuple("usage", "total used free")
     monkeypatch.setattr(dataset_module.shutil, "disk_usage", lambda folder: usage(2**30, 2**30 - 4096, 4096))
@@ -160,3 +160,17 @@ def test_a_full_disk_is_refused_before_the_first_chunk(tmp_path, monkeypatch):
     monkeypatch.undo()
     again = CliRunner().invoke(main, ["sweep", str(spec), "-o", str(out), "-q"])
     assert again.exit_code == 0, again.output
+
+
+def test_check_prints_the_cost_with_a_calibrated_wall_time(tmp_path):
+    spec = write(tmp_path, TINY.replace("[integration]", "[integration]\nchunk_size = 7"))
+    result = CliRunner().invoke(main, ["sweep", str(spec), "-o", str(tmp_path / "x.zarr"), "--check", "--workers", "2"])
+    assert result.exit_code == 0, result.output
+    # 3 values of k x 40 states in chunks of one point x 7 states (6 per point, the last padded):
+    # 18 chunks of 7 padded trajectories x 600 RK4 steps (t1 = 3, dt = 0.005)
+    assert "trajectories: 120 in 18 chunk(s)" in result.output
+    assert f"steps: 600 per trajectory, {18 * 7 * 600:,} trajectory-steps in all" in result.output
+    assert "results stream to the Zarr store" in result.output
+    assert "with 2 worker(s) as fast as this machine, at" in result.output and "M trajectory-steps/s" in result.output
+    assert "calibrated here on 7 states" in result.output
+    assert not (tmp_path / "x.zarr").exists() and not (tmp_path / "x.zarr.partial").exists()

@@ -9,7 +9,7 @@ import xarray as xr
 
 from stabjax.sweep import SpecError, load_spec, open_result, partial_path, run_sweep, sweep_to_file
 from stabjax.sweep import partial as partial_module
-from stabjax.sweep import runner
+from stabjax.sweep import execution, runner
 
 from _sweep_fakes import fake_simulate
 from test_sweep_spec import GOOD, write
@@ -31,7 +31,7 @@ def interrupt_after(k):
 @pytest.fixture
 def fixed_clock(monkeypatch):
     monkeypatch.setattr(partial_module, "now", lambda: "2026-01-01T00:00:00+00:00")
-    monkeypatch.setattr(runner, "now", lambda: "2026-01-01T00:00:00+00:00")
+    monkeypatch.setattr(execution, "now", lambda: "2026-01-01T00:00:00+00:00")
 
 
 def test_resume_gives_identical_file(tmp_path, fixed_clock):

@@ -17,18 +17,21 @@ from .basin import (
     settling_time_quantiles,
     wilson_interval,
 )
-from .dataset import (
+from .dataset import build_dataset
+from .execution import execute
+from .files import (
     DISK_MARGIN,
     DISK_SLACK,
     OutputExistsError,
-    build_dataset,
     check_output,
     is_stabjax_result,
+    is_zarr,
     open_result,
+    replace_output,
     require_disk_space,
     write_dataset,
 )
-from .runner import BYTES_PER_TRAJECTORY, execute, plan_sweep, source_digest
+from .runner import BYTES_PER_TRAJECTORY, plan_sweep, source_digest
 from .spec import Spec, SpecError, load_spec, parse_spec
 
 
@@ -36,11 +39,14 @@ def _as_spec(spec) -> Spec:
     return spec if isinstance(spec, Spec) else load_spec(spec)
 
 
-def run_sweep(spec, *, simulate=None, partial_dir=None, progress=None, after_chunk=None):
-    """Run a sweep (a :class:`Spec` or a spec file path) and return its Dataset."""
+def run_sweep(spec, *, simulate=None, partial_dir=None, progress=None, after_chunk=None, client=None):
+    """Run a sweep (a :class:`Spec` or a spec file path) and return its Dataset (in memory).
+
+    ``client``: a ``dask.distributed.Client`` whose workers compute the chunks (default: this process).
+    """
     plan = plan_sweep(_as_spec(spec))
     result = execute(plan, simulate=simulate, partial_dir=partial_dir, progress=progress,
-                     after_chunk=after_chunk)
+                     after_chunk=after_chunk, client=client)
     return build_dataset(result)
 
 
@@ -65,27 +71,45 @@ def _remove_partial(partial: Path) -> None:
         shutil.rmtree(partial)
 
 
-def sweep_to_file(spec, out, *, simulate=None, progress=None, after_chunk=None, restart=False, overwrite=False):
-    """Run (or resume) a sweep and write it to ``out``; returns the Dataset.
+def sweep_to_file(spec, out, *, simulate=None, progress=None, after_chunk=None, restart=False, overwrite=False,
+                  client=None):
+    """Run (or resume) a sweep and write it to ``out``; returns the Dataset (lazy for Zarr).
 
     Finished chunks live in ``OUT.partial/`` until the final file has been written
     (to a temporary name, then renamed), so an interrupted run resumes where it stopped.
-    A partial run from another spec or another stabjax source raises :class:`SpecError`;
-    ``restart=True`` discards it first. An existing ``out`` raises :class:`OutputExistsError`
-    before anything runs, unless ``overwrite=True`` and it is a stabjax result.
+    A ``.zarr`` output streams: each chunk is written into the store as it finishes and the
+    measures are computed block by block, so memory is bounded by the chunk size; a NetCDF
+    output is assembled in memory. A partial run from another spec or another stabjax source
+    raises :class:`SpecError`; ``restart=True`` discards it first. An existing ``out`` raises
+    :class:`OutputExistsError` before anything runs, unless ``overwrite=True`` and it is a
+    stabjax result. ``client``: a ``dask.distributed.Client`` whose workers compute the chunks.
     """
     check_output(out, overwrite)
     partial = partial_path(out)
     _require_ours(partial)
     if restart:
         _remove_partial(partial)
-    plan = plan_sweep(_as_spec(spec))
+    streaming = is_zarr(out)
+    plan = plan_sweep(_as_spec(spec), streaming=streaming)
     # the chunks in OUT.partial/ and the final file, before the first chunk runs
     require_disk_space(out, int(2 * plan.n_trajectories * BYTES_PER_TRAJECTORY * DISK_SLACK) + DISK_MARGIN,
                        f"a sweep of {plan.n_trajectories} trajectories (its chunks and the results file)")
-    result = execute(plan, simulate=simulate, partial_dir=partial, progress=progress, after_chunk=after_chunk)
-    dataset = build_dataset(result)
-    write_dataset(dataset, out, overwrite=overwrite)
+    if not streaming:
+        result = execute(plan, simulate=simulate, partial_dir=partial, progress=progress, after_chunk=after_chunk,
+                         client=client)
+        dataset = build_dataset(result)
+        write_dataset(dataset, out, overwrite=overwrite)
+    else:
+        from .zarr_output import ZarrSink
+
+        Path(out).parent.mkdir(parents=True, exist_ok=True)
+        writing = Path(out).with_name(f".{Path(out).name.rstrip('/')}.writing")
+        sink = ZarrSink(plan, writing)
+        result = execute(plan, simulate=simulate, partial_dir=partial, progress=progress, after_chunk=after_chunk,
+                         client=client, sink=sink)
+        sink.finish(result.bisection)
+        replace_output(writing, out, overwrite)
+        dataset = open_result(out, load=False)
     _remove_partial(partial)
     return dataset
 
@@ -99,6 +123,7 @@ __all__ = [
     "build_dataset",
     "check_output",
     "execute",
+    "is_zarr",
     "load_spec",
     "is_stabjax_result",
     "open_result",

@@ -53,6 +53,15 @@ def settled_by_fraction(settling_time, converged, horizon, n_ic_axes):
     return settled.mean(axis=_ic_axes(settled, n_ic_axes))
 
 
+def certified_share(certified, n_ic_axes):
+    """Share of the checked trajectories (``certified`` >= 0) that are certified (== 1); NaN where none was checked."""
+    certified = np.asarray(certified)
+    axes = _ic_axes(certified, n_ic_axes)
+    checked = (certified >= 0).sum(axis=axes)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return (certified == 1).sum(axis=axes) / checked
+
+
 def settling_time_quantiles(settling_time, converged, quantiles, n_ic_axes):
     """Quantiles of the settling time over converged points; quantile axis last; NaN where none converged."""
     settling_time = np.where(np.asarray(converged, bool), np.asarray(settling_time, float), np.nan)

@@ -2,12 +2,8 @@
 
 from __future__ import annotations
 
-import errno
 import importlib.metadata
 import json
-import os
-import shutil
-from pathlib import Path
 
 import numpy as np
 import xarray as xr
@@ -18,7 +14,7 @@ from ..laws.base import parameter_long_name as generic_long_name
 from ..norms import NORM_DESCRIPTIONS
 from ..status import STATUS_MEANINGS, Status
 from . import basin
-from .runner import SweepResult
+from .execution import SweepResult
 from .spec import build_system
 
 _VARIABLES = {
@@ -68,97 +64,138 @@ def _settled_horizon(law_name, values, spec):
     return np.full_like(next(iter(values.values())), integration.t1, dtype=float), "t1 (the horizon)"
 
 
-def build_dataset(result: SweepResult) -> xr.Dataset:
-    """Assemble the labelled dataset of a finished sweep."""
-    plan = result.plan
+def parameter_layout(plan):
+    """``(param_dims, full)``: the parameter dimensions of the dataset, and ``full(per_law,
+    trailing_shape=())`` that broadcasts per-law arrays (law.shape + trailing) onto them."""
     spec = plan.spec
-    ics = plan.initial_conditions
     swept = dict(spec.swept)
     param_dims = (("law",) if spec.law_dimension else ()) + spec.swept_names
-    ic_dims = ics.dims
-    n_ic = len(ic_dims)
 
-    def full(per_law_arrays, trailing_dims=(), trailing_shape=(), fill=None):
-        """Broadcast per-law arrays (law.shape + trailing) onto the full parameter grid."""
+    def full(per_law_arrays, trailing_shape=()):
         stacked = []
         for law_plan, array in zip(plan.laws, per_law_arrays):
-            array = np.asarray(array)
-            shape = []
-            for p in spec.swept_names:
-                shape.append(len(swept[p]) if p in law_plan.swept else 1)
-            array = array.reshape(tuple(shape) + tuple(trailing_shape))
+            shape = tuple(len(swept[p]) if p in law_plan.swept else 1 for p in spec.swept_names)
+            array = np.asarray(array).reshape(shape + tuple(trailing_shape))
             target = tuple(len(swept[p]) for p in spec.swept_names) + tuple(trailing_shape)
             stacked.append(np.broadcast_to(array, target))
-        out = np.stack(stacked) if spec.law_dimension else stacked[0]
-        return out
+        return np.stack(stacked) if spec.law_dimension else stacked[0]
 
+    return param_dims, full
+
+
+def trajectory_attrs(name: str) -> dict:
+    units, long_name = _VARIABLES[name]
+    attrs = {"units": units, "long_name": long_name}
+    if name in ("status", "status_refined"):
+        attrs.update(flag_values=np.array([int(s) for s in Status], dtype=np.int8), flag_meanings=STATUS_MEANINGS)
+    return attrs
+
+
+INITIAL_STATE_ATTRS = {"units": "1", "long_name": "initial state x(0)"}
+
+
+def build_dataset(result: SweepResult) -> xr.Dataset:
+    """Assemble the labelled dataset of a finished sweep whose fields are in memory."""
+    plan = result.plan
+    ics = plan.initial_conditions
+    param_dims, full = parameter_layout(plan)
     data_vars = {}
-    fields = result.fields[0].keys()
-    for name in fields:
-        per_law = [fields_of_law[name] for fields_of_law in result.fields]
-        values = full(per_law, ic_dims, ics.shape)
-        if name == "certified":
-            refined = full([f["settling_time_refined"] for f in result.fields], ic_dims, ics.shape)
-            values = np.where(np.isnan(refined), -1, values).astype(np.int8)
-        elif name == "status_refined":
-            refined = full([f["settling_time_refined"] for f in result.fields], ic_dims, ics.shape)
-            values = np.where(np.isnan(refined), -1, values).astype(np.int8)
-        elif name in ("converged", "status"):
-            values = values.astype(np.int8)
-        units, long_name = _VARIABLES[name]
-        attrs = {"units": units, "long_name": long_name}
-        if name in ("status", "status_refined"):
-            attrs.update(flag_values=np.array([int(s) for s in Status], dtype=np.int8), flag_meanings=STATUS_MEANINGS)
-        data_vars[name] = (param_dims + ic_dims, values, attrs)
+    for name in result.fields[0]:
+        values = full([fields_of_law[name] for fields_of_law in result.fields], ics.shape)
+        data_vars[name] = (param_dims + ics.dims, values, trajectory_attrs(name))
+    data_vars["initial_state"] = (ics.dims + ("state",), ics.grid_shaped, INITIAL_STATE_ATTRS)
+    data_vars.update(parameter_variables(plan, result.bisection))
+    horizon = data_vars["settled_by_horizon"][1]
+    certified = data_vars["certified"][1] if "certified" in data_vars else None
+    data_vars.update(measure_variables(plan, data_vars["converged"][1], data_vars["settling_time"][1],
+                                       certified, horizon))
+    return xr.Dataset(data_vars, coords=coordinates(plan), attrs=_global_attrs(plan, result.created, result.device))
 
-    data_vars["initial_state"] = (
-        ic_dims + ("state",), ics.grid_shaped, {"units": "1", "long_name": "initial state x(0)"})
 
-    # theorem conditions, per parameter point
-    data_vars.update(_conditions(plan, full, param_dims))
-
-    # derived basin measures
-    converged = data_vars["converged"][1].astype(bool)
-    settling = data_vars["settling_time"][1]
-    fraction, lower, upper = basin.basin_fraction(converged, n_ic)
-    data_vars["basin_fraction"] = (param_dims, fraction, {"units": "1", "long_name": "basin fraction: share of initial conditions that converge"})
-    data_vars["basin_fraction_lower"] = (param_dims, lower, {"units": "1", "long_name": "basin fraction, lower end of the 95% Wilson interval"})
-    data_vars["basin_fraction_upper"] = (param_dims, upper, {"units": "1", "long_name": "basin fraction, upper end of the 95% Wilson interval"})
-    horizons, descriptions = zip(*(_settled_horizon(law.name, law.values, spec) for law in plan.laws))
-    horizon = full(horizons)
-    data_vars["settled_by_horizon_fraction"] = (
-        param_dims, basin.settled_by_fraction(settling, converged, horizon, n_ic),
-        {"units": "1", "long_name": "share of initial conditions settled by the horizon",
-         "horizon": "; ".join(f"{law}: {d}" for law, d in zip(spec.laws, descriptions)) if spec.law_dimension else descriptions[0]})
-    data_vars["settled_by_horizon"] = (param_dims, horizon, {"units": "s", "long_name": "horizon of settled_by_horizon_fraction"})
-    if "certified" in data_vars:
-        certified = data_vars["certified"][1]
-        checked = (certified >= 0).sum(axis=tuple(range(-n_ic, 0)))
-        with np.errstate(invalid="ignore", divide="ignore"):
-            share = (certified == 1).sum(axis=tuple(range(-n_ic, 0))) / checked
-        data_vars["certified_fraction"] = (param_dims, share, {"units": "1", "long_name": "share of checked trajectories certified at dt/2"})
-    quantiles = np.asarray(spec.quantiles, float)
-    if len(quantiles):
-        data_vars["settling_time_quantile"] = (
-            param_dims + ("quantile",), basin.settling_time_quantiles(settling, converged, quantiles, n_ic),
-            {"units": "s", "long_name": "settling-time quantile over converged initial conditions"})
-    if ics.kind == "rays":
+def parameter_variables(plan, bisection) -> dict:
+    """Variables on the parameter dimensions only: the theorem's conditions, the horizon of
+    ``settled_by_horizon_fraction`` and, for rays, the bisected basin radius."""
+    spec = plan.spec
+    ics = plan.initial_conditions
+    param_dims, full = parameter_layout(plan)
+    data_vars = dict(_conditions(plan, full, param_dims))
+    horizons = [_settled_horizon(law.name, law.values, spec)[0] for law in plan.laws]
+    data_vars["settled_by_horizon"] = (
+        param_dims, full(horizons), {"units": "s", "long_name": "horizon of settled_by_horizon_fraction"})
+    if ics.kind == "rays" and bisection is not None and bisection[0] is not None:
+        directions = (len(ics.directions),)
         data_vars["basin_radius"] = (
-            param_dims + ("direction",), full([b[0] for b in result.bisection], ("direction",), (len(ics.directions),)),
+            param_dims + ("direction",), full([b[0] for b in bisection], directions),
             {"units": "1", "long_name": "basin radius along the ray: largest homogeneous radius below which every sampled point converges",
              "bisection_steps": spec.initial_conditions.bisection_steps})
         data_vars["basin_radius_upper"] = (
-            param_dims + ("direction",), full([b[1] for b in result.bisection], ("direction",), (len(ics.directions),)),
+            param_dims + ("direction",), full([b[1] for b in bisection], directions),
             {"units": "1", "long_name": "smallest sampled homogeneous radius that fails to converge (inf: none failed)"})
         data_vars["direction_vector"] = (
             ("direction", "state"), ics.directions, {"units": "1", "long_name": "unit direction d (homogeneous norm 1); x0 = dilation(radius, d)"})
+    return data_vars
 
+
+#: attributes of the derived measures (``measure_variables``)
+MEASURE_ATTRS = {
+    "basin_fraction": {"units": "1", "long_name": "basin fraction: share of initial conditions that converge"},
+    "basin_fraction_lower": {"units": "1", "long_name": "basin fraction, lower end of the 95% Wilson interval"},
+    "basin_fraction_upper": {"units": "1", "long_name": "basin fraction, upper end of the 95% Wilson interval"},
+    "settled_by_horizon_fraction": {"units": "1", "long_name": "share of initial conditions settled by the horizon"},
+    "certified_fraction": {"units": "1", "long_name": "share of checked trajectories certified at dt/2"},
+    "settling_time_quantile": {"units": "s", "long_name": "settling-time quantile over converged initial conditions"},
+}
+
+
+def measure_names(plan) -> tuple:
+    names = ["basin_fraction", "basin_fraction_lower", "basin_fraction_upper", "settled_by_horizon_fraction"]
+    if plan.spec.integration.certify:
+        names.append("certified_fraction")
+    if len(plan.spec.quantiles):
+        names.append("settling_time_quantile")
+    return tuple(names)
+
+
+def measure_variables(plan, converged, settling, certified, horizon) -> dict:
+    """The derived measures from per-trajectory arrays (any block of parameter points × every
+    initial condition, initial-condition axes last); ``horizon`` on the same parameter points."""
+    param_dims, _ = parameter_layout(plan)
+    n_ic = len(plan.initial_conditions.dims)
+    converged = np.asarray(converged).astype(bool)
+    fraction, lower, upper = basin.basin_fraction(converged, n_ic)
+    values = {"basin_fraction": fraction, "basin_fraction_lower": lower, "basin_fraction_upper": upper,
+              "settled_by_horizon_fraction": basin.settled_by_fraction(settling, converged, horizon, n_ic)}
+    if certified is not None:
+        values["certified_fraction"] = basin.certified_share(certified, n_ic)
+    quantiles = np.asarray(plan.spec.quantiles, float)
+    if len(quantiles):
+        values["settling_time_quantile"] = basin.settling_time_quantiles(settling, converged, quantiles, n_ic)
+    return {name: (param_dims + (("quantile",) if name == "settling_time_quantile" else ()), value,
+                   measure_attrs(plan, name)) for name, value in values.items()}
+
+
+def measure_attrs(plan, name: str) -> dict:
+    if name != "settled_by_horizon_fraction":
+        return MEASURE_ATTRS[name]
+    return {**MEASURE_ATTRS[name], "horizon": _horizon_description(plan)}
+
+
+def _horizon_description(plan) -> str:
+    spec = plan.spec
+    descriptions = [_settled_horizon(law.name, law.values, spec)[1] for law in plan.laws]
+    return "; ".join(f"{law}: {d}" for law, d in zip(spec.laws, descriptions)) if spec.law_dimension else descriptions[0]
+
+
+def coordinates(plan) -> dict:
+    spec = plan.spec
+    ics = plan.initial_conditions
+    swept = dict(spec.swept)
     coords = {}
     if spec.law_dimension:
         coords["law"] = ("law", np.array(spec.laws, dtype=object), {"long_name": "feedback law"})
     for p in spec.swept_names:
         coords[p] = (p, swept[p], {"long_name": parameter_long_name(p, spec.laws), "units": "s" if p == "T" else "1", "swept": 1})
-    for d in ic_dims:
+    for d in ics.dims:
         attrs = {"units": "1"}
         if d in ics.state_names:
             attrs["long_name"] = f"initial {d}"
@@ -168,11 +205,9 @@ def build_dataset(result: SweepResult) -> xr.Dataset:
             attrs["long_name"] = f"{d} index"
         coords[d] = (d, ics.coords[d], attrs)
     coords["state"] = ("state", np.array(ics.state_names, dtype=object), {"long_name": "state component"})
-    if len(quantiles):
-        coords["quantile"] = ("quantile", quantiles, {"units": "1", "long_name": "quantile level"})
-
-    dataset = xr.Dataset(data_vars, coords=coords, attrs=_global_attrs(result))
-    return dataset
+    if len(spec.quantiles):
+        coords["quantile"] = ("quantile", np.asarray(spec.quantiles, float), {"units": "1", "long_name": "quantile level"})
+    return coords
 
 
 def _conditions(plan, full, param_dims):
@@ -214,8 +249,7 @@ def _conditions(plan, full, param_dims):
     return out
 
 
-def _global_attrs(result: SweepResult) -> dict:
-    plan = result.plan
+def _global_attrs(plan, created: str, device: str) -> dict:
     spec = plan.spec
     integration = spec.integration
     ics = plan.initial_conditions
@@ -229,8 +263,8 @@ def _global_attrs(result: SweepResult) -> dict:
         "stabjax_version": __version__,
         "jax_version": _version("jax"),
         "diffrax_version": _version("diffrax"),
-        "device": result.device,
-        "created": result.created,
+        "device": device,
+        "created": created,
         "method": integration.method,
         "horizon": f"{integration.periods:g} periods" if integration.periods is not None else f"t1 = {integration.t1:g} s",
         "tol": plan.tol,
@@ -241,7 +275,7 @@ def _global_attrs(result: SweepResult) -> dict:
         "certify": json.dumps(integration.certify),
         "ic_kind": "samples" if ics.kind == "samples" else ics.kind,
         "Conventions": "CF-1.10",
-        "history": f"{result.created} stabjax sweep {spec.source}",
+        "history": f"{created} stabjax sweep {spec.source}",
     }
     for key in ("steps_per_half_period", "dt", "steps"):
         if getattr(integration, key) is not None:
@@ -253,108 +287,3 @@ def _global_attrs(result: SweepResult) -> dict:
     if spec.initial_conditions.kind in ("box", "ball"):
         attrs["ic_sampling"] = spec.initial_conditions.kind
     return attrs
-
-
-# -- files -----------------------------------------------------------------------------
-def is_zarr(path) -> bool:
-    return str(path).rstrip("/").endswith(".zarr")
-
-
-class OutputExistsError(ValueError):
-    """The output path exists and may not be replaced (names the path and what to do)."""
-
-
-def is_stabjax_result(path) -> bool:
-    """Whether ``path`` holds a results file stabjax wrote (its ``stabjax_version`` attribute)."""
-    path = Path(path)
-    try:
-        if is_zarr(path):
-            with xr.open_zarr(path) as dataset:
-                return "stabjax_version" in dataset.attrs
-        if not path.is_file():
-            return False
-        with xr.open_dataset(path, engine="h5netcdf") as dataset:
-            return "stabjax_version" in dataset.attrs
-    except Exception:  # noqa: BLE001 - anything unreadable is not ours
-        return False
-
-
-#: results file suffixes: NetCDF (h5netcdf) and Zarr
-OUTPUT_SUFFIXES = (".nc", ".zarr")
-
-
-def check_output(path, overwrite: bool = False) -> None:
-    """Refuse an output of another format, an existing one unless ``overwrite``, and never one stabjax did not write."""
-    path = Path(path)
-    if Path(str(path).rstrip("/")).suffix not in OUTPUT_SUFFIXES:
-        raise OutputExistsError(f"output {path}: the name must end in .nc (NetCDF) or .zarr (Zarr), "
-                                f"got {Path(str(path).rstrip('/')).suffix or 'no suffix'!r}")
-    if not path.exists():
-        return
-    if not overwrite:
-        raise OutputExistsError(f"output {path} exists; choose another output or pass --overwrite "
-                                "(library: overwrite=True) to replace a stabjax result")
-    if not is_stabjax_result(path):
-        raise OutputExistsError(f"output {path} exists and is not a stabjax result file; stabjax never "
-                                "replaces what it did not write: choose another output")
-
-
-def require_disk_space(path, needed: int, what: str) -> None:
-    """``OSError`` (ENOSPC, naming ``path``) when the folder of ``path`` has less than ``needed`` bytes free.
-
-    Checked before writing: HDF5 does not always survive a full disk (a segfault in the final write
-    was seen), so stabjax refuses before it starts rather than hoping the library fails cleanly.
-    """
-    folder = Path(path).parent
-    while not folder.exists() and folder != folder.parent:
-        folder = folder.parent
-    free = shutil.disk_usage(folder).free
-    if free < needed:
-        raise OSError(errno.ENOSPC, f"not enough disk space for {what}: about {needed / 2**20:.1f} MiB "
-                      f"needed, {free / 2**20:.1f} MiB free in {folder}", str(path))
-
-
-#: slack on a size estimate before writing (HDF5/Zarr metadata, attributes, coordinates)
-DISK_SLACK = 1.2
-DISK_MARGIN = 16 * 2**20
-
-
-def write_dataset(dataset: xr.Dataset, path, overwrite: bool = False):
-    """Write to a temporary name next to ``path``, then rename (a partial file never looks complete).
-
-    An existing ``path`` is replaced only with ``overwrite`` and only when it is a stabjax result
-    (:func:`check_output`); a foreign file or folder is never touched.
-    """
-    path = Path(path)
-    check_output(path, overwrite)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.writing")
-    require_disk_space(path, int(dataset.nbytes * DISK_SLACK) + DISK_MARGIN, "the results file")
-    if tmp.exists():  # a previous write of ours that was interrupted
-        shutil.rmtree(tmp) if tmp.is_dir() else tmp.unlink()
-    if is_zarr(path):
-        dataset.to_zarr(tmp, mode="w")
-        check_output(path, overwrite)
-        if path.exists():
-            shutil.rmtree(path)
-        os.replace(tmp, path)
-    else:
-        dataset.to_netcdf(tmp, engine="h5netcdf")
-        check_output(path, overwrite)
-        os.replace(tmp, path)
-
-
-def open_result(path) -> xr.Dataset:
-    """Read a sweep result written by ``stabjax sweep`` (NetCDF or Zarr), loaded into memory."""
-    path = Path(path)
-    if not path.exists():
-        raise FileNotFoundError(path)
-    if not is_zarr(path) and path.is_dir():
-        raise ValueError(f"{path}: a folder, not a results file (NetCDF .nc, or a Zarr store ending in .zarr)")
-    try:
-        if is_zarr(path):
-            return xr.open_zarr(path).load()
-        with xr.open_dataset(path, engine="h5netcdf") as dataset:
-            return dataset.load()
-    except Exception as error:  # noqa: BLE001 - whatever the engines raise, the user needs the file named
-        raise ValueError(f"{path}: not a readable stabjax results file ({type(error).__name__}: {error})") from None

@@ -26,7 +26,7 @@ from .checker import SpecError
 
 MANIFEST = "manifest.json"
 LOCK = "lock"
-FORMAT_VERSION = 2  # 2: reexcited, tail_spans_switch; chunk checksums and identities
+FORMAT_VERSION = 3  # 2: reexcited, tail_spans_switch; chunk checksums and identities; 3: box chunks, encoded fields
 _IDENTITY = "_chunk_identity"
 
 

@@ -1,29 +1,25 @@
-"""Chunked, resumable execution of a sweep: parameter points × initial conditions.
+"""The plan of a sweep: parameter points × initial conditions, cut into chunks; one chunk's run.
 
-The work is cut into chunks (a block of parameter points × a block of initial
-conditions, at most ``integration.chunk_size`` trajectories, padded to one shape so one
-compiled function serves them all). With a ``partial_dir`` every finished chunk is saved
-there (``partial.PartialDirectory``: checksums and identities in the manifest, a lock); a
-rerun loads the finished chunks instead of recomputing them, recomputes damaged or foreign
-ones, and refuses chunks written from another spec or by another stabjax source (``--restart``).
+The work is cut into chunks (a box of parameter points × a box of initial conditions,
+``layout.flat_boxes``, at most ``integration.chunk_size`` trajectories, padded to one shape so
+one compiled function serves them all). ``execution.execute`` runs them, in this process or on
+a Dask cluster, and keeps or streams their results.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import os
-from contextlib import nullcontext
 
 import numpy as np
 
 from ..laws import LAWS
-from ..norms import dilate
 from ..simulation import plan_steps
 from ..simulation import simulate as stabjax_simulate
 from ..tolerance import default_tolerance
-from . import basin
 from .initial_conditions import InitialConditions, from_spec
-from .partial import PartialDirectory, now, source_digest  # noqa: F401  (source_digest: re-exported)
+from .layout import flat_boxes
+from .partial import source_digest  # noqa: F401  (re-exported)
 from .spec import Spec, SpecError, build_system
 
 #: per-trajectory result fields copied from ``SimulationResult``
@@ -81,11 +77,19 @@ class SweepPlan:
 
     @property
     def n_trajectories(self) -> int:
-        return sum(law.n_points for law in self.laws) * len(self.initial_conditions.x0)
+        return sum(law.n_points for law in self.laws) * self.initial_conditions.count
+
+    @property
+    def n_points(self) -> int:
+        return sum(law.n_points for law in self.laws)
 
 
-def plan_sweep(spec: Spec) -> SweepPlan:
-    """Lay out the parameter points, the initial conditions and the chunks."""
+def plan_sweep(spec: Spec, streaming: bool = False) -> SweepPlan:
+    """Lay out the parameter points, the initial conditions and the chunks.
+
+    ``streaming``: the results go to a Zarr store chunk by chunk (``zarr_output``) rather than
+    into memory, so only a chunk's memory is checked, not the whole sweep's.
+    """
     swept = dict(spec.swept)
     law_plans = []
     for index, name in enumerate(spec.laws):
@@ -99,22 +103,29 @@ def plan_sweep(spec: Spec) -> SweepPlan:
         law_plans.append(LawPlan(index, name, relevant, shape, values))
     _check_step_plan(spec, law_plans)
     system = build_system(spec, spec.laws[0])
-    _check_memory(spec, law_plans, system.n_states)
+    _check_memory(spec, law_plans, system.n_states, streaming)
     weights = _dilation_weights(spec, law_plans)
     ics = from_spec(spec.initial_conditions, system.state_names, weights)
-    n_ics = len(ics.x0)
-    ic_block = min(n_ics, spec.integration.chunk_size)
-    point_block = max(1, spec.integration.chunk_size // ic_block)
-    chunks = []
+    chunks, point_block, ic_block = _chunk_layout(law_plans, ics, spec.integration.chunk_size)
+    return SweepPlan(spec, tuple(law_plans), ics, chunks, point_block, ic_block, _tolerance(spec, law_plans))
+
+
+def _chunk_layout(law_plans, ics, chunk_size):
+    """Chunks that are boxes of the output layout (``layout.flat_boxes``): at most ``chunk_size``
+    trajectories, a range of initial conditions times a range of one law's parameter points, so that
+    a finished chunk is one rectangular region of every variable."""
+    ic_ranges = flat_boxes(ics.shape, chunk_size)
+    ic_block = max(stop - start for start, stop in ic_ranges)
+    point_budget = max(1, chunk_size // ic_block)
+    chunks, point_block = [], 1
     for law in law_plans:
         number = 0
-        for p0 in range(0, law.n_points, point_block):
-            for i0 in range(0, n_ics, ic_block):
-                chunks.append(Chunk(law.index, number, slice(p0, min(p0 + point_block, law.n_points)),
-                                    slice(i0, min(i0 + ic_block, n_ics))))
+        for p0, p1 in flat_boxes(law.shape, point_budget):
+            point_block = max(point_block, p1 - p0)
+            for i0, i1 in ic_ranges:
+                chunks.append(Chunk(law.index, number, slice(p0, p1), slice(i0, i1)))
                 number += 1
-    return SweepPlan(spec, tuple(law_plans), ics, tuple(chunks), point_block, ic_block,
-                     _tolerance(spec, law_plans))
+    return tuple(chunks), point_block, ic_block
 
 
 def _tolerance(spec, law_plans) -> float:
@@ -153,17 +164,43 @@ def _available_memory() -> int:
         return 8 * 2**30
 
 
-def _check_memory(spec, law_plans, n_states) -> None:
-    """Refuse, before allocating anything, a sweep whose results do not fit in memory (``--check`` too)."""
+#: bytes per trajectory of a chunk while it runs: the state and up to four RK4 stages, the
+#: carried metrics and the settling candidates, as float64, times two for certification's pairs
+CHUNK_BYTES_PER_STATE = 8 * 2 * (5 + 4)
+CHUNK_BYTES_PER_TRAJECTORY = 8 * 2 * (2 * 4 + 16) + BYTES_PER_TRAJECTORY
+
+
+def chunk_memory(spec, n_states) -> int:
+    """Estimated peak bytes of one chunk while it runs (its arrays, not JAX's own runtime)."""
+    return spec.integration.chunk_size * (n_states * CHUNK_BYTES_PER_STATE + CHUNK_BYTES_PER_TRAJECTORY)
+
+
+def results_memory(spec, law_plans, n_states) -> int:
+    """Bytes of a sweep's results held in memory (NetCDF output, ``run_sweep``)."""
+    n_ics, _ = _ic_count(spec.initial_conditions)
+    n_points = sum(plan.n_points for plan in law_plans)
+    return n_points * n_ics * BYTES_PER_TRAJECTORY + n_ics * n_states * 8
+
+
+def _check_memory(spec, law_plans, n_states, streaming=False) -> None:
+    """Refuse, before allocating anything, a sweep that cannot fit in memory (``--check`` too):
+    its results when they are kept in memory, a chunk in any case."""
+    available = _available_memory()
     n_ics, key = _ic_count(spec.initial_conditions)
     n_points = sum(plan.n_points for plan in law_plans)
-    needed = n_points * n_ics * BYTES_PER_TRAJECTORY + n_ics * n_states * 8
-    available = _available_memory()
-    if needed > available // 2:
+    eager = spec.initial_conditions.kind in ("ball", "rays")  # drawn whole (initial_conditions)
+    if (not streaming or eager) and (needed := results_memory(spec, law_plans, n_states)) > available // 2:
+        advice = ("reduce it (balls and rays are drawn whole; a box or grid streams)" if eager else
+                  "write a Zarr output (-o NAME.zarr; library: sweep_to_file(spec, 'NAME.zarr')), which streams "
+                  "chunk by chunk, or reduce it")
         raise SpecError(spec.source, key,
                         f"a sweep whose results fit in memory: {n_points} parameter points x {n_ics} initial conditions "
                         f"need about {needed / 2**30:.1f} GiB, more than half of the {available / 2**30:.1f} GiB "
-                        "available; reduce it (or the swept values)")
+                        f"available; {advice}")
+    if (needed := chunk_memory(spec, n_states)) > available // 2:
+        raise SpecError(spec.source, "integration.chunk_size",
+                        f"a chunk that fits in memory: {spec.integration.chunk_size} trajectories need about "
+                        f"{needed / 2**30:.1f} GiB, more than half of the {available / 2**30:.1f} GiB available; reduce it")
 
 
 def _check_step_plan(spec, law_plans) -> None:
@@ -212,7 +249,8 @@ def run_chunk(plan: SweepPlan, chunk: Chunk, simulate) -> dict:
     point_block = min(plan.point_block, law_plan.n_points)
     params = {p: _take(v, chunk.points, point_block) for p, v in law_plan.values.items()}
     law = LAWS[law_plan.name](**params)
-    x0 = _take(plan.initial_conditions.x0, chunk.ics, plan.ic_block)
+    x0 = _take(plan.initial_conditions.rows(chunk.ics.start, chunk.ics.stop), slice(0, chunk.ics.stop - chunk.ics.start),
+               plan.ic_block)
     system = build_system(spec, law_plan.name)
     result = simulate(system, law, x0, **plan.simulate_kwargs())
     n_points = chunk.points.stop - chunk.points.start
@@ -224,105 +262,20 @@ def run_chunk(plan: SweepPlan, chunk: Chunk, simulate) -> dict:
             raise RuntimeError(f"stabjax.simulate returned no field {name!r} (see docs/DESIGN.md)")
         value = np.asarray(getattr(result, name))
         out[name] = value.reshape(point_block, plan.ic_block)[:n_points, :n_ics]
-    return out
+    return encode_fields(out)
 
 
-def simulate_converged(plan, law_index, point, x0, simulate):
-    """Whether each of the states ``x0`` (D, n) converges at one parameter point."""
-    spec = plan.spec
-    law_plan = plan.laws[law_index]
-    params = {p: v[point : point + 1] for p, v in law_plan.values.items()}
-    law = LAWS[law_plan.name](**params)
-    system = build_system(spec, law_plan.name)
-    result = simulate(system, law, x0, **plan.simulate_kwargs())
-    return np.asarray(result.converged).reshape(-1).astype(bool)
+def encode_fields(arrays: dict) -> dict:
+    """The stored form of a chunk's fields: their dtypes, and -1 for "not checked" in the
+    certification fields (the trajectories that were not sampled have no refined time)."""
+    arrays = dict(arrays)
+    if "settling_time_refined" in arrays:
+        unchecked = np.isnan(arrays["settling_time_refined"])
+        for name in ("certified", "status_refined"):
+            arrays[name] = np.where(unchecked, -1, arrays[name])
+    return {name: np.asarray(value).astype(dtype_of(name)) for name, value in arrays.items()}
 
 
-@dataclasses.dataclass
-class SweepResult:
-    """Raw arrays of a finished sweep: per law, fields of shape (points, ics)."""
-
-    plan: SweepPlan
-    fields: list  # per law: dict name -> (P, N)
-    bisection: list  # per law: (lower, upper) of shape (P, D), or None
-    created: str
-    device: str
-
-
-def _device() -> str:
-    import jax
-
-    devices = jax.local_devices()
-    return f"{devices[0].platform} x{len(devices)}"
-
-
-def execute(plan: SweepPlan, simulate=None, partial_dir=None, progress=None, after_chunk=None) -> SweepResult:
-    """Run (or resume) every chunk of ``plan``.
-
-    Args:
-        simulate: the simulator (default ``stabjax.simulate``); a stand-in speeds up unit tests.
-        partial_dir: where finished chunks are kept for resuming (``None``: in memory only).
-        progress: optional ``callable(done, total)`` in trajectories.
-        after_chunk: optional ``callable(number_of_chunks_computed)`` after each computed chunk
-            is saved (tests raise from it to simulate an interruption).
-    """
-    simulate = simulate or stabjax_simulate
-    spec = plan.spec
-    partial = PartialDirectory(partial_dir, spec) if partial_dir is not None else None
-    with partial if partial is not None else nullcontext():
-        created = partial.manifest["created"] if partial is not None else now()
-        n_ics = len(plan.initial_conditions.x0)
-        fields = FIELDS + (CERTIFY_FIELDS if spec.integration.certify else ())
-        results = [
-            {name: np.empty((law.n_points, n_ics), dtype=_dtype(name)) for name in fields} for law in plan.laws
-        ]
-        total = plan.n_trajectories
-        done = 0
-        computed = 0
-        for chunk in plan.chunks:
-            arrays = partial.load(chunk.name, chunk.identity, fields) if partial is not None else None
-            if arrays is None:
-                arrays = run_chunk(plan, chunk, simulate)
-                if partial is not None:
-                    partial.save(chunk.name, chunk.identity, arrays)
-                computed += 1
-                if after_chunk is not None:
-                    after_chunk(computed)
-            for name in fields:
-                results[chunk.law][name][chunk.points, chunk.ics] = arrays[name]
-            done += (chunk.points.stop - chunk.points.start) * (chunk.ics.stop - chunk.ics.start)
-            if progress is not None:
-                progress(done, total)
-        bisection = [_bisect(plan, law, results[law.index], simulate, partial) for law in plan.laws]
-    return SweepResult(plan, results, bisection, created, _device())
-
-
-def _dtype(name):
+def dtype_of(name):
     return np.int8 if name in ("converged", "status", "certified", "status_refined", "reexcited",
                                "tail_spans_switch") else np.float64
-
-
-def _bisect(plan, law_plan, results, simulate, partial):
-    """Refine the basin radius along each ray by bisection (``bisection_steps`` > 0)."""
-    ic = plan.spec.initial_conditions
-    ics = plan.initial_conditions
-    if ic.kind != "rays":
-        return None
-    shape = (law_plan.n_points,) + ics.shape  # (P, D, R)
-    lower, upper = basin.basin_radius_from_grid(results["converged"].reshape(shape).astype(bool),
-                                                ics.coords["radius"])
-    for step in range(ic.bisection_steps):
-        name = f"L{law_plan.index}_bisect_{step:03d}"
-        arrays = partial.load(name, name, ("lower", "upper")) if partial is not None else None
-        if arrays is None:
-            mid = 0.5 * (lower + np.where(np.isfinite(upper), upper, lower))
-            converged = np.empty(lower.shape, dtype=bool)
-            for point in range(law_plan.n_points):
-                x0 = dilate(ics.weights, mid[point], ics.directions)
-                converged[point] = simulate_converged(plan, law_plan.index, point, x0, simulate)
-            lower, upper = basin.bisection_step(lower, upper, converged)
-            if partial is not None:
-                partial.save(name, name, {"lower": lower, "upper": upper})
-        else:
-            lower, upper = arrays["lower"], arrays["upper"]
-    return lower, upper

@@ -1,0 +1,167 @@
+"""Running a sweep's chunks: resume from ``OUT.partial/``, compute the rest here or on a Dask
+cluster, hand each finished chunk to a sink (in memory, or a Zarr store it streams into).
+
+Finished chunks are saved in the partial directory of the client (``partial.PartialDirectory``:
+checksums and identities in the manifest, a lock) as they arrive, whichever process computed
+them: workers need no disk shared with the client, their results travel back through Dask.
+A rerun loads the finished chunks, recomputes damaged or foreign ones, and refuses chunks
+written from another spec or by another stabjax source (``--restart``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from contextlib import nullcontext
+
+import numpy as np
+
+from ..laws import LAWS
+from ..norms import dilate
+from ..simulation import simulate as stabjax_simulate
+from . import basin
+from .partial import PartialDirectory, now
+from .runner import CERTIFY_FIELDS, FIELDS, SweepPlan, dtype_of, run_chunk
+from .spec import build_system
+
+
+@dataclasses.dataclass
+class SweepResult:
+    """What a finished sweep produced: per law, fields of shape (points, ics) when they were kept
+    in memory (``MemorySink``; ``None`` when they were streamed), and the ray bisection brackets."""
+
+    plan: SweepPlan
+    fields: list | None  # per law: dict name -> (P, N)
+    bisection: list  # per law: (lower, upper) of shape (P, D), or None
+    created: str
+    device: str
+
+
+def fields_of(plan: SweepPlan) -> tuple:
+    return FIELDS + (CERTIFY_FIELDS if plan.spec.integration.certify else ())
+
+
+class MemorySink:
+    """Every field of every trajectory in memory, (points, ics) per law."""
+
+    def __init__(self, plan: SweepPlan):
+        count = plan.initial_conditions.count
+        self.fields = [{name: np.empty((law.n_points, count), dtype=dtype_of(name)) for name in fields_of(plan)}
+                       for law in plan.laws]
+
+    def add(self, chunk, arrays: dict) -> None:
+        for name, value in arrays.items():
+            self.fields[chunk.law][name][chunk.points, chunk.ics] = value
+
+    def converged(self, law_index: int) -> np.ndarray:
+        return self.fields[law_index]["converged"]
+
+
+def device_description(client=None) -> str:
+    import jax
+
+    devices = jax.local_devices()
+    here = f"{devices[0].platform} x{len(devices)}"
+    if client is None:
+        return here
+    threads = client.nthreads()  # worker address -> threads
+    return f"dask: {len(threads)} worker(s), {sum(threads.values())} thread(s); client {here}"
+
+
+def execute(plan: SweepPlan, simulate=None, partial_dir=None, progress=None, after_chunk=None,
+            sink=None, client=None) -> SweepResult:
+    """Run (or resume) every chunk of ``plan``.
+
+    Args:
+        simulate: the simulator (default ``stabjax.simulate``); a stand-in speeds up unit tests
+            (in-process only: a Dask cluster always runs ``stabjax.simulate``).
+        partial_dir: where finished chunks are kept for resuming (``None``: nowhere).
+        progress: optional ``callable(done, total)`` in trajectories.
+        after_chunk: optional ``callable(number_of_chunks_computed)`` after each computed chunk
+            is saved (tests raise from it to simulate an interruption).
+        sink: where finished chunks go (default: a ``MemorySink``, whose fields the result keeps).
+        client: a ``dask.distributed.Client``: chunks become its tasks (``distributed``).
+    """
+    if client is not None and simulate is not None:
+        raise ValueError("simulate: a Dask cluster runs stabjax.simulate; pass simulate=None with client")
+    simulate = simulate or stabjax_simulate
+    sink = sink if sink is not None else MemorySink(plan)
+    partial = PartialDirectory(partial_dir, plan.spec) if partial_dir is not None else None
+    fields = fields_of(plan)
+    with partial if partial is not None else nullcontext():
+        created = partial.manifest["created"] if partial is not None else now()
+        if hasattr(sink, "open"):
+            sink.open(created, device_description(client))
+        done, total, computed = 0, plan.n_trajectories, 0
+        todo = []
+        for chunk in plan.chunks:
+            arrays = partial.load(chunk.name, chunk.identity, fields) if partial is not None else None
+            if arrays is None:
+                todo.append(chunk)
+                continue
+            sink.add(chunk, arrays)
+            done += _size(chunk)
+            if progress is not None:
+                progress(done, total)
+        for chunk, arrays in _computed(plan, todo, simulate, client):
+            if partial is not None:
+                partial.save(chunk.name, chunk.identity, arrays)
+            sink.add(chunk, arrays)
+            computed += 1
+            done += _size(chunk)
+            if progress is not None:
+                progress(done, total)
+            if after_chunk is not None:
+                after_chunk(computed)
+        bisection = [_bisect(plan, law, sink, simulate, partial) for law in plan.laws]
+    return SweepResult(plan, getattr(sink, "fields", None), bisection, created, device_description(client))
+
+
+def _size(chunk) -> int:
+    return (chunk.points.stop - chunk.points.start) * (chunk.ics.stop - chunk.ics.start)
+
+
+def _computed(plan, chunks, simulate, client):
+    """``(chunk, arrays)`` for each of ``chunks``: in order here, as they finish on a cluster."""
+    if client is None:
+        for chunk in chunks:
+            yield chunk, run_chunk(plan, chunk, simulate)
+        return
+    from .distributed import run_chunks
+
+    yield from run_chunks(client, plan, chunks)
+
+
+def simulate_converged(plan, law_index, point, x0, simulate):
+    """Whether each of the states ``x0`` (D, n) converges at one parameter point."""
+    law_plan = plan.laws[law_index]
+    params = {p: v[point : point + 1] for p, v in law_plan.values.items()}
+    law = LAWS[law_plan.name](**params)
+    system = build_system(plan.spec, law_plan.name)
+    result = simulate(system, law, x0, **plan.simulate_kwargs())
+    return np.asarray(result.converged).reshape(-1).astype(bool)
+
+
+def _bisect(plan, law_plan, sink, simulate, partial):
+    """Refine the basin radius along each ray by bisection (``bisection_steps`` > 0), in this process."""
+    ic = plan.spec.initial_conditions
+    ics = plan.initial_conditions
+    if ic.kind != "rays":
+        return None
+    shape = (law_plan.n_points,) + ics.shape  # (P, D, R)
+    lower, upper = basin.basin_radius_from_grid(sink.converged(law_plan.index).reshape(shape).astype(bool),
+                                                ics.coords["radius"])
+    for step in range(ic.bisection_steps):
+        name = f"L{law_plan.index}_bisect_{step:03d}"
+        arrays = partial.load(name, name, ("lower", "upper")) if partial is not None else None
+        if arrays is None:
+            mid = 0.5 * (lower + np.where(np.isfinite(upper), upper, lower))
+            converged = np.empty(lower.shape, dtype=bool)
+            for point in range(law_plan.n_points):
+                x0 = dilate(ics.weights, mid[point], ics.directions)
+                converged[point] = simulate_converged(plan, law_plan.index, point, x0, simulate)
+            lower, upper = basin.bisection_step(lower, upper, converged)
+            if partial is not None:
+                partial.save(name, name, {"lower": lower, "upper": upper})
+        else:
+            lower, upper = arrays["lower"], arrays["upper"]
+    return lower, upper

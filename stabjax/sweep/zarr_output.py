@@ -1,0 +1,195 @@
+"""A Zarr results store written as the sweep runs: memory bounded by a chunk, not by the sweep.
+
+``ZarrSink`` lays the whole dataset out first (the same variables, dimensions and attributes as
+``dataset.build_dataset``; arrays that the run fills are declared lazily, with Zarr chunks that
+match the sweep's chunks), writes each finished chunk into its region (``runner`` makes every
+chunk a box of the layout), then computes the derived measures block by block, reading back
+the per-trajectory variables: a block of parameter points with all their initial conditions
+when it fits in ``measure_budget`` values, else one point at a time, streaming over its
+initial conditions (exact quantiles by ``order_statistics``). The result is the file the
+in-memory path writes, variable for variable.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import xarray as xr
+
+from . import basin
+from .dataset import (
+    INITIAL_STATE_ATTRS,
+    _global_attrs,
+    coordinates,
+    measure_attrs,
+    measure_names,
+    measure_variables,
+    parameter_layout,
+    parameter_variables,
+    trajectory_attrs,
+)
+from .execution import fields_of
+from .layout import box_index, box_shape, flat_boxes
+from .order_statistics import stream_quantiles
+from .runner import dtype_of
+
+#: values of one per-trajectory variable that a block of the measure pass may read at once
+MEASURE_BUDGET = 2**22
+
+
+class ZarrSink:
+    """Stream a sweep into the Zarr store at ``path`` (a temporary name; the caller renames it)."""
+
+    def __init__(self, plan, path, measure_budget: int | None = None):
+        self.plan = plan
+        self.path = str(path)
+        self.measure_budget = int(MEASURE_BUDGET if measure_budget is None else measure_budget)
+        self.group = None
+        spec = plan.spec
+        self.param_dims, _ = parameter_layout(plan)
+        self.param_shape = ((len(spec.laws),) if spec.law_dimension else ()) + tuple(
+            len(dict(spec.swept)[p]) for p in spec.swept_names)
+        self.ic_shape = plan.initial_conditions.shape
+        self.fields = fields_of(plan)
+        self.converged_rays = {}  # law -> (P, N) converged, kept for the ray bisection only
+
+    # -- layout -------------------------------------------------------------------------
+    def open(self, created: str, device: str) -> None:
+        try:
+            import dask.array as da
+            import zarr
+        except ModuleNotFoundError as error:
+            raise ModuleNotFoundError(f"a .zarr output needs zarr and dask ({error.name} is missing): "
+                                      "pip install 'stabjax[zarr]', or write a .nc output") from None
+
+        plan = self.plan
+        ics = plan.initial_conditions
+        dims = self.param_dims + ics.dims
+        shape = self.param_shape + self.ic_shape
+        chunks = self._zarr_chunks()
+        lazy = {name: (dims, da.zeros(shape, dtype=dtype_of(name), chunks=chunks), trajectory_attrs(name))
+                for name in self.fields}
+        n = ics.n_states
+        lazy["initial_state"] = (ics.dims + ("state",),
+                                 da.zeros(self.ic_shape + (n,), chunks=chunks[len(self.param_shape):] + (n,)),
+                                 INITIAL_STATE_ATTRS)
+        for name in measure_names(plan):
+            extra = (len(plan.spec.quantiles),) if name == "settling_time_quantile" else ()
+            lazy[name] = (self.param_dims + (("quantile",) if extra else ()),
+                          da.full(self.param_shape + extra, np.nan), measure_attrs(plan, name))
+        attrs = _global_attrs(plan, created, device)
+        xr.Dataset(lazy, coords=coordinates(plan), attrs=attrs).to_zarr(
+            self.path, mode="w", compute=False, consolidated=False)
+        small = parameter_variables(plan, None)
+        # every to_zarr call writes the group's attributes: each one carries them
+        xr.Dataset(small, coords=coordinates(plan), attrs=attrs).to_zarr(self.path, mode="a", consolidated=False)
+        self.attrs = attrs
+        self.group = zarr.open_group(self.path, mode="r+")
+
+    def _zarr_chunks(self) -> tuple:
+        """Zarr chunks of the per-trajectory variables: the extent of the sweep's first chunk."""
+        plan = self.plan
+        chunk = plan.chunks[0]
+        region = self._region(chunk)
+        return tuple(max(1, s.stop - s.start) for s in region)
+
+    def _region(self, chunk) -> tuple:
+        """The slices of ``chunk`` in the dataset layout (swept dimensions a law lacks: all of them)."""
+        plan = self.plan
+        law_plan = plan.laws[chunk.law]
+        spec = plan.spec
+        own = iter(box_index(law_plan.shape, chunk.points.start, chunk.points.stop))
+        region = [slice(chunk.law, chunk.law + 1)] if spec.law_dimension else []
+        for p in spec.swept_names:
+            region.append(next(own) if p in law_plan.swept else slice(0, len(dict(spec.swept)[p])))
+        return tuple(region) + box_index(self.ic_shape, chunk.ics.start, chunk.ics.stop)
+
+    # -- chunks -------------------------------------------------------------------------
+    def add(self, chunk, arrays: dict) -> None:
+        plan = self.plan
+        law_plan = plan.laws[chunk.law]
+        region = self._region(chunk)
+        target = tuple(s.stop - s.start for s in region)
+        own_shape = (((1,) if plan.spec.law_dimension else ())
+                     + tuple(s.stop - s.start if p in law_plan.swept else 1
+                             for p, s in zip(plan.spec.swept_names, region[len(self.param_dims) - len(plan.spec.swept_names):]))
+                     + box_shape(region[len(self.param_dims):]))
+        for name in self.fields:
+            self.group[name][region] = np.broadcast_to(np.asarray(arrays[name]).reshape(own_shape), target)
+        if chunk.law == 0 and chunk.points.start == 0:
+            states = plan.initial_conditions.rows(chunk.ics.start, chunk.ics.stop)
+            ic_region = region[len(self.param_dims):]
+            self.group["initial_state"][ic_region + (slice(None),)] = states.reshape(box_shape(ic_region) + (-1,))
+        if plan.initial_conditions.kind == "rays":
+            store = self.converged_rays.setdefault(
+                chunk.law, np.zeros((law_plan.n_points, plan.initial_conditions.count), np.int8))
+            store[chunk.points, chunk.ics] = arrays["converged"]
+
+    def converged(self, law_index: int) -> np.ndarray:
+        return self.converged_rays[law_index]
+
+    # -- measures -----------------------------------------------------------------------
+    def finish(self, bisection) -> None:
+        """Write the ray brackets and the derived measures, then consolidate the metadata."""
+        import zarr
+
+        plan = self.plan
+        if plan.initial_conditions.kind == "rays":
+            rays = {k: v for k, v in parameter_variables(plan, bisection).items()
+                    if k in ("basin_radius", "basin_radius_upper", "direction_vector")}
+            xr.Dataset(rays, coords=coordinates(plan), attrs=self.attrs).to_zarr(self.path, mode="a", consolidated=False)
+        horizon = np.asarray(self.group["settled_by_horizon"][...])
+        n_ics = plan.initial_conditions.count
+        points = max(1, self.measure_budget // n_ics)
+        for start, stop in flat_boxes(self.param_shape, points):
+            region = box_index(self.param_shape, start, stop)
+            if n_ics <= self.measure_budget:
+                values = self._measures_in_memory(region, horizon[region])
+            else:
+                values = self._measures_streamed(region, horizon[region])
+            for name, value in values.items():
+                self.group[name][region] = value
+        zarr.consolidate_metadata(self.path)
+
+    def _read(self, name, region):
+        return np.asarray(self.group[name][region])
+
+    def _measures_in_memory(self, region, horizon) -> dict:
+        certified = self._read("certified", region) if "certified" in self.fields else None
+        found = measure_variables(self.plan, self._read("converged", region), self._read("settling_time", region),
+                                  certified, horizon)
+        return {name: value for name, (_, value, _) in found.items()}
+
+    def _measures_streamed(self, region, horizon) -> dict:
+        """One parameter point (``region`` selects one), its initial conditions read in boxes."""
+        plan = self.plan
+        n_ics = plan.initial_conditions.count
+        ic_boxes = [box_index(self.ic_shape, a, b) for a, b in flat_boxes(self.ic_shape, self.measure_budget)]
+        horizon = float(np.asarray(horizon).reshape(()))
+        converged = settled = checked = certified = 0
+
+        def valid_times():
+            for box in ic_boxes:
+                mask = self._read("converged", region + box).astype(bool)
+                yield self._read("settling_time", region + box)[mask]
+
+        for box in ic_boxes:
+            mask = self._read("converged", region + box).astype(bool)
+            times = self._read("settling_time", region + box)
+            converged += int(mask.sum())
+            settled += int((mask & (times <= horizon)).sum())
+            if "certified" in self.fields:
+                flags = self._read("certified", region + box)
+                checked += int((flags >= 0).sum())
+                certified += int((flags == 1).sum())
+        lower, upper = basin.wilson_interval(np.int64(converged), n_ics)
+        shape = box_shape(region)
+        values = {"basin_fraction": np.int64(converged) / n_ics, "basin_fraction_lower": lower,
+                  "basin_fraction_upper": upper, "settled_by_horizon_fraction": np.float64(settled) / n_ics}
+        if "certified" in self.fields:
+            with np.errstate(invalid="ignore", divide="ignore"):
+                values["certified_fraction"] = np.int64(certified) / np.int64(checked)
+        out = {name: np.full(shape, value) for name, value in values.items()}
+        quantiles = np.asarray(plan.spec.quantiles, float)
+        if len(quantiles):
+            out["settling_time_quantile"] = stream_quantiles(valid_times, converged, quantiles).reshape(shape + (-1,))
+        return out
