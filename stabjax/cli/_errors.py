@@ -6,7 +6,7 @@ import click
 
 
 def translate_errors(function):
-    """Decorator for CLI commands: ``ValueError``, ``KeyError``, ``OSError`` → ``click.UsageError`` (exit 2)."""
+    """Decorator for CLI commands: ``ValueError``, ``KeyError``, ``OSError``, a missing optional extra → ``click.UsageError`` (exit 2)."""
 
     @functools.wraps(function)
     def wrapper(*args, **kwargs):
@@ -14,6 +14,8 @@ def translate_errors(function):
             return function(*args, **kwargs)
         except click.ClickException:
             raise
+        except ModuleNotFoundError as error:  # an optional extra that is not installed: the message says which
+            raise click.UsageError(str(error)) from None
         except FileNotFoundError as error:
             raise click.UsageError(f"file not found: {error.filename or error}") from None
         except (ValueError, KeyError) as error:

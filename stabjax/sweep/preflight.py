@@ -1,0 +1,156 @@
+"""What a sweep will cost, before it runs: trajectories, chunks, steps, memory, disk, wall time.
+
+The wall-time estimate comes from calibration runs on this machine: the sweep's first parameter
+point with its own method, step and horizon, at two batch sizes (``CALIBRATION_STATES`` and up to
+``CALIBRATION_LARGE`` initial conditions, each simulated twice: the first call compiles, the
+second is timed). A line through the two timings gives a cost per call and a cost per
+trajectory-step, which are summed over the chunks of the whole sweep, certification's re-runs at
+dt/2 included. The measured rate is named in the report.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+import warnings
+
+import numpy as np
+
+from ..laws import LAWS
+from ..simulation import plan_steps
+from .runner import BYTES_PER_TRAJECTORY, SweepPlan, chunk_memory, results_memory
+from .spec import build_system
+
+#: initial conditions of the two calibration runs (the larger one at most a chunk)
+CALIBRATION_STATES = 256
+CALIBRATION_LARGE = 4096
+
+
+@dataclasses.dataclass(frozen=True)
+class Preflight:
+    trajectories: int
+    chunks: int
+    steps_per_trajectory: int  # the longest over the laws
+    trajectory_steps: int  # every step of the sweep, certification's dt/2 runs included
+    chunk_bytes: int  # estimated peak of one chunk's arrays in a worker
+    results_bytes: int  # held in memory by a NetCDF output (0 when the output streams)
+    output_bytes: int  # upper bound of the results file on disk (uncompressed)
+    calls: int = 0  # compiled calls of the sweep (a chunk, and its dt/2 re-run when certifying)
+    rate: float | None = None  # trajectory-steps per second measured here, per-call cost aside
+    call_seconds: float | None = None  # cost of a call beyond its steps
+    compile_seconds: float | None = None  # of every distinct compiled call, once per worker
+    rate_source: str = "not calibrated"
+
+    def wall_seconds(self, workers: int = 1) -> float | None:
+        """Estimated wall time with ``workers`` processes each as fast as this one (compile once per worker)."""
+        if self.rate is None:
+            return None
+        work = self.trajectory_steps / self.rate + self.calls * self.call_seconds
+        return self.compile_seconds + work / max(1, workers)
+
+    def describe(self, workers: int | None = None) -> str:
+        lines = [
+            f"trajectories: {self.trajectories:,} in {self.chunks:,} chunk(s)",
+            f"steps: {self.steps_per_trajectory:,} per trajectory, {self.trajectory_steps:,} trajectory-steps in all "
+            "(certification's dt/2 runs included)",
+            f"memory: about {_mib(self.chunk_bytes)} per worker for a chunk's arrays, plus the JAX runtime"
+            + (f"; {_mib(self.results_bytes)} of results in memory (NetCDF output)" if self.results_bytes else
+               "; results stream to the Zarr store"),
+            f"output: at most {_mib(self.output_bytes)} on disk (uncompressed), as much again in OUT.partial/ while it runs",
+        ]
+        if self.rate is None:
+            lines.append("wall time: not estimated (no calibration run)")
+        else:
+            wall = self.wall_seconds(workers or 1)
+            who = f"{workers} worker(s) as fast as this machine" if workers else "this process"
+            lines.append(f"wall time: about {_duration(wall)} with {who}, at {self.rate / 1e6:.3g} M trajectory-steps/s "
+                         f"and {1e3 * self.call_seconds:.1f} ms per call ({self.rate_source}), "
+                         f"{self.compile_seconds:.1f} s to compile")
+        return "\n".join(lines)
+
+
+def _mib(size: int) -> str:
+    return f"{size / 2**30:.2f} GiB" if size >= 2**30 else f"{size / 2**20:.1f} MiB"
+
+
+def _duration(seconds: float) -> str:
+    if seconds < 120:
+        return f"{seconds:.0f} s"
+    if seconds < 7200:
+        return f"{seconds / 60:.1f} min"
+    return f"{seconds / 3600:.1f} h"
+
+
+def steps_of(plan: SweepPlan) -> tuple[int, int]:
+    """``(steps per trajectory (the longest law), trajectory-steps of the whole sweep)``."""
+    horizon = plan.spec.integration.step_kwargs()
+    certify = plan.spec.integration.certify
+    total, longest = 0, 0
+    for law_plan in plan.laws:
+        step_plan, _, _ = plan_steps(LAWS[law_plan.name](**law_plan.values), **horizon)
+        steps = step_plan.total_steps
+        longest = max(longest, steps)
+        chunks = [c for c in plan.chunks if c.law == law_plan.index]
+        padded = min(plan.point_block, law_plan.n_points) * plan.ic_block  # what each compiled call runs
+        total += len(chunks) * padded * steps
+        if certify:
+            checked = padded if certify is True else min(int(certify), padded)
+            total += len(chunks) * checked * 2 * steps  # the dt/2 re-run has twice the steps
+    return longest, total
+
+
+def estimate(plan: SweepPlan, streaming: bool, calibrate: bool = True) -> Preflight:
+    spec = plan.spec
+    n_states = plan.initial_conditions.n_states
+    steps, total = steps_of(plan)
+    output = plan.n_trajectories * BYTES_PER_TRAJECTORY + plan.initial_conditions.count * n_states * 8
+    calls = len(plan.chunks) * (2 if spec.integration.certify else 1)
+    preflight = Preflight(
+        plan.n_trajectories, len(plan.chunks), steps, total, chunk_memory(spec, n_states),
+        0 if streaming else results_memory(spec, plan.laws, n_states), output, calls)
+    if not calibrate:
+        return preflight
+    rate, call_seconds, compile_seconds, sizes = calibration(plan)
+    compiles = 2 if spec.integration.certify else 1  # the dt/2 re-run is compiled on its own
+    return dataclasses.replace(
+        preflight, rate=rate, call_seconds=call_seconds, compile_seconds=compiles * compile_seconds,
+        rate_source=f"calibrated here on {' and '.join(map(str, sizes))} states at the first parameter point, {_device()}")
+
+
+def _device() -> str:
+    import jax
+
+    devices = jax.local_devices()
+    return f"{devices[0].platform} x{len(devices)}"
+
+
+def calibration(plan: SweepPlan) -> tuple[float, float, float, tuple]:
+    """``(trajectory-steps per second, seconds per call, compile seconds, batch sizes)`` measured here."""
+    from ..simulation import simulate
+
+    law_plan = plan.laws[0]
+    law = LAWS[law_plan.name](**{p: v[:1] for p, v in law_plan.values.items()})
+    system = build_system(plan.spec, law_plan.name)
+    options = {**plan.simulate_kwargs(), "certify": False}
+    step_plan, _, _ = plan_steps(law, **plan.spec.integration.step_kwargs())
+    largest = min(plan.initial_conditions.count, CALIBRATION_LARGE, plan.ic_block * plan.point_block)
+    sizes = tuple(sorted({min(CALIBRATION_STATES, largest), largest}))
+    runs, compile_seconds = [], 0.0
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        for states in sizes:
+            x0 = plan.initial_conditions.rows(0, states)
+            timings = []
+            for _ in range(2):
+                start = time.perf_counter()
+                np.asarray(simulate(system, law, x0, **options).settling_time)
+                timings.append(time.perf_counter() - start)
+            runs.append((states * step_plan.total_steps, timings[1]))
+            compile_seconds = max(compile_seconds, timings[0] - timings[1])
+    if len(runs) == 1:
+        (work, seconds), = runs
+        return work / max(seconds, 1e-9), 0.0, compile_seconds, sizes
+    (small_work, small_time), (large_work, large_time) = runs
+    per_step = max((large_time - small_time) / (large_work - small_work), 1e-12)
+    call = max(0.0, small_time - per_step * small_work)
+    return 1.0 / per_step, call, compile_seconds, sizes
