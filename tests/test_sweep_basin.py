@@ -83,3 +83,22 @@ def test_slice_grid_layout():
     np.testing.assert_allclose(grid[..., 1], 0.7)
     np.testing.assert_allclose(grid[:, 0, 2], [-1, 0, 1])
     np.testing.assert_allclose(grid[0, :, 0], [0, 2])
+
+
+def test_quantile_intervals_cover_the_true_quantile_95_percent_of_the_time():
+    # exponential samples: the true q-quantile is -log(1-q); 2,000 repetitions of n = 60
+    from stabjax.sweep.basin import settling_time_quantile_intervals
+
+    rng = np.random.default_rng(11)
+    quantiles = np.array([0.1, 0.5, 0.9])
+    truth = -np.log1p(-quantiles)
+    samples = rng.exponential(size=(2000, 60))
+    converged = rng.uniform(size=samples.shape) < 0.9  # some points did not converge: left out
+    lower, upper = settling_time_quantile_intervals(samples, converged, quantiles, 1)
+    assert np.all(np.isfinite(lower)) and np.all(np.isfinite(upper))
+    coverage = np.mean((lower <= truth) & (truth <= upper), axis=0)
+    # order-statistic intervals are conservative: at least 95 % (binomial noise of 2,000 draws: ±1 %)
+    assert np.all(coverage >= 0.94) and np.all(coverage <= 0.995), coverage
+    # too few points for a 95 % interval of the 0.9-quantile: NaN, not a made-up bound
+    few_lower, few_upper = settling_time_quantile_intervals(samples[:1, :10], np.ones((1, 10), bool), [0.9], 1)
+    assert np.isnan(few_upper[0, 0]) and np.isfinite(few_lower[0, 0])

@@ -191,3 +191,19 @@ def test_a_foreign_partial_directory_is_never_removed(tmp_path):
         result = CliRunner().invoke(main, ["sweep", str(spec), "-o", str(tmp_path / "tiny.nc"), "-q", *extra])
         assert result.exit_code == 2 and "not a stabjax partial" in result.output
         assert (partial / "keep.me").read_text() == "data"
+
+
+def test_settling_time_quantile_intervals_contain_the_exact_quantiles(tmp_path):
+    # ẋ = -k{x}^{1/2} from x0 uniform in [-1, 1]: T = 2|x0|^{1/2}/k, so the q-quantile of T is 2√q/k;
+    # 400 states, k = 1 and 2 (every state settles within t1 = 3)
+    text = TINY.replace("count = 40", "count = 400").replace("k = [0.5, 1.0, 2.0]", "k = [1.0, 2.0]") + \
+        "[measures]\nquantiles = [0.1, 0.5, 0.9]\n"
+    spec = write(tmp_path, text)
+    result = CliRunner().invoke(main, ["sweep", str(spec), "-o", str(tmp_path / "q.nc"), "-q"])
+    assert result.exit_code == 0, result.output
+    ds = open_result(tmp_path / "q.nc")
+    exact = 2 * np.sqrt(ds["quantile"].values)[None, :] / ds["k"].values[:, None]
+    lower, upper = ds["settling_time_quantile_lower"].values, ds["settling_time_quantile_upper"].values
+    assert np.all(lower <= exact) and np.all(exact <= upper), (lower, exact, upper)
+    assert np.all(lower <= ds["settling_time_quantile"].values) and np.all(ds["settling_time_quantile"].values <= upper)
+    assert np.all(upper - lower < 0.5 * exact)  # 400 points: measured 8 % (q = 0.9) to 46 % (q = 0.1) of exact

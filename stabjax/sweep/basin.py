@@ -76,6 +76,40 @@ def settling_time_quantiles(settling_time, converged, quantiles, n_ic_axes):
     return out
 
 
+def quantile_interval_ranks(count, quantile, level=0.95):
+    """0-based ranks ``(a, b)`` of the distribution-free interval [v_(a), v_(b)] for the ``quantile``
+    of a continuous distribution from ``count`` sorted samples v: the number K of samples below the
+    quantile is Binomial(count, quantile), and P(v_(a) <= ξ_q <= v_(b)) = F(b) - F(a) >= ``level``
+    with a = F⁻¹((1-level)/2) - 1 and b = F⁻¹((1+level)/2). A rank outside 0 … count-1 (too few
+    samples for that level) is returned as -1 or ``count``."""
+    from scipy.stats import binom
+
+    count = np.asarray(count)
+    quantile = np.asarray(quantile, float)
+    low = np.asarray(binom.ppf((1 - level) / 2, count, quantile)).astype(np.int64) - 1
+    high = np.asarray(binom.ppf((1 + level) / 2, count, quantile)).astype(np.int64)
+    return np.maximum(low, -1), np.minimum(high, count)
+
+
+def settling_time_quantile_intervals(settling_time, converged, quantiles, n_ic_axes, level=0.95):
+    """Distribution-free ``level`` confidence intervals of the settling-time quantiles (order statistics,
+    ``quantile_interval_ranks``) over converged points: ``(lower, upper)``, quantile axis last; NaN where
+    there are too few converged points for that level."""
+    settling_time = np.where(np.asarray(converged, bool), np.asarray(settling_time, float), np.nan)
+    p_shape = settling_time.shape[: settling_time.ndim - n_ic_axes]
+    flat = np.sort(settling_time.reshape(p_shape + (-1,)), axis=-1)  # NaN sort last
+    counts = np.sum(~np.isnan(flat), axis=-1)
+    quantiles = np.asarray(quantiles, float)
+    lower = np.full(p_shape + (len(quantiles),), np.nan)
+    upper = np.full(p_shape + (len(quantiles),), np.nan)
+    for index in np.ndindex(p_shape):
+        a, b = quantile_interval_ranks(counts[index], quantiles)
+        values = flat[index]
+        lower[index] = np.where(a >= 0, values[np.clip(a, 0, None)], np.nan)
+        upper[index] = np.where(b < counts[index], values[np.clip(b, 0, max(counts[index] - 1, 0))], np.nan)
+    return lower, upper
+
+
 def basin_radius_from_grid(converged, radii):
     """Largest sampled radius ρ_k such that every radius ρ_j <= ρ_k converges (0 when the first fails).
 

@@ -144,7 +144,14 @@ MEASURE_ATTRS = {
     "settled_by_horizon_fraction": {"units": "1", "long_name": "share of initial conditions settled by the horizon"},
     "certified_fraction": {"units": "1", "long_name": "share of checked trajectories certified at dt/2"},
     "settling_time_quantile": {"units": "s", "long_name": "settling-time quantile over converged initial conditions"},
+    "settling_time_quantile_lower": {"units": "s", "long_name": "settling-time quantile, lower end of its distribution-free "
+                                     "95% confidence interval (order statistics; NaN: too few converged points)"},
+    "settling_time_quantile_upper": {"units": "s", "long_name": "settling-time quantile, upper end of its distribution-free "
+                                     "95% confidence interval (order statistics; NaN: too few converged points)"},
 }
+
+#: the measures with a quantile axis
+QUANTILE_MEASURES = ("settling_time_quantile", "settling_time_quantile_lower", "settling_time_quantile_upper")
 
 
 def measure_names(plan) -> tuple:
@@ -152,7 +159,7 @@ def measure_names(plan) -> tuple:
     if plan.spec.integration.certify:
         names.append("certified_fraction")
     if len(plan.spec.quantiles):
-        names.append("settling_time_quantile")
+        names.extend(QUANTILE_MEASURES)
     return tuple(names)
 
 
@@ -170,7 +177,9 @@ def measure_variables(plan, converged, settling, certified, horizon) -> dict:
     quantiles = np.asarray(plan.spec.quantiles, float)
     if len(quantiles):
         values["settling_time_quantile"] = basin.settling_time_quantiles(settling, converged, quantiles, n_ic)
-    return {name: (param_dims + (("quantile",) if name == "settling_time_quantile" else ()), value,
+        values["settling_time_quantile_lower"], values["settling_time_quantile_upper"] = \
+            basin.settling_time_quantile_intervals(settling, converged, quantiles, n_ic)
+    return {name: (param_dims + (("quantile",) if name in QUANTILE_MEASURES else ()), value,
                    measure_attrs(plan, name)) for name, value in values.items()}
 
 

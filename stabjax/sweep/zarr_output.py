@@ -18,6 +18,7 @@ import xarray as xr
 from . import basin
 from .dataset import (
     INITIAL_STATE_ATTRS,
+    QUANTILE_MEASURES,
     _global_attrs,
     coordinates,
     measure_attrs,
@@ -29,7 +30,7 @@ from .dataset import (
 )
 from .execution import fields_of
 from .layout import box_index, box_shape, flat_boxes
-from .order_statistics import stream_quantiles
+from .order_statistics import order_statistics, stream_quantiles
 from .runner import dtype_of
 
 #: values of one per-trajectory variable that a block of the measure pass may read at once
@@ -73,7 +74,7 @@ class ZarrSink:
                                  da.zeros(self.ic_shape + (n,), chunks=chunks[len(self.param_shape):] + (n,)),
                                  INITIAL_STATE_ATTRS)
         for name in measure_names(plan):
-            extra = (len(plan.spec.quantiles),) if name == "settling_time_quantile" else ()
+            extra = (len(plan.spec.quantiles),) if name in QUANTILE_MEASURES else ()
             lazy[name] = (self.param_dims + (("quantile",) if extra else ()),
                           da.full(self.param_shape + extra, np.nan), measure_attrs(plan, name))
         attrs = _global_attrs(plan, created, device)
@@ -192,4 +193,10 @@ class ZarrSink:
         quantiles = np.asarray(plan.spec.quantiles, float)
         if len(quantiles):
             out["settling_time_quantile"] = stream_quantiles(valid_times, converged, quantiles).reshape(shape + (-1,))
+            low, high = basin.quantile_interval_ranks(converged, quantiles)
+            ranks = [int(r) for r in np.concatenate([low, high]) if 0 <= r < converged]
+            found = order_statistics(valid_times, ranks) if ranks else {}
+            for name, rank in (("settling_time_quantile_lower", low), ("settling_time_quantile_upper", high)):
+                out[name] = np.array([found.get(int(r), np.nan) if 0 <= r < converged else np.nan
+                                      for r in rank]).reshape(shape + (-1,))
         return out
