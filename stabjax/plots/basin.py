@@ -83,6 +83,13 @@ def basin_map(ds, *, x=None, y=None, sel=None, fig=None):
             gx, gy = np.meshgrid(xs, ys)
             mask = uncertain.transpose(y, x).values
             ax.plot(gx[mask], gy[mask], "x", color=UNCERTAIN_COLOUR, ms=4, mew=1.0, ls="none")
+        if "refinement_level" in ds:  # adaptive refinement: where each level begins, as thin contours
+            level = ds["refinement_level"].transpose(y, x).values
+            top = int(level.max())
+            if top > 0:
+                ax.contour(xs, ys, level, levels=np.arange(top) + 0.5, colors="0.35", linewidths=0.4)
+                handles.append(Line2D([], [], color="0.35", lw=0.6,
+                                      label=f"refinement levels 0-{top} ({int(ds.attrs.get('n_simulated', 0))} simulated)"))
         ax.set_xlim(_edges(xs)), ax.set_ylim(_edges(ys))
     else:
         px = ds["initial_state"].sel(state=x).values.ravel()

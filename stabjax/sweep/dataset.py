@@ -33,7 +33,11 @@ _VARIABLES = {
     "certified": ("1", "classification and settling time survive halving the step (-1: not checked)"),
     "settling_time_refined": ("s", "settling time at half the step (NaN: not checked)"),
     "status_refined": ("1", "trajectory status at half the step (-1: not checked)"),
+    "refinement_level": ("1", "refinement level whose simulated cell centre this cell's values come from "
+                              "(0: the coarse grid; refine: the effective resolution)"),
 }
+
+N_SIMULATED_ATTRS = {"units": "1", "long_name": "trajectories simulated at this parameter point (adaptive refinement)"}
 
 
 def parameter_long_name(name: str, laws=()) -> str:
@@ -105,11 +109,16 @@ def build_dataset(result: SweepResult) -> xr.Dataset:
         data_vars[name] = (param_dims + ics.dims, values, trajectory_attrs(name))
     data_vars["initial_state"] = (ics.dims + ("state",), ics.grid_shaped, INITIAL_STATE_ATTRS)
     data_vars.update(parameter_variables(plan, result.bisection))
+    if result.n_simulated is not None:
+        data_vars["n_simulated"] = (param_dims, full(result.n_simulated), N_SIMULATED_ATTRS)
     horizon = data_vars["settled_by_horizon"][1]
     certified = data_vars["certified"][1] if "certified" in data_vars else None
     data_vars.update(measure_variables(plan, data_vars["converged"][1], data_vars["settling_time"][1],
                                        certified, horizon))
-    return xr.Dataset(data_vars, coords=coordinates(plan), attrs=_global_attrs(plan, result.created, result.device))
+    attrs = _global_attrs(plan, result.created, result.device)
+    if result.n_simulated is not None:
+        attrs["n_simulated"] = int(sum(int(np.sum(n)) for n in result.n_simulated))
+    return xr.Dataset(data_vars, coords=coordinates(plan), attrs=attrs)
 
 
 def parameter_variables(plan, bisection) -> dict:
@@ -295,4 +304,12 @@ def _global_attrs(plan, created: str, device: str) -> dict:
         attrs["ic_weights"] = json.dumps(list(ics.weights))
     if spec.initial_conditions.kind in ("box", "ball"):
         attrs["ic_sampling"] = spec.initial_conditions.kind
+    if spec.initial_conditions.refine:
+        ic = spec.initial_conditions
+        attrs["refine"] = ic.refine
+        attrs["refine_rule"] = (f"cell centres of {ic.resolution[0]} x {ic.resolution[1]} coarse cells, {ic.refine} times "
+                                "split where an edge neighbour differs in status, settling period floor(t/T) or "
+                                f"settling time by more than {ic.refine_time_rtol:g} of the larger"
+                                + (", and the eight neighbours of a split cell" if ic.refine_buffer else "")
+                                + " (stabjax/sweep/refine.py)")
     return attrs

@@ -34,10 +34,12 @@ class SweepResult:
     bisection: list  # per law: (lower, upper) of shape (P, D), or None
     created: str
     device: str
+    n_simulated: list | None = None  # refined grids: per law, trajectories run per point (P,)
 
 
 def fields_of(plan: SweepPlan) -> tuple:
-    return FIELDS + (CERTIFY_FIELDS if plan.spec.integration.certify else ())
+    refined = ("refinement_level",) if plan.spec.initial_conditions.refine else ()
+    return FIELDS + (CERTIFY_FIELDS if plan.spec.integration.certify else ()) + refined
 
 
 class MemorySink:
@@ -83,6 +85,9 @@ def execute(plan: SweepPlan, simulate=None, partial_dir=None, progress=None, aft
     """
     if client is not None and simulate is not None:
         raise ValueError("simulate: a Dask cluster runs stabjax.simulate; pass simulate=None with client")
+    if client is not None and plan.spec.initial_conditions.refine:
+        raise ValueError("initial_conditions.refine: adaptive refinement runs in one process (its levels depend "
+                         "on each other); run it without --workers/--scheduler")
     simulate = simulate or stabjax_simulate
     sink = sink if sink is not None else MemorySink(plan)
     partial = PartialDirectory(partial_dir, plan.spec) if partial_dir is not None else None
@@ -91,6 +96,12 @@ def execute(plan: SweepPlan, simulate=None, partial_dir=None, progress=None, aft
         created = partial.manifest["created"] if partial is not None else now()
         if hasattr(sink, "open"):
             sink.open(created, device_description(client))
+        if plan.spec.initial_conditions.refine:
+            n_simulated = _refine_all(plan, sink, simulate, partial, progress, after_chunk)
+            if hasattr(sink, "n_simulated"):
+                sink.n_simulated = n_simulated
+            return SweepResult(plan, getattr(sink, "fields", None), [None] * len(plan.laws), created,
+                               device_description(None), n_simulated)
         done, total, computed = 0, plan.n_trajectories, 0
         todo = []
         for chunk in plan.chunks:
@@ -114,6 +125,29 @@ def execute(plan: SweepPlan, simulate=None, partial_dir=None, progress=None, aft
                 after_chunk(computed)
         bisection = [_bisect(plan, law, sink, simulate, partial) for law in plan.laws]
     return SweepResult(plan, getattr(sink, "fields", None), bisection, created, device_description(client))
+
+
+def _refine_all(plan, sink, simulate, partial, progress, after_chunk):
+    """Adaptive grid refinement (``refine.py``), point by point in this process."""
+    from .refine import refine_point
+    from .runner import Chunk
+
+    count = plan.initial_conditions.count
+    n_simulated, done = [], 0
+    for law in plan.laws:
+        per_point = np.zeros(law.n_points, np.int64)
+        for point in range(law.n_points):
+            arrays = refine_point(plan, law.index, point, simulate, partial)
+            per_point[point] = int(arrays.pop("n_simulated"))
+            sink.add(Chunk(law.index, point, slice(point, point + 1), slice(0, count)),
+                     {name: value.reshape(1, count) for name, value in arrays.items()})
+            done += count
+            if progress is not None:
+                progress(done, plan.n_trajectories)
+            if after_chunk is not None:
+                after_chunk(point + 1)
+        n_simulated.append(per_point)
+    return n_simulated
 
 
 def _size(chunk) -> int:

@@ -29,6 +29,9 @@ class InitialConditionsSpec:
     directions: object = None  # rays: int (random) or tuple of vectors
     radii: tuple = ()  # rays: homogeneous radii
     bisection_steps: int = 0  # rays: bisection refinements of the basin radius
+    refine: int = 0  # grid: levels of adaptive refinement (refine.py); 0: a uniform vertex grid
+    refine_time_rtol: float = 0.05  # grid with refine: split where neighbouring settling times differ by more
+    refine_buffer: bool = False  # grid with refine: split the eight neighbours of a split cell too
 
 
 def parse_initial_conditions(check, table, n_states, state_names) -> InitialConditionsSpec:
@@ -39,7 +42,8 @@ def parse_initial_conditions(check, table, n_states, state_names) -> InitialCond
     kind = table["kind"]
     check.choice(f"{key}.kind", kind, IC_KINDS)
     if kind == "grid":
-        check.keys(key, table, required=("kind", "coordinates", "ranges", "resolution"), optional=("fixed",))
+        check.keys(key, table, required=("kind", "coordinates", "ranges", "resolution"),
+                   optional=("fixed", "refine", "refine_time_rtol", "refine_buffer"))
         coords = check.list(f"{key}.coordinates", table["coordinates"], length=2)
         for i, c in enumerate(coords):
             check.choice(f"{key}.coordinates[{i}]", c, state_names)
@@ -65,8 +69,16 @@ def parse_initial_conditions(check, table, n_states, state_names) -> InitialCond
             check.choice(f"{key}.fixed.{name}", name, tuple(s for s in state_names if s not in coords),
                          what="a state not on the slice")
             fixed_values.append((name, check.number(f"{key}.fixed.{name}", value)))
+        refine = check.integer(f"{key}.refine", table.get("refine", 0), low=0)
+        if refine > 12:
+            check.fail(f"{key}.refine", f"at most 12 levels (resolution x 4096), got {refine}")
+        rtol = check.number(f"{key}.refine_time_rtol", table.get("refine_time_rtol", 0.05), low=0.0, closed=False)
+        buffer = table.get("refine_buffer", False)
+        if not isinstance(buffer, bool):
+            check.fail(f"{key}.refine_buffer", f"true or false, got {buffer!r}")
         return InitialConditionsSpec(kind, coordinates=tuple(coords), ranges=tuple(parsed_ranges),
-                                     resolution=resolution, fixed=tuple(fixed_values))
+                                     resolution=resolution, fixed=tuple(fixed_values), refine=refine,
+                                     refine_time_rtol=rtol, refine_buffer=buffer)
     if kind == "box":
         check.keys(key, table, required=("kind", "low", "high", "count"), optional=("seed",))
         low = _vector(check, f"{key}.low", table["low"], n_states)

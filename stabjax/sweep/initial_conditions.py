@@ -72,10 +72,23 @@ class InitialConditions:
         return self.x0.reshape(self.shape + (self.n_states,))
 
 
-def slice_grid(state_names, coordinates, ranges, resolution, fixed=()):
-    """A regular grid on the slice of two coordinates, the other states at ``fixed`` (default 0)."""
+def cell_centres(low: float, high: float, cells: int) -> np.ndarray:
+    """Centres of ``cells`` equal cells of [low, high]."""
+    return low + (np.arange(cells) + 0.5) * ((high - low) / cells)
+
+
+def slice_grid(state_names, coordinates, ranges, resolution, fixed=(), refine=0):
+    """A regular grid on the slice of two coordinates, the other states at ``fixed`` (default 0).
+
+    ``refine = 0``: ``resolution`` points from low to high (``numpy.linspace``). ``refine = K > 0``:
+    the centres of ``resolution · 2^K`` equal cells (the effective grid of ``refine.py``), on which a
+    coarse cell of level 0 covers 2^K x 2^K of them.
+    """
     n = len(state_names)
-    axes = [np.linspace(lo, hi, num) for (lo, hi), num in zip(ranges, resolution)]
+    if refine:
+        axes = [cell_centres(lo, hi, num * 2**refine) for (lo, hi), num in zip(ranges, resolution)]
+    else:
+        axes = [np.linspace(lo, hi, num) for (lo, hi), num in zip(ranges, resolution)]
     base = np.zeros(n)
     fixed = dict(fixed)
     for name, value in fixed.items():
@@ -140,7 +153,8 @@ def from_spec(ic_spec, state_names, weights=None) -> InitialConditions:
     """Build the initial conditions of a validated ``InitialConditionsSpec``."""
     kind = ic_spec.kind
     if kind == "grid":
-        return slice_grid(state_names, ic_spec.coordinates, ic_spec.ranges, ic_spec.resolution, ic_spec.fixed)
+        return slice_grid(state_names, ic_spec.coordinates, ic_spec.ranges, ic_spec.resolution, ic_spec.fixed,
+                          ic_spec.refine)
     if kind == "box":
         return uniform_box(state_names, ic_spec.low, ic_spec.high, ic_spec.count, ic_spec.seed)
     weights = ic_spec.weights if ic_spec.weights is not None else weights

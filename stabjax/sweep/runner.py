@@ -150,7 +150,7 @@ BYTES_PER_TRAJECTORY = 8 * (len(FIELDS) + len(CERTIFY_FIELDS))
 
 def _ic_count(ic) -> tuple[int, str]:
     if ic.kind == "grid":
-        return int(np.prod(ic.resolution, dtype=np.int64)), "initial_conditions.resolution"
+        return int(np.prod(ic.resolution, dtype=np.int64)) * 4**ic.refine, "initial_conditions.resolution"
     if ic.kind in ("box", "ball"):
         return int(ic.count), "initial_conditions.count"
     directions = ic.directions if isinstance(ic.directions, int) else len(ic.directions)
@@ -278,4 +278,4 @@ def encode_fields(arrays: dict) -> dict:
 
 def dtype_of(name):
     return np.int8 if name in ("converged", "status", "certified", "status_refined", "reexcited",
-                               "tail_spans_switch") else np.float64
+                               "tail_spans_switch", "refinement_level") else np.float64

@@ -18,6 +18,7 @@ import xarray as xr
 from . import basin
 from .dataset import (
     INITIAL_STATE_ATTRS,
+    N_SIMULATED_ATTRS,
     QUANTILE_MEASURES,
     _global_attrs,
     coordinates,
@@ -52,6 +53,7 @@ class ZarrSink:
         self.ic_shape = plan.initial_conditions.shape
         self.fields = fields_of(plan)
         self.converged_rays = {}  # law -> (P, N) converged, kept for the ray bisection only
+        self.n_simulated = None  # refined grids: per law (P,), set by execution
 
     # -- layout -------------------------------------------------------------------------
     def open(self, created: str, device: str) -> None:
@@ -73,6 +75,8 @@ class ZarrSink:
         lazy["initial_state"] = (ics.dims + ("state",),
                                  da.zeros(self.ic_shape + (n,), chunks=chunks[len(self.param_shape):] + (n,)),
                                  INITIAL_STATE_ATTRS)
+        if plan.spec.initial_conditions.refine:
+            lazy["n_simulated"] = (self.param_dims, da.zeros(self.param_shape, dtype=np.int64), N_SIMULATED_ATTRS)
         for name in measure_names(plan):
             extra = (len(plan.spec.quantiles),) if name in QUANTILE_MEASURES else ()
             lazy[name] = (self.param_dims + (("quantile",) if extra else ()),
@@ -138,6 +142,10 @@ class ZarrSink:
             rays = {k: v for k, v in parameter_variables(plan, bisection).items()
                     if k in ("basin_radius", "basin_radius_upper", "direction_vector")}
             xr.Dataset(rays, coords=coordinates(plan), attrs=self.attrs).to_zarr(self.path, mode="a", consolidated=False)
+        if self.n_simulated is not None:
+            _, full = parameter_layout(plan)
+            self.group["n_simulated"][...] = full(self.n_simulated)
+            self.group.attrs["n_simulated"] = int(sum(int(np.sum(n)) for n in self.n_simulated))
         horizon = np.asarray(self.group["settled_by_horizon"][...])
         n_ics = plan.initial_conditions.count
         points = max(1, self.measure_budget // n_ics)
