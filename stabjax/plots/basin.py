@@ -31,6 +31,9 @@ def _states(ds, x, y):
         return "grid", x, y
     _data.require(ds, "initial_state")
     names = [str(s) for s in ds["state"].values]
+    if len(names) < 2:
+        raise ValueError(f"basin map needs two state components; this system has {len(names)} ({names[0]}): "
+                         "plot kind 'fraction' or 'settling' instead")
     if x is None or y is None:
         # the two states that vary most across the samples
         spread = ds["initial_state"].std([d for d in ds["initial_state"].dims if d != "state"]).values
@@ -69,6 +72,8 @@ def basin_map(ds, *, x=None, y=None, sel=None, fig=None):
     if vmax <= vmin:
         vmax = vmin + 1.0
     category = xr_category(status)
+    if "sampled" in ds:  # sequential sampling: states this point did not run are neither drawn nor counted
+        category = category.where(ds["sampled"] == 1, -1)
     uncertain = (ds["certified"] == 0) if "certified" in ds else None
     handles = []
     if mode == "grid":
@@ -95,6 +100,7 @@ def basin_map(ds, *, x=None, y=None, sel=None, fig=None):
         px = ds["initial_state"].sel(state=x).values.ravel()
         py = ds["initial_state"].sel(state=y).values.ravel()
         codes = category.values.ravel()
+
         image = ax.scatter(px[codes == 0], py[codes == 0], c=settling.values.ravel()[codes == 0],
                            cmap=SETTLING_CMAP, vmin=vmin, vmax=vmax, s=9)
         for index, (name, _) in enumerate(_CATEGORIES, start=1):
@@ -118,7 +124,7 @@ def basin_map(ds, *, x=None, y=None, sel=None, fig=None):
         ax.legend(handles=handles, loc="upper right", fontsize="small", framealpha=0.85)
     n_settled = int((present == 0).sum())
     title = ds.attrs.get("title") or f"{ds.attrs.get('law', '')} basin map"
-    subtitle = f"settled {n_settled}/{present.size}" + (f"; at {chosen}" if chosen else "")
+    subtitle = f"settled {n_settled}/{int((present >= 0).sum())}" + (f"; at {chosen}" if chosen else "")
     ax.set_title(f"{textwrap.fill(title, 70)}\n{subtitle}", fontsize="medium")
     return fig
 

@@ -31,25 +31,32 @@ def _ic_axes(array, n_ic_axes):
     return tuple(range(np.ndim(array) - n_ic_axes, np.ndim(array)))
 
 
-def basin_fraction(converged, n_ic_axes):
-    """Fraction of converged initial conditions and its 95% Wilson interval: ``(fraction, lower, upper)``."""
+def basin_fraction(converged, n_ic_axes, trials=None):
+    """Fraction of converged initial conditions and its 95% Wilson interval: ``(fraction, lower, upper)``.
+
+    ``trials``: the initial conditions each point ran (sequential sampling), default all of them.
+    """
     converged = np.asarray(converged, bool)
     axes = _ic_axes(converged, n_ic_axes)
-    trials = np.prod([converged.shape[a] for a in axes])
+    if trials is None:
+        trials = np.prod([converged.shape[a] for a in axes])
     successes = converged.sum(axis=axes)
     lower, upper = wilson_interval(successes, trials)
     return successes / trials, lower, upper
 
 
-def settled_by_fraction(settling_time, converged, horizon, n_ic_axes):
+def settled_by_fraction(settling_time, converged, horizon, n_ic_axes, trials=None):
     """Fraction of all initial conditions that converged with settling time <= ``horizon``.
 
-    ``horizon`` broadcasts against the parameter axes (for example T or 2T per point).
+    ``horizon`` broadcasts against the parameter axes (for example T or 2T per point);
+    ``trials`` as in :func:`basin_fraction`.
     """
     settling_time = np.asarray(settling_time, float)
     horizon = np.asarray(horizon, float)
     horizon = horizon.reshape(horizon.shape + (1,) * n_ic_axes)
     settled = np.asarray(converged, bool) & (settling_time <= horizon)
+    if trials is not None:
+        return settled.sum(axis=_ic_axes(settled, n_ic_axes)) / trials
     return settled.mean(axis=_ic_axes(settled, n_ic_axes))
 
 

@@ -33,6 +33,8 @@ _VARIABLES = {
     "certified": ("1", "classification and settling time survive halving the step (-1: not checked)"),
     "settling_time_refined": ("s", "settling time at half the step (NaN: not checked)"),
     "status_refined": ("1", "trajectory status at half the step (-1: not checked)"),
+    "sampled": ("1", "this parameter point ran this state (1) or stopped sampling before it (0; its other "
+                     "fields then hold status -1, NaN times)"),
     "refinement_level": ("1", "refinement level whose simulated cell centre this cell's values come from "
                               "(0: the coarse grid; refine: the effective resolution)"),
 }
@@ -113,8 +115,9 @@ def build_dataset(result: SweepResult) -> xr.Dataset:
         data_vars["n_simulated"] = (param_dims, full(result.n_simulated), N_SIMULATED_ATTRS)
     horizon = data_vars["settled_by_horizon"][1]
     certified = data_vars["certified"][1] if "certified" in data_vars else None
+    sampled = data_vars["sampled"][1] if "sampled" in data_vars else None
     data_vars.update(measure_variables(plan, data_vars["converged"][1], data_vars["settling_time"][1],
-                                       certified, horizon))
+                                       certified, horizon, sampled))
     attrs = _global_attrs(plan, result.created, result.device)
     if result.n_simulated is not None:
         attrs["n_simulated"] = int(sum(int(np.sum(n)) for n in result.n_simulated))
@@ -152,6 +155,8 @@ MEASURE_ATTRS = {
     "basin_fraction_upper": {"units": "1", "long_name": "basin fraction, upper end of the 95% Wilson interval"},
     "settled_by_horizon_fraction": {"units": "1", "long_name": "share of initial conditions settled by the horizon"},
     "certified_fraction": {"units": "1", "long_name": "share of checked trajectories certified at dt/2"},
+    "n_sampled": {"units": "1", "long_name": "initial conditions this point ran before its Wilson 95% half-width "
+                  "reached measures.basin_halfwidth (or the count ran out)"},
     "settling_time_quantile": {"units": "s", "long_name": "settling-time quantile over converged initial conditions"},
     "settling_time_quantile_lower": {"units": "s", "long_name": "settling-time quantile, lower end of its distribution-free "
                                      "95% confidence interval (order statistics; NaN: too few converged points)"},
@@ -167,20 +172,26 @@ def measure_names(plan) -> tuple:
     names = ["basin_fraction", "basin_fraction_lower", "basin_fraction_upper", "settled_by_horizon_fraction"]
     if plan.spec.integration.certify:
         names.append("certified_fraction")
+    if plan.spec.basin_halfwidth:
+        names.append("n_sampled")
     if len(plan.spec.quantiles):
         names.extend(QUANTILE_MEASURES)
     return tuple(names)
 
 
-def measure_variables(plan, converged, settling, certified, horizon) -> dict:
+def measure_variables(plan, converged, settling, certified, horizon, sampled=None) -> dict:
     """The derived measures from per-trajectory arrays (any block of parameter points × every
-    initial condition, initial-condition axes last); ``horizon`` on the same parameter points."""
+    initial condition, initial-condition axes last); ``horizon`` on the same parameter points;
+    ``sampled`` (sequential sampling): which states each point ran."""
     param_dims, _ = parameter_layout(plan)
     n_ic = len(plan.initial_conditions.dims)
     converged = np.asarray(converged).astype(bool)
-    fraction, lower, upper = basin.basin_fraction(converged, n_ic)
+    trials = None if sampled is None else np.asarray(sampled).astype(np.int64).sum(axis=tuple(range(-n_ic, 0)))
+    fraction, lower, upper = basin.basin_fraction(converged, n_ic, trials)
     values = {"basin_fraction": fraction, "basin_fraction_lower": lower, "basin_fraction_upper": upper,
-              "settled_by_horizon_fraction": basin.settled_by_fraction(settling, converged, horizon, n_ic)}
+              "settled_by_horizon_fraction": basin.settled_by_fraction(settling, converged, horizon, n_ic, trials)}
+    if trials is not None:
+        values["n_sampled"] = trials
     if certified is not None:
         values["certified_fraction"] = basin.certified_share(certified, n_ic)
     quantiles = np.asarray(plan.spec.quantiles, float)
@@ -304,6 +315,11 @@ def _global_attrs(plan, created: str, device: str) -> dict:
         attrs["ic_weights"] = json.dumps(list(ics.weights))
     if spec.initial_conditions.kind in ("box", "ball"):
         attrs["ic_sampling"] = spec.initial_conditions.kind
+    if spec.basin_halfwidth:
+        attrs["basin_halfwidth"] = spec.basin_halfwidth
+        attrs["sampling"] = (f"sequential: batches of {spec.sampling_batch} states per point until the Wilson 95% "
+                             f"half-width of the basin fraction is <= {spec.basin_halfwidth:g} or the count runs out "
+                             "(stabjax/sweep/sequential.py)")
     if spec.initial_conditions.refine:
         ic = spec.initial_conditions
         attrs["refine"] = ic.refine

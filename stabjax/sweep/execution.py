@@ -39,7 +39,8 @@ class SweepResult:
 
 def fields_of(plan: SweepPlan) -> tuple:
     refined = ("refinement_level",) if plan.spec.initial_conditions.refine else ()
-    return FIELDS + (CERTIFY_FIELDS if plan.spec.integration.certify else ()) + refined
+    sampled = ("sampled",) if plan.spec.basin_halfwidth else ()
+    return FIELDS + (CERTIFY_FIELDS if plan.spec.integration.certify else ()) + refined + sampled
 
 
 class MemorySink:
@@ -88,6 +89,9 @@ def execute(plan: SweepPlan, simulate=None, partial_dir=None, progress=None, aft
     if client is not None and plan.spec.initial_conditions.refine:
         raise ValueError("initial_conditions.refine: adaptive refinement runs in one process (its levels depend "
                          "on each other); run it without --workers/--scheduler")
+    if client is not None and plan.spec.basin_halfwidth:
+        raise ValueError("measures.basin_halfwidth: sequential sampling runs in one process (each batch depends "
+                         "on the ones before); run it without --workers/--scheduler")
     simulate = simulate or stabjax_simulate
     sink = sink if sink is not None else MemorySink(plan)
     partial = PartialDirectory(partial_dir, plan.spec) if partial_dir is not None else None
@@ -96,8 +100,12 @@ def execute(plan: SweepPlan, simulate=None, partial_dir=None, progress=None, aft
         created = partial.manifest["created"] if partial is not None else now()
         if hasattr(sink, "open"):
             sink.open(created, device_description(client))
+        if plan.spec.basin_halfwidth:
+            _point_by_point(plan, sink, simulate, partial, progress, after_chunk, "sequential")
+            return SweepResult(plan, getattr(sink, "fields", None), [None] * len(plan.laws), created,
+                               device_description(None))
         if plan.spec.initial_conditions.refine:
-            n_simulated = _refine_all(plan, sink, simulate, partial, progress, after_chunk)
+            n_simulated = _point_by_point(plan, sink, simulate, partial, progress, after_chunk, "refine")
             if hasattr(sink, "n_simulated"):
                 sink.n_simulated = n_simulated
             return SweepResult(plan, getattr(sink, "fields", None), [None] * len(plan.laws), created,
@@ -127,18 +135,21 @@ def execute(plan: SweepPlan, simulate=None, partial_dir=None, progress=None, aft
     return SweepResult(plan, getattr(sink, "fields", None), bisection, created, device_description(client))
 
 
-def _refine_all(plan, sink, simulate, partial, progress, after_chunk):
-    """Adaptive grid refinement (``refine.py``), point by point in this process."""
+def _point_by_point(plan, sink, simulate, partial, progress, after_chunk, how):
+    """Adaptive grid refinement (``refine.py``) or sequential sampling (``sequential.py``), point by
+    point in this process; returns the trajectories simulated per point (refinement)."""
     from .refine import refine_point
     from .runner import Chunk
+    from .sequential import sample_point
 
+    run_point = refine_point if how == "refine" else sample_point
     count = plan.initial_conditions.count
     n_simulated, done = [], 0
     for law in plan.laws:
         per_point = np.zeros(law.n_points, np.int64)
         for point in range(law.n_points):
-            arrays = refine_point(plan, law.index, point, simulate, partial)
-            per_point[point] = int(arrays.pop("n_simulated"))
+            arrays = run_point(plan, law.index, point, simulate, partial)
+            per_point[point] = int(arrays.pop("n_simulated", arrays.get("sampled", np.zeros(0)).sum()))
             sink.add(Chunk(law.index, point, slice(point, point + 1), slice(0, count)),
                      {name: value.reshape(1, count) for name, value in arrays.items()})
             done += count

@@ -278,4 +278,4 @@ def encode_fields(arrays: dict) -> dict:
 
 def dtype_of(name):
     return np.int8 if name in ("converged", "status", "certified", "status_refined", "reexcited",
-                               "tail_spans_switch", "refinement_level") else np.float64
+                               "tail_spans_switch", "refinement_level", "sampled") else np.float64

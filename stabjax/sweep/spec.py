@@ -71,6 +71,8 @@ class Spec:
     integration: IntegrationSpec
     quantiles: tuple
     raw: dict  # the file's content, as loaded
+    basin_halfwidth: float | None = None  # sequential sampling: stop at this Wilson 95% half-width
+    sampling_batch: int = 256  # sequential sampling: states drawn per batch
 
     @property
     def swept_names(self) -> tuple:
@@ -176,12 +178,20 @@ def parse_spec(raw: dict, source="<spec>") -> Spec:
     n_states = _n_states(check, spec)
     ics = parse_initial_conditions(check, raw["initial_conditions"], n_states, _state_names(spec))
     measures = check.table("measures", raw.get("measures", {}))
-    check.keys("measures", measures, optional=("quantiles",))
+    check.keys("measures", measures, optional=("quantiles", "basin_halfwidth", "sampling_batch"))
     quantiles = tuple(
         check.number(f"measures.quantiles[{i}]", q, low=0.0, high=1.0, closed=False)
         for i, q in enumerate(check.list("measures.quantiles", measures.get("quantiles", [0.5, 0.9])))
     )
-    return dataclasses.replace(spec, initial_conditions=ics, quantiles=quantiles)
+    halfwidth = None
+    if "basin_halfwidth" in measures:
+        if ics.kind not in ("box", "ball"):
+            check.fail("measures.basin_halfwidth", f"random initial conditions (kind box or ball), got kind {ics.kind!r}")
+        halfwidth = check.number("measures.basin_halfwidth", measures["basin_halfwidth"], low=0.0, high=0.5,
+                                 closed=False)
+    batch = check.integer("measures.sampling_batch", measures.get("sampling_batch", 256), low=1)
+    return dataclasses.replace(spec, initial_conditions=ics, quantiles=quantiles, basin_halfwidth=halfwidth,
+                               sampling_batch=batch)
 
 
 # -- sections --------------------------------------------------------------------------

@@ -80,7 +80,8 @@ class ZarrSink:
         for name in measure_names(plan):
             extra = (len(plan.spec.quantiles),) if name in QUANTILE_MEASURES else ()
             lazy[name] = (self.param_dims + (("quantile",) if extra else ()),
-                          da.full(self.param_shape + extra, np.nan), measure_attrs(plan, name))
+                          da.zeros(self.param_shape, dtype=np.int64) if name == "n_sampled"
+                          else da.full(self.param_shape + extra, np.nan), measure_attrs(plan, name))
         attrs = _global_attrs(plan, created, device)
         xr.Dataset(lazy, coords=coordinates(plan), attrs=attrs).to_zarr(
             self.path, mode="w", compute=False, consolidated=False)
@@ -164,8 +165,9 @@ class ZarrSink:
 
     def _measures_in_memory(self, region, horizon) -> dict:
         certified = self._read("certified", region) if "certified" in self.fields else None
+        sampled = self._read("sampled", region) if "sampled" in self.fields else None
         found = measure_variables(self.plan, self._read("converged", region), self._read("settling_time", region),
-                                  certified, horizon)
+                                  certified, horizon, sampled)
         return {name: value for name, (_, value, _) in found.items()}
 
     def _measures_streamed(self, region, horizon) -> dict:
@@ -175,6 +177,7 @@ class ZarrSink:
         ic_boxes = [box_index(self.ic_shape, a, b) for a, b in flat_boxes(self.ic_shape, self.measure_budget)]
         horizon = float(np.asarray(horizon).reshape(()))
         converged = settled = checked = certified = 0
+        trials = 0 if "sampled" in self.fields else n_ics
 
         def valid_times():
             for box in ic_boxes:
@@ -186,14 +189,19 @@ class ZarrSink:
             times = self._read("settling_time", region + box)
             converged += int(mask.sum())
             settled += int((mask & (times <= horizon)).sum())
+            if "sampled" in self.fields:
+                trials += int(self._read("sampled", region + box).astype(np.int64).sum())
             if "certified" in self.fields:
                 flags = self._read("certified", region + box)
                 checked += int((flags >= 0).sum())
                 certified += int((flags == 1).sum())
-        lower, upper = basin.wilson_interval(np.int64(converged), n_ics)
+        lower, upper = basin.wilson_interval(np.int64(converged), trials)
         shape = box_shape(region)
-        values = {"basin_fraction": np.int64(converged) / n_ics, "basin_fraction_lower": lower,
-                  "basin_fraction_upper": upper, "settled_by_horizon_fraction": np.float64(settled) / n_ics}
+        settled_share = np.int64(settled) / np.int64(trials) if "sampled" in self.fields else np.float64(settled) / n_ics
+        values = {"basin_fraction": np.int64(converged) / trials, "basin_fraction_lower": lower,
+                  "basin_fraction_upper": upper, "settled_by_horizon_fraction": settled_share}
+        if "sampled" in self.fields:
+            values["n_sampled"] = np.int64(trials)
         if "certified" in self.fields:
             with np.errstate(invalid="ignore", divide="ignore"):
                 values["certified_fraction"] = np.int64(certified) / np.int64(checked)
