@@ -106,23 +106,26 @@ def simulate_batch(params, constants, x0, horizon, tol, blowup, plan: StepPlan, 
         )
         return (x_new, k, carry, diverged, new_size, kept), None
 
-    steps_of_phase = fixed_steps(body, plan.steps_per_phase)
     last_phase = len(step_functions) - 1
 
-    def advance(state, phase):
-        state, out = steps_of_phase(state, phase)
+    def advance(state, phase, length=plan.steps_per_phase, period_end=True):
+        # ``length`` < steps_per_phase: the partial first or last segment of a run from t0 > 0
+        state, out = fixed_steps(body, length)(state, phase)
         if plan.periodic:
             x, k, carry, diverged, size_now, kept = state
-            carry = settling.close_interval(carry, carry.step_above >= k - plan.steps_per_phase, size_now)
+            carry = settling.close_interval(carry, carry.step_above >= k - length, size_now)
             state = (x, k, carry, diverged, size_now, kept)
-            if phase == last_phase:  # a period end within tol: a first-settling candidate (``metrics``)
+            if phase == last_phase and period_end:  # a period end within tol: a first-settling candidate
                 state = state[:5] + (keep_candidate(state[5], carry, size_now, tol, ~diverged),)
         return state, out
 
     x0_rows = x0.T
     size0 = size(x0_rows)[0]
     carry0 = settling.init_ladder(size0, ladder)
-    state = (x0_rows, jnp.int32(0), carry0, jnp.zeros(size0.shape, bool), size0, no_candidates(carry0, size0))
+    # the step counter k is absolute (k = start_step at t0), so exit times are absolute and the
+    # phase intervals [mT/2, (m+1)T/2) of the settling estimate stay where the law switches
+    start = jnp.int32(plan.start_step)
+    state = (x0_rows, start, carry0, jnp.zeros(size0.shape, bool), size0, no_candidates(carry0, size0))
     (x_final_rows, _, carry, diverged, final_size, (candidates, sizes, count)), _ = run_schedule(
         advance, state, plan
     )
@@ -137,10 +140,15 @@ def simulate_batch(params, constants, x0, horizon, tol, blowup, plan: StepPlan, 
     def metrics(*args):
         return metrics_from_ladders(*args, arrival_phase=arrival_phase)
 
-    return jax.vmap(metrics, in_axes=(0, 0, 0, 0, 0, 0, 0, None, 0, 0, 0 if plan.periodic else None))(
+    found = jax.vmap(metrics, in_axes=(0, 0, 0, 0, 0, 0, 0, None, 0, 0, 0 if plan.periodic else None))(
         by_trajectory(carry), by_trajectory(candidates), sizes.T, count, diverged, x_final_rows.T, final_size,
-        levels, steps, steps * plan.total_steps, interval,
+        levels, steps, steps * (plan.start_step + plan.total_steps), interval,
     )
+    if not plan.start_step:
+        return found
+    origin = steps * plan.start_step  # times from t0
+    return found._replace(settling_time=found.settling_time - origin,
+                          settling_time_at_tol=found.settling_time_at_tol - origin)
 
 
 def lowered_batch(system, law, x0, *, method="rk4", tol=1e-6, norm="homogeneous", blowup=1e6, **horizon):

@@ -88,6 +88,7 @@ def simulate(
     dt=None,
     steps_per_half_period=None,
     steps=None,
+    t0: float = 0.0,
     method="rk4",
     tol: float | None = None,
     norm: str = "homogeneous",
@@ -108,6 +109,9 @@ def simulate(
         t1, periods: horizon; for periodic laws in periods of T (or t1, a multiple of T/2).
         dt, steps_per_half_period, steps: the step; for periodic laws steps are counted per
             half period so that no step straddles kT or kT + T/2.
+        t0: start time (default 0) on the step grid (t0/dt whole); ``periods`` count from it,
+            ``t1`` stays the end time, settling times are durations from t0. Only t0 mod T
+            matters for a T-periodic law; an autonomous law does not depend on it.
         method: a name in ``stabjax.integrators.METHOD_NAMES`` (``"euler"``, ``"heun"``,
             ``"rk4"``, ``"semi_implicit_euler"``, ``"reference"``) or a stepper object
             (``stabjax.integrators.RK4()``, ``Reference(rtol=1e-12)``, …).
@@ -142,8 +146,11 @@ def simulate(
         raise ValueError(f"blowup must be a finite positive bound on |x|_inf, got {blowup!r}")
     warn_unmet_hypotheses(law)
     plan, dt_values, horizon = plan_steps(
-        law, t1=t1, periods=periods, dt=dt, steps_per_half_period=steps_per_half_period, steps=steps
+        law, t1=t1, periods=periods, dt=dt, steps_per_half_period=steps_per_half_period, steps=steps, t0=t0
     )
+    if plan.start_step and not stepper.fixed_step:
+        raise ValueError(f"t0 = {t0}: the reference solver starts at a switching time; give t0 as a multiple "
+                         "of T/2 there, or use a fixed-step method")
     residual = residual_estimate(law, dt_values, norm)
     tol = default_tolerance(law, dt_values, dtype, norm) if tol is None else float(tol)
     if not (tol > 0 and math.isfinite(tol)):
@@ -236,4 +243,5 @@ def simulate(
         steps=plan.total_steps,
         steps_per_half_period=plan.steps_per_phase if plan.periodic else None,
         batch_shape=shape,
+        t0=float(t0),
     )

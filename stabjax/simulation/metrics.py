@@ -132,5 +132,5 @@ def metrics_from_ladders(ladder, candidates, sizes, count, diverged, x_final, fi
 
 def window_bounds(plan):
     """(first, second): steps k with first < k <= second are the final window's first half, k > second its second."""
-    total, window = plan.total_steps, plan.window
+    total, window = plan.start_step + plan.total_steps, plan.window  # k is absolute (from t0's step)
     return total - window, total - window // 2

@@ -24,6 +24,7 @@ class StepPlan:
     periodic: bool
     steps_per_phase: int
     n_half_periods: int
+    start_step: int = 0  # periodic laws: t0 = start_step * h within [0, T) (``plan_steps(t0=...)``)
 
     @property
     def total_steps(self) -> int:
@@ -37,17 +38,47 @@ class StepPlan:
         return max(2, self.total_steps // 10)
 
     def refined(self) -> "StepPlan":
-        """The same horizon at half the step."""
-        return dataclasses.replace(self, steps_per_phase=2 * self.steps_per_phase)
+        """The same horizon (and start time) at half the step."""
+        return dataclasses.replace(self, steps_per_phase=2 * self.steps_per_phase, start_step=2 * self.start_step)
 
 
-def plan_steps(law, *, t1=None, periods=None, dt=None, steps_per_half_period=None, steps=None):
+def plan_steps(law, *, t1=None, periods=None, dt=None, steps_per_half_period=None, steps=None, t0=None):
     """Turn the user's horizon and step options into ``(StepPlan, dt, horizon)``.
 
-    ``dt`` and the horizon are arrays over a batch of periods T (periodic laws), else floats.
+    ``dt`` and the horizon (the duration from the start time ``t0``) are arrays over a batch of
+    periods T (periodic laws), else floats. ``t0`` (default 0) must lie on the step grid, so that
+    steps stay aligned with kT and kT + T/2; ``periods`` count from it, ``t1`` stays the end time.
+    An autonomous law does not depend on t0 (durations from t0 are the same for every t0).
     Raises ``ValueError`` naming the option when they are missing, contradictory, or do not
     align the steps with the law's switching times.
     """
+    t0 = 0.0 if t0 is None else t0
+    if not (math.isfinite(float(t0)) and float(t0) >= 0):
+        raise ValueError(f"t0 must be a finite time >= 0, got {t0}")
+    t0 = float(t0)
+    if t1 is not None and t0 and law.period is not None:
+        if not float(t1) > t0:
+            raise ValueError(f"t1 = {t1} must be later than t0 = {t0}")
+        t1 = float(t1) - t0  # the duration from t0
+    plan, dt_values, horizon = _plan_from_zero(law, t1=t1, periods=periods, dt=dt,
+                                               steps_per_half_period=steps_per_half_period, steps=steps)
+    if not t0 or not plan.periodic:
+        return plan, dt_values, horizon
+    T_values = np.unique(np.asarray(law.period, dtype=float))
+    if T_values.size != 1:
+        raise ValueError("t0 with a batch of periods T would put t0 at a different step of each T: "
+                         "give one T per call (or t0 = 0)")
+    h = float(np.asarray(dt_values).reshape(-1)[0])
+    start = round(t0 / h)
+    if abs(t0 / h - start) > 1e-9 * max(1.0, t0 / h):
+        raise ValueError(f"t0 = {t0} is not on the step grid (t0/dt = {t0 / h:.12g}, dt = {h:.6g}): steps must stay "
+                         f"aligned with kT and kT + T/2; the nearest start times are {start * h:.12g} and "
+                         f"{(start + 1) * h:.12g}")
+    start %= 2 * plan.steps_per_phase  # the law is T-periodic: only t0 mod T matters
+    return dataclasses.replace(plan, start_step=start), dt_values, horizon
+
+
+def _plan_from_zero(law, *, t1=None, periods=None, dt=None, steps_per_half_period=None, steps=None):
     for name, value in (("t1", t1), ("periods", periods), ("dt", dt)):
         if value is not None and not (float(value) > 0 and math.isfinite(float(value))):
             raise ValueError(f"{name} must be a finite positive number, got {value}")
@@ -106,9 +137,9 @@ def plan_steps(law, *, t1=None, periods=None, dt=None, steps_per_half_period=Non
     return plan, T / (2 * plan.steps_per_phase), n_half * T / 2
 
 
-def _whole(ratio: float, what: str, context: str) -> int:
+def _whole(ratio: float, what: str, context: str, zero_ok: bool = False) -> int:
     nearest = round(ratio)
-    if nearest < 1 or abs(ratio - nearest) > 1e-9 * max(1.0, abs(ratio)):
+    if nearest < (0 if zero_ok else 1) or abs(ratio - nearest) > 1e-9 * max(1.0, abs(ratio)):
         raise ValueError(
             f"{what} = {ratio:.12g} is not a whole number ({context}): steps must align with the "
             f"horizon and the switching times kT, kT + T/2; for example use {max(1, nearest)} steps"

@@ -51,6 +51,7 @@ class SimulationResult:
     steps: int
     steps_per_half_period: int | None
     batch_shape: tuple
+    t0: float = 0.0  # start time; settling times are durations from it
 
     def attrs(self) -> dict:
         """The numerical settings, as flat attributes for a labelled results file."""
@@ -69,6 +70,9 @@ class SimulationResult:
         }
         if self.steps_per_half_period is not None:
             attrs["steps_per_half_period"] = self.steps_per_half_period
+        if self.t0:
+            attrs["t0"] = self.t0
+            attrs["settling_time_origin"] = "durations from t0"
         dt = np.unique(self.dt)
         if dt.size == 1:
             attrs["dt"] = float(dt[0])

@@ -19,11 +19,42 @@ def run_schedule(advance, state, plan: StepPlan):
     """Apply ``advance(state, phase) -> (state, outputs)`` over the plan's phases in time order.
 
     ``outputs`` (any pytree with a leading time axis, or ``None``) are concatenated in time
-    order. Returns ``(state, outputs)``.
+    order. Returns ``(state, outputs)``. A plan that starts inside a phase (``start_step``,
+    t0 > 0) calls ``advance(state, phase, steps, period_end)`` for the partial first and last
+    segments (``steps`` < steps_per_phase; ``period_end``: the segment ends at a kT).
     """
     if not plan.periodic:
         return advance(state, 0)
-    n_full, extra = divmod(plan.n_half_periods, 2)
+    if plan.start_step:
+        return _from_start_step(advance, state, plan)
+    return _from_phase_one(advance, state, plan.n_half_periods)
+
+
+def _from_start_step(advance, state, plan):
+    steps = plan.steps_per_phase
+    phase, into = divmod(plan.start_step, steps)
+    outputs = []
+    state, out = advance(state, phase, steps - into, phase == 1)
+    outputs.append(out)
+    halves = plan.n_half_periods - 1  # whole half periods after the first segment
+    if phase == 0 and halves:  # at T/2: a whole phase 2 first
+        state, out = advance(state, 1)
+        outputs.append(out)
+        halves -= 1
+    if halves:
+        state, out = _from_phase_one(advance, state, halves)
+        outputs.append(out)
+    if into:  # the last, partial, segment: the phase that follows the whole half periods
+        state, out = advance(state, (phase + plan.n_half_periods) % 2, into, False)
+        outputs.append(out)
+    outputs = [o for o in outputs if o is not None]
+    if not outputs:
+        return state, None
+    return state, jax.tree.map(lambda *parts: jnp.concatenate(parts, 0), *outputs)
+
+
+def _from_phase_one(advance, state, n_half_periods):
+    n_full, extra = divmod(n_half_periods, 2)
 
     def one_period(state, _):
         state, first = advance(state, 0)

@@ -1,0 +1,68 @@
+"""The start time t0: durations from t0 of the periodic laws against exact phase-2 arrival times."""
+
+import warnings
+
+import numpy as np
+import pytest
+
+import stabjax
+from stabjax import laws, systems
+
+LAW = dict(T=2.0, nu=0.5, kappa1=-0.5, kappa2=-0.1, l=3.0, k1=10.0, k2=5.0, k3=5.0)
+
+
+def exact_from(t0, x1, T=2.0, k1=10.0):
+    """x2 = x3 = 0: phase 1 (kT, kT + T/2) moves nothing, phase 2 runs ẋ1 = -k1{x1}^{1/2}, under which
+    |x1|^{1/2} falls at k1/2 per unit time (READING.md, scalar check). Durations from t0, by hand."""
+    root = np.sqrt(np.abs(x1))
+    t, out = t0, np.full(x1.shape, np.nan)
+    remaining = root.copy()
+    while np.any(np.isnan(out)):
+        phase_start = np.floor(t / (T / 2)) * (T / 2)
+        phase_end = phase_start + T / 2
+        in_phase_2 = int(np.floor(t / (T / 2) + 1e-12)) % 2 == 1
+        if in_phase_2:
+            needed = remaining / (k1 / 2)
+            done = np.isnan(out) & (needed <= phase_end - t)
+            out[done] = t + needed[done] - t0
+            remaining = np.maximum(remaining - (phase_end - t) * k1 / 2, 0)
+        t = phase_end
+    return out
+
+
+def _run(t0, steps=400, **options):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        x1 = np.array([0.5, 0.04, 0.2])
+        x0 = np.stack([x1, 0 * x1, 0 * x1], -1)
+        return x1, stabjax.simulate(systems.unicycle(), laws.unicycle(**LAW), x0, periods=2,
+                                    steps_per_half_period=steps, t0=t0, method="rk4", tol=1e-6, **options)
+
+
+@pytest.mark.parametrize("t0", [0.0, 0.3, 1.0, 1.9, 2.3])
+def test_settling_durations_from_t0_match_the_exact_arrival(t0):
+    x1, result = _run(t0)
+    exact = exact_from(t0, x1)
+    assert np.all(result.converged)
+    # each bar contains the exact duration; the times are within 0.03 s (8 steps of 2.5e-3 at most)
+    assert np.all(np.abs(result.settling_time - exact) <= result.settling_time_error), (result.settling_time, exact)
+    assert np.all(np.abs(result.settling_time - exact) < 0.03)
+    assert result.attrs()["t0"] == t0 if t0 else "t0" not in result.attrs()
+
+
+def test_only_t0_mod_T_matters_and_t0_must_be_on_the_step_grid():
+    _, first = _run(0.3)
+    _, later = _run(2.3)
+    np.testing.assert_array_equal(first.status, later.status)
+    np.testing.assert_allclose(first.settling_time, later.settling_time, rtol=1e-12)
+    with pytest.raises(ValueError, match=r"t0 = 0.001 is not on the step grid .* nearest start times are 0 and 0.0025"):
+        _run(0.001)
+    with pytest.raises(ValueError, match="t0 must be a finite time >= 0"):
+        _run(-1.0)
+
+
+def test_certification_at_half_the_step_keeps_t0():
+    x1, result = _run(1.9, certify=True)
+    exact = exact_from(1.9, x1)
+    # the dt/2 run starts at the same t0 (twice the start step): its times are durations from t0 too
+    assert np.all(np.abs(result.settling_time_refined - exact) < 0.03)
