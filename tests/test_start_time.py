@@ -66,3 +66,63 @@ def test_certification_at_half_the_step_keeps_t0():
     exact = exact_from(1.9, x1)
     # the dt/2 run starts at the same t0 (twice the start step): its times are durations from t0 too
     assert np.all(np.abs(result.settling_time_refined - exact) < 0.03)
+
+
+T0_SWEEP = """
+system = "unicycle"
+law = "unicycle"
+[parameters]
+T = 2.0
+nu = 0.5
+kappa1 = -0.5
+kappa2 = -0.1
+l = 3.0
+k2 = 5.0
+k3 = 5.0
+[sweep]
+k1 = [10.0, 20.0]
+t0 = [0.0, 0.3, 1.0, 1.9]
+[initial_conditions]
+kind = "grid"
+coordinates = ["x1", "x2"]
+ranges = [[-0.5, 0.5], [0.0, 0.0001]]
+resolution = [5, 2]
+fixed = { x3 = 0.0 }
+[integration]
+method = "rk4"
+steps_per_half_period = 400
+periods = 2
+tol = 1e-6
+chunk_size = 7
+"""
+
+
+def test_a_t0_dimension_in_a_sweep_with_its_worst_case(tmp_path):
+    from stabjax.sweep import open_result, sweep_to_file
+
+    from test_streaming import assert_same_result
+    from test_sweep_spec import write
+
+    spec = write(tmp_path, T0_SWEEP)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ds = sweep_to_file(spec, tmp_path / "t0.nc")
+        streamed = sweep_to_file(spec, tmp_path / "t0.zarr").load()
+    assert_same_result(ds, streamed)
+    assert ds["settling_time"].dims == ("k1", "t0", "x1", "x2") and ds["t0"].attrs["units"] == "s"
+    line = ds.sel(x2=0.0)
+    for k1 in line.k1.values:
+        for t0 in line.t0.values:
+            x1 = line.x1.values
+            times = line["settling_time"].sel(k1=k1, t0=t0).values
+            moving = x1 != 0
+            exact = exact_from(float(t0), x1[moving], k1=float(k1))
+            np.testing.assert_array_less(np.abs(times[moving] - exact), 0.03)
+    worst = ds["settling_time_worst_t0"]
+    assert worst.dims == ("k1", "x1", "x2")
+    np.testing.assert_array_equal(worst.values, ds["settling_time"].max("t0").values)
+    np.testing.assert_array_equal(ds["basin_fraction_worst_t0"].values, ds["basin_fraction"].min("t0").values)
+    # the worst case over t0 against the largest exact duration over the four start times
+    x1 = line.x1.values[line.x1.values != 0]
+    exact_worst = np.max([exact_from(t0, x1, k1=10.0) for t0 in (0.0, 0.3, 1.0, 1.9)], axis=0)
+    np.testing.assert_array_less(np.abs(worst.sel(k1=10.0, x2=0.0).values[line.x1.values != 0] - exact_worst), 0.03)

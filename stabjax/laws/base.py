@@ -213,6 +213,7 @@ PARAMETER_LONG_NAMES = {
     "T": "period T", "nu": "exponent ν", "mu": "exponent μ", "l": "desingularizing power l",
     "kappa": "homogeneity degree κ", "kappa1": "homogeneity degree κ1", "kappa2": "homogeneity degree κ2",
     "k": "gain k",
+    "t0": "start time t0 (settling times are durations from it)",
 }
 
 

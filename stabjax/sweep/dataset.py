@@ -118,10 +118,36 @@ def build_dataset(result: SweepResult) -> xr.Dataset:
     sampled = data_vars["sampled"][1] if "sampled" in data_vars else None
     data_vars.update(measure_variables(plan, data_vars["converged"][1], data_vars["settling_time"][1],
                                        certified, horizon, sampled))
+    data_vars.update(worst_over_start_times(plan, data_vars))
     attrs = _global_attrs(plan, result.created, result.device)
     if result.n_simulated is not None:
         attrs["n_simulated"] = int(sum(int(np.sum(n)) for n in result.n_simulated))
     return xr.Dataset(data_vars, coords=coordinates(plan), attrs=attrs)
+
+
+#: the worst case over swept start times t0: (source variable, reduction, long name)
+WORST_OVER_T0 = {
+    "settling_time_worst_t0": ("settling_time", "max", "largest settling time over the start times t0 (inf: "
+                               "not settled from some t0)"),
+    "basin_fraction_worst_t0": ("basin_fraction", "min", "smallest basin fraction over the start times t0"),
+    "settled_by_horizon_fraction_worst_t0": ("settled_by_horizon_fraction", "min",
+                                             "smallest share settled by the horizon over the start times t0"),
+}
+
+
+def worst_over_start_times(plan, data_vars) -> dict:
+    """The worst case over a swept t0 of the settling time (per initial condition) and of the fractions."""
+    param_dims, _ = parameter_layout(plan)
+    if "t0" not in param_dims:
+        return {}
+    out = {}
+    for name, (source, reduction, long_name) in WORST_OVER_T0.items():
+        dims, values, attrs = data_vars[source]
+        axis = dims.index("t0")
+        reduce = np.max if reduction == "max" else np.min
+        out[name] = (dims[:axis] + dims[axis + 1:], reduce(values, axis=axis),
+                     {"units": attrs["units"], "long_name": long_name})
+    return out
 
 
 def parameter_variables(plan, bisection) -> dict:
@@ -223,7 +249,7 @@ def coordinates(plan) -> dict:
     if spec.law_dimension:
         coords["law"] = ("law", np.array(spec.laws, dtype=object), {"long_name": "feedback law"})
     for p in spec.swept_names:
-        coords[p] = (p, swept[p], {"long_name": parameter_long_name(p, spec.laws), "units": "s" if p == "T" else "1", "swept": 1})
+        coords[p] = (p, swept[p], {"long_name": parameter_long_name(p, spec.laws), "units": "s" if p in ("T", "t0") else "1", "swept": 1})
     for d in ics.dims:
         attrs = {"units": "1"}
         if d in ics.state_names:

@@ -20,7 +20,7 @@ from ..norms import dilate
 from ..simulation import simulate as stabjax_simulate
 from . import basin
 from .partial import PartialDirectory, now
-from .runner import CERTIFY_FIELDS, FIELDS, SweepPlan, dtype_of, run_chunk
+from .runner import CERTIFY_FIELDS, FIELDS, SweepPlan, dtype_of, run_chunk, start_time
 from .spec import build_system
 
 
@@ -182,7 +182,7 @@ def simulate_converged(plan, law_index, point, x0, simulate):
     params = {p: v[point : point + 1] for p, v in law_plan.values.items()}
     law = LAWS[law_plan.name](**params)
     system = build_system(plan.spec, law_plan.name)
-    result = simulate(system, law, x0, **plan.simulate_kwargs())
+    result = simulate(system, law, x0, **plan.simulate_kwargs(), **start_time(law_plan, point))
     return np.asarray(result.converged).reshape(-1).astype(bool)
 
 

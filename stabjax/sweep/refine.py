@@ -25,7 +25,7 @@ import numpy as np
 
 from ..laws import LAWS
 from .initial_conditions import cell_centres
-from .runner import CERTIFY_FIELDS, FIELDS, encode_fields
+from .runner import CERTIFY_FIELDS, FIELDS, encode_fields, start_time
 from .spec import build_system
 
 
@@ -100,7 +100,7 @@ def refine_point(plan, law_index: int, point: int, simulate, partial=None) -> di
             count = len(x0)
             bucket = max(256, 1 << (count - 1).bit_length())
             padded = np.concatenate([x0, np.repeat(x0[-1:], bucket - count, axis=0)])
-            result = simulate(system, law, padded, **plan.simulate_kwargs())
+            result = simulate(system, law, padded, **plan.simulate_kwargs(), **start_time(law_plan, point))
             arrays = encode_fields({f: np.asarray(getattr(result, f)).reshape(-1)[:count] for f in fields})
             if partial is not None:
                 partial.save(name, identity, arrays)

@@ -20,7 +20,7 @@ from ..tolerance import default_tolerance
 from .initial_conditions import InitialConditions, from_spec
 from .layout import flat_boxes
 from .partial import source_digest  # noqa: F401  (re-exported)
-from .spec import Spec, SpecError, build_system
+from .spec import START_TIME, Spec, SpecError, build_system
 
 #: per-trajectory result fields copied from ``SimulationResult``
 FIELDS = ("settling_time", "settling_time_error", "settling_time_at_tol", "converged", "status",
@@ -35,9 +35,10 @@ class LawPlan:
 
     index: int
     name: str
-    swept: tuple  # names of the swept parameters this law has, in spec order
+    swept: tuple  # names of the swept parameters this law has (and t0 when swept), in spec order
     shape: tuple  # lengths of those
-    values: dict  # parameter -> (P,) values at every point (fixed ones broadcast)
+    values: dict  # law parameter -> (P,) values at every point (fixed ones broadcast)
+    t0: np.ndarray | None = None  # (P,) start times when t0 is swept
 
     @property
     def n_points(self) -> int:
@@ -94,13 +95,14 @@ def plan_sweep(spec: Spec, streaming: bool = False) -> SweepPlan:
     law_plans = []
     for index, name in enumerate(spec.laws):
         names = LAWS[name].parameter_names()
-        relevant = tuple(p for p in spec.swept_names if p in names)
+        relevant = tuple(p for p in spec.swept_names if p in names or p == START_TIME)
         shape = tuple(len(swept[p]) for p in relevant)
         grids = np.meshgrid(*(swept[p] for p in relevant), indexing="ij") if relevant else []
         n_points = int(np.prod(shape, dtype=int))
         values = {p: np.full(n_points, float(spec.fixed[p])) for p in names if p in spec.fixed}
         values.update({p: g.ravel().astype(float) for p, g in zip(relevant, grids)})
-        law_plans.append(LawPlan(index, name, relevant, shape, values))
+        start_times = values.pop(START_TIME, None)
+        law_plans.append(LawPlan(index, name, relevant, shape, values, start_times))
     _check_step_plan(spec, law_plans)
     system = build_system(spec, spec.laws[0])
     _check_memory(spec, law_plans, system.n_states, streaming)
@@ -207,8 +209,14 @@ def _check_step_plan(spec, law_plans) -> None:
     """The run's step planning, done at planning time (``--check`` included): ``SpecError`` naming the key."""
     horizon = spec.integration.step_kwargs()
     for plan in law_plans:
+        law = LAWS[plan.name](**plan.values)
         try:
-            plan_steps(LAWS[plan.name](**plan.values), **horizon)
+            plan_steps(law, **horizon)
+            for t0 in np.unique(plan.t0) if plan.t0 is not None else ():
+                try:
+                    plan_steps(law, **horizon, t0=float(t0))
+                except ValueError as error:
+                    raise SpecError(spec.source, f"sweep.{START_TIME}", f"start times that fit law {plan.name}: {error}") from None
         except ValueError as error:
             key = next((k for k in ("dt", "steps", "steps_per_half_period", "periods", "t1")
                         if k in horizon and k.split("_")[0] in str(error)), "integration")
@@ -243,17 +251,40 @@ def _take(array, index_slice, block):
 
 
 def run_chunk(plan: SweepPlan, chunk: Chunk, simulate) -> dict:
-    """Simulate one chunk; returns the result fields, shape (points, ics), unpadded."""
+    """Simulate one chunk; returns the result fields, shape (points, ics), unpadded.
+
+    With swept start times the chunk's points are run in one call per t0 value (t0 is static:
+    the step at which the run starts), each padded to the chunk's shape.
+    """
+    law_plan = plan.laws[chunk.law]
+    if law_plan.t0 is None:
+        return _run_points(plan, chunk, np.arange(chunk.points.start, chunk.points.stop), simulate, {})
+    points = np.arange(chunk.points.start, chunk.points.stop)
+    starts = law_plan.t0[points]
+    parts = {}
+    for t0 in np.unique(starts):
+        parts[float(t0)] = _run_points(plan, chunk, points[starts == t0], simulate, {"t0": float(t0)})
+    out = {}
+    for name in next(iter(parts.values())):
+        value = np.empty((len(points), chunk.ics.stop - chunk.ics.start), dtype=dtype_of(name))
+        for t0, arrays in parts.items():
+            value[starts == t0] = arrays[name]
+        out[name] = value
+    return out
+
+
+def _run_points(plan, chunk, points, simulate, extra) -> dict:
     spec = plan.spec
     law_plan = plan.laws[chunk.law]
     point_block = min(plan.point_block, law_plan.n_points)
-    params = {p: _take(v, chunk.points, point_block) for p, v in law_plan.values.items()}
+    index = np.concatenate([points, np.full(point_block - len(points), points[-1])])
+    params = {p: v[index] for p, v in law_plan.values.items()}
     law = LAWS[law_plan.name](**params)
     x0 = _take(plan.initial_conditions.rows(chunk.ics.start, chunk.ics.stop), slice(0, chunk.ics.stop - chunk.ics.start),
                plan.ic_block)
     system = build_system(spec, law_plan.name)
-    result = simulate(system, law, x0, **plan.simulate_kwargs())
-    n_points = chunk.points.stop - chunk.points.start
+    result = simulate(system, law, x0, **plan.simulate_kwargs(), **extra)
+    n_points = len(points)
     n_ics = chunk.ics.stop - chunk.ics.start
     fields = FIELDS + (CERTIFY_FIELDS if spec.integration.certify else ())
     out = {}
@@ -263,6 +294,11 @@ def run_chunk(plan: SweepPlan, chunk: Chunk, simulate) -> dict:
         value = np.asarray(getattr(result, name))
         out[name] = value.reshape(point_block, plan.ic_block)[:n_points, :n_ics]
     return encode_fields(out)
+
+
+def start_time(law_plan, point) -> dict:
+    """``{"t0": ...}`` of a point when t0 is swept, else nothing (a fixed t0 is in ``simulate_kwargs``)."""
+    return {} if law_plan.t0 is None else {"t0": float(law_plan.t0[point])}
 
 
 def encode_fields(arrays: dict) -> dict:

@@ -16,7 +16,7 @@ import numpy as np
 
 from ..laws import LAWS
 from . import basin
-from .runner import CERTIFY_FIELDS, FIELDS, dtype_of, encode_fields
+from .runner import CERTIFY_FIELDS, FIELDS, dtype_of, encode_fields, start_time
 from .spec import build_system
 
 #: the values of a state that a point did not sample
@@ -49,7 +49,7 @@ def sample_point(plan, law_index: int, point: int, simulate, partial=None) -> di
         if arrays is None:
             x0 = plan.initial_conditions.rows(start, stop)
             padded = np.concatenate([x0, np.repeat(x0[-1:], batch - len(x0), axis=0)])  # one compiled shape
-            result = simulate(system, law, padded, **plan.simulate_kwargs())
+            result = simulate(system, law, padded, **plan.simulate_kwargs(), **start_time(law_plan, point))
             arrays = encode_fields({f: np.asarray(getattr(result, f)).reshape(-1)[: stop - start] for f in fields})
             if partial is not None:
                 partial.save(name, identity, arrays)

@@ -44,11 +44,15 @@ class IntegrationSpec:
     dtype: str = "float64"
     chunk_size: int = 16384
     blowup: float = 1e6
+    t0: float = 0.0  # start time (a [sweep] t0 makes it a dimension instead)
 
     def step_kwargs(self) -> dict:
         """The horizon and step options, as ``plan_steps`` takes them (unset ones left out)."""
         keys = ("steps_per_half_period", "dt", "steps", "periods", "t1")
-        return {key: getattr(self, key) for key in keys if getattr(self, key) is not None}
+        kwargs = {key: getattr(self, key) for key in keys if getattr(self, key) is not None}
+        if self.t0:
+            kwargs["t0"] = self.t0
+        return kwargs
 
     def simulate_kwargs(self) -> dict:
         """Keyword arguments for ``stabjax.simulate`` (unset ones left out)."""
@@ -156,8 +160,16 @@ def parse_spec(raw: dict, source="<spec>") -> Spec:
     swept = []
     for name, value in sweep_table.items():
         key = f"sweep.{name}"
+        if name == START_TIME:  # not a law parameter: the start time of every trajectory
+            values = parse_values(check, key, value)
+            if np.any(values < 0) or len(np.unique(values)) != len(values):
+                check.fail(key, f"distinct start times >= 0, got {values.tolist()}")
+            if "t0" in check.table("integration", raw["integration"]):
+                check.fail(key, "t0 given once, but it is also fixed in [integration]")
+            swept.append((name, values))
+            continue
         if name not in all_parameters:
-            check.fail(key, f"a parameter of law {' or '.join(laws)}: one of {sorted(all_parameters)}")
+            check.fail(key, f"a parameter of law {' or '.join(laws)}, or t0 (start times): one of {sorted(all_parameters)}")
         if name in fixed:
             check.fail(key, f"a parameter given only once, but {name} is also fixed in [parameters]")
         swept.append((name, parse_values(check, key, value)))
@@ -195,11 +207,15 @@ def parse_spec(raw: dict, source="<spec>") -> Spec:
 
 
 # -- sections --------------------------------------------------------------------------
+#: the swept name of the start time (``simulate(t0=...)``), a dimension like a parameter's
+START_TIME = "t0"
+
+
 def _parse_integration(check, table) -> IntegrationSpec:
     table = check.table("integration", table)
     check.keys("integration", table, optional=(
         "method", "steps_per_half_period", "dt", "steps", "periods", "t1", "tol", "norm", "certify",
-        "dtype", "chunk_size", "blowup"))
+        "dtype", "chunk_size", "blowup", "t0"))
     key = "integration"
     step_keys = [k for k in ("steps_per_half_period", "dt", "steps") if k in table]
     if len(step_keys) != 1:
@@ -236,6 +252,7 @@ def _parse_integration(check, table) -> IntegrationSpec:
         dtype=dtype,
         chunk_size=check.integer(f"{key}.chunk_size", table.get("chunk_size", 16384), low=1),
         blowup=check.number(f"{key}.blowup", table.get("blowup", 1e6), low=0.0, closed=False),
+        t0=check.number(f"{key}.t0", table.get("t0", 0.0), low=0.0),
     )
 
 

@@ -19,6 +19,7 @@ from . import basin
 from .dataset import (
     INITIAL_STATE_ATTRS,
     N_SIMULATED_ATTRS,
+    WORST_OVER_T0,
     QUANTILE_MEASURES,
     _global_attrs,
     coordinates,
@@ -75,6 +76,19 @@ class ZarrSink:
         lazy["initial_state"] = (ics.dims + ("state",),
                                  da.zeros(self.ic_shape + (n,), chunks=chunks[len(self.param_shape):] + (n,)),
                                  INITIAL_STATE_ATTRS)
+        if "t0" in self.param_dims:  # the worst case over the start times
+            t0_axis = self.param_dims.index("t0")
+            for name, (source, _, long_name) in WORST_OVER_T0.items():
+                units = "s" if source == "settling_time" else "1"
+                if source == "settling_time":
+                    dims_w = dims[:t0_axis] + dims[t0_axis + 1:]
+                    shape_w = shape[:t0_axis] + shape[t0_axis + 1:]
+                    chunks_w = chunks[:t0_axis] + chunks[t0_axis + 1:]
+                    lazy[name] = (dims_w, da.zeros(shape_w, chunks=chunks_w), {"units": units, "long_name": long_name})
+                else:
+                    dims_w = self.param_dims[:t0_axis] + self.param_dims[t0_axis + 1:]
+                    shape_w = self.param_shape[:t0_axis] + self.param_shape[t0_axis + 1:]
+                    lazy[name] = (dims_w, da.full(shape_w, np.nan), {"units": units, "long_name": long_name})
         if plan.spec.initial_conditions.refine:
             lazy["n_simulated"] = (self.param_dims, da.zeros(self.param_shape, dtype=np.int64), N_SIMULATED_ATTRS)
         for name in measure_names(plan):
@@ -158,7 +172,23 @@ class ZarrSink:
                 values = self._measures_streamed(region, horizon[region])
             for name, value in values.items():
                 self.group[name][region] = value
+        if "t0" in self.param_dims:
+            self._worst_over_start_times()
         zarr.consolidate_metadata(self.path)
+
+    def _worst_over_start_times(self) -> None:
+        axis = self.param_dims.index("t0")
+        for name, (source, reduction, _) in WORST_OVER_T0.items():
+            reduce = np.max if reduction == "max" else np.min
+            if source != "settling_time":
+                self.group[name][...] = reduce(np.asarray(self.group[source][...]), axis=axis)
+                continue
+            full_params = tuple(slice(0, n) for n in self.param_shape)
+            kept = full_params[:axis] + full_params[axis + 1:]
+            points = max(1, int(np.prod(self.param_shape, dtype=np.int64)))
+            for a, b in flat_boxes(self.ic_shape, max(1, self.measure_budget // points)):
+                box = box_index(self.ic_shape, a, b)
+                self.group[name][kept + box] = reduce(self._read(source, full_params + box), axis=axis)
 
     def _read(self, name, region):
         return np.asarray(self.group[name][region])
