@@ -3,7 +3,6 @@ a worker killed mid-sweep and a client interrupted mid-sweep losing nothing."""
 
 import os
 import signal
-import warnings
 
 import pytest
 from click.testing import CliRunner
@@ -14,6 +13,7 @@ from stabjax.sweep.distributed import local_cluster
 
 from test_streaming import assert_same_result
 from test_sweep_real import GRID
+from _quiet import quiet
 from test_sweep_spec import write
 
 distributed = pytest.importorskip("distributed")
@@ -23,17 +23,12 @@ distributed = pytest.importorskip("distributed")
 CHUNKED = GRID.replace("steps_per_half_period = 200", "steps_per_half_period = 400").replace("chunk_size = 7", "chunk_size = 5")
 
 
-def _quiet(function, *args, **kwargs):
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        return function(*args, **kwargs)
-
 
 @pytest.fixture(scope="module")
 def reference(tmp_path_factory):
     """The in-process result of ``CHUNKED`` (NetCDF)."""
     folder = tmp_path_factory.mktemp("reference")
-    return _quiet(sweep_to_file, write(folder, CHUNKED), folder / "in_process.nc")
+    return quiet(sweep_to_file, write(folder, CHUNKED), folder / "in_process.nc")
 
 
 @pytest.fixture(scope="module")
@@ -49,8 +44,8 @@ def test_two_worker_processes_write_the_in_process_file(tmp_path, reference, cli
     pids = client.run(os.getpid)
     assert os.getpid() not in pids.values() and len(set(pids.values())) == 2  # real worker processes
     spec = write(tmp_path, CHUNKED)
-    _quiet(sweep_to_file, spec, tmp_path / "cluster.nc", client=client)
-    _quiet(sweep_to_file, spec, tmp_path / "cluster.zarr", client=client)
+    quiet(sweep_to_file, spec, tmp_path / "cluster.nc", client=client)
+    quiet(sweep_to_file, spec, tmp_path / "cluster.zarr", client=client)
     assert_same_result(reference, open_result(tmp_path / "cluster.nc"))
     assert_same_result(reference, open_result(tmp_path / "cluster.zarr"))
     assert open_result(tmp_path / "cluster.nc").attrs["device"].startswith("dask: 2 worker(s), 2 thread(s)")
@@ -67,7 +62,7 @@ def test_a_worker_killed_mid_sweep_loses_nothing(tmp_path, reference, client):
             killed.append(victim)
 
     out = tmp_path / "killed.zarr"
-    _quiet(sweep_to_file, write(tmp_path, CHUNKED), out, client=client, after_chunk=kill_a_worker)
+    quiet(sweep_to_file, write(tmp_path, CHUNKED), out, client=client, after_chunk=kill_a_worker)
     assert killed
     client.wait_for_workers(2, timeout=60)
     assert victim not in client.run(os.getpid).values()  # the nanny started a new worker process
@@ -83,11 +78,11 @@ def test_an_interrupted_client_resumes_from_the_finished_chunks(tmp_path, refere
             raise KeyboardInterrupt
 
     with pytest.raises(KeyboardInterrupt):
-        _quiet(sweep_to_file, spec, out, client=client, after_chunk=interrupt)
+        quiet(sweep_to_file, spec, out, client=client, after_chunk=interrupt)
     kept = len(list(partial_path(out).glob("L0_*.npz")))
     assert kept == 4 and not out.exists()
     computed = []
-    _quiet(sweep_to_file, spec, out, client=client, after_chunk=computed.append)
+    quiet(sweep_to_file, spec, out, client=client, after_chunk=computed.append)
     assert len(computed) == 10 - kept  # only the unfinished chunks ran again
     assert_same_result(reference, open_result(out))
 

@@ -1,15 +1,15 @@
 """Adaptive refinement of a grid slice against the uniform map at the same effective resolution."""
 
-import warnings
 
 import numpy as np
 import pytest
 
 import stabjax
-from stabjax.sweep import open_result, sweep_to_file
+from stabjax.sweep import sweep_to_file
 from stabjax.sweep.refine import differs
 
 from test_streaming import assert_same_result
+from _quiet import quiet
 from test_sweep_spec import write
 
 SLICE = """
@@ -41,17 +41,12 @@ quantiles = [0.5]
 """
 
 
-def _quiet(function, *args, **kwargs):
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        return function(*args, **kwargs)
-
 
 @pytest.fixture(scope="module")
 def refined(tmp_path_factory):
     folder = tmp_path_factory.mktemp("refine")
     spec = write(folder, SLICE)
-    return _quiet(sweep_to_file, spec, folder / "refined.nc"), spec, folder
+    return quiet(sweep_to_file, spec, folder / "refined.nc"), spec, folder
 
 
 def test_refined_map_against_the_uniform_map(refined):
@@ -61,7 +56,7 @@ def test_refined_map_against_the_uniform_map(refined):
     np.testing.assert_allclose(ds["x2"].values, -0.3 + (np.arange(48) + 0.5) * 0.6 / 48, rtol=0, atol=1e-15)
     law = stabjax.laws.unicycle(T=2.0, nu=0.5, kappa1=-0.5, kappa2=-0.1, l=3.0, k1=10.0, k2=5.0, k3=5.0)
     x0 = ds["initial_state"].values.reshape(-1, 3)
-    uniform = _quiet(stabjax.simulate, stabjax.systems.unicycle(), law, x0, periods=4, steps_per_half_period=100,
+    uniform = quiet(stabjax.simulate, stabjax.systems.unicycle(), law, x0, periods=4, steps_per_half_period=100,
                      method="semi_implicit_euler", tol=1e-4)
     status, times = uniform.status.reshape(48, 48), uniform.settling_time.reshape(48, 48)
     level = ds["refinement_level"].values
@@ -98,18 +93,18 @@ def test_refinement_marks_where_neighbours_differ():
 def test_refined_zarr_equals_refined_netcdf_and_resumes(refined, tmp_path):
     ds, spec, _ = refined
     out = tmp_path / "refined.zarr"
-    assert_same_result(ds, _quiet(sweep_to_file, spec, out).load())
+    assert_same_result(ds, quiet(sweep_to_file, spec, out).load())
     # interrupted after its (only) point, the partial directory holds each level; a rerun loads them
     def stop(point):
         raise KeyboardInterrupt
 
     again = tmp_path / "again.nc"
     with pytest.raises(KeyboardInterrupt):
-        _quiet(sweep_to_file, spec, again, after_chunk=stop)
+        quiet(sweep_to_file, spec, again, after_chunk=stop)
     levels = sorted(p.name for p in (tmp_path / "again.nc.partial").glob("*.npz"))
     assert levels == ["L0_P00000_refine00.npz", "L0_P00000_refine01.npz", "L0_P00000_refine02.npz"]
     calls = []
-    resumed = _quiet(sweep_to_file, spec, again, simulate=lambda *a, **k: calls.append(1))
+    resumed = quiet(sweep_to_file, spec, again, simulate=lambda *a, **k: calls.append(1))
     assert not calls  # nothing simulated again
     assert_same_result(ds, resumed)
 

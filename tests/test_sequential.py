@@ -1,6 +1,5 @@
 """Sequential sampling: states drawn in batches until the basin fraction's Wilson interval is narrow."""
 
-import warnings
 
 import numpy as np
 import pytest
@@ -10,6 +9,7 @@ from stabjax.sweep.sequential import halfwidth
 
 from test_streaming import assert_same_result
 from test_sweep_cli import TINY
+from _quiet import quiet
 from test_sweep_spec import write
 
 # ẋ = -k{x}^{1/2} enters the tolerance ball |x| <= tol = 1e-3 at 2(|x0|^{1/2} - tol^{1/2})/k, within
@@ -19,17 +19,12 @@ SEQUENTIAL = TINY.replace("count = 40", "count = 4000").replace("k = [0.5, 1.0, 
     "[measures]\nquantiles = [0.5]\nbasin_halfwidth = 0.03\nsampling_batch = 128\n"
 
 
-def _quiet(function, *args, **kwargs):
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        return function(*args, **kwargs)
-
 
 @pytest.fixture(scope="module")
 def sequential(tmp_path_factory):
     folder = tmp_path_factory.mktemp("sequential")
     spec = write(folder, SEQUENTIAL)
-    return _quiet(sweep_to_file, spec, folder / "seq.nc"), spec, folder
+    return quiet(sweep_to_file, spec, folder / "seq.nc"), spec, folder
 
 
 def test_each_point_samples_until_its_interval_is_narrow(sequential):
@@ -52,7 +47,7 @@ def test_each_point_samples_until_its_interval_is_narrow(sequential):
 
 def test_the_sampled_states_are_the_full_sample_s_first_rows(sequential, tmp_path):
     ds, _, _ = sequential
-    full = _quiet(sweep_to_file, write(tmp_path, SEQUENTIAL.replace("basin_halfwidth = 0.03\n", "")), tmp_path / "full.nc")
+    full = quiet(sweep_to_file, write(tmp_path, SEQUENTIAL.replace("basin_halfwidth = 0.03\n", "")), tmp_path / "full.nc")
     for index, count in enumerate(ds["n_sampled"].values):
         np.testing.assert_array_equal(ds["status"].values[index, :count], full["status"].values[index, :count])
         np.testing.assert_allclose(ds["settling_time"].values[index, :count],
@@ -61,14 +56,14 @@ def test_the_sampled_states_are_the_full_sample_s_first_rows(sequential, tmp_pat
 
 def test_sequential_zarr_equals_netcdf_and_resumes(sequential, tmp_path):
     ds, spec, _ = sequential
-    assert_same_result(ds, _quiet(sweep_to_file, spec, tmp_path / "seq.zarr").load())
+    assert_same_result(ds, quiet(sweep_to_file, spec, tmp_path / "seq.zarr").load())
     out = tmp_path / "again.nc"
 
     def stop(point):
         raise KeyboardInterrupt
 
     with pytest.raises(KeyboardInterrupt):
-        _quiet(sweep_to_file, spec, out, after_chunk=stop)
+        quiet(sweep_to_file, spec, out, after_chunk=stop)
     calls = []
 
     def counting(*args, **kwargs):
@@ -77,7 +72,7 @@ def test_sequential_zarr_equals_netcdf_and_resumes(sequential, tmp_path):
 
         return simulate(*args, **kwargs)
 
-    assert_same_result(ds, _quiet(sweep_to_file, spec, out, simulate=counting))
+    assert_same_result(ds, quiet(sweep_to_file, spec, out, simulate=counting))
     # the first point's batches were kept: only the other two points ran again
     assert len(calls) == sum(int(n) // 128 for n in ds["n_sampled"].values[1:])
     assert_same_result(ds, open_result(out))
@@ -107,7 +102,7 @@ tol = 1e-3
 basin_halfwidth = 0.05
 sampling_batch = 128
 """)
-    ds = _quiet(sweep_to_file, spec, tmp_path / "di.nc")
+    ds = quiet(sweep_to_file, spec, tmp_path / "di.nc")
     n = int(ds["n_sampled"])
     assert 128 <= n < 2048
     settled = int(((ds["status"] == 0) & (ds["sampled"] == 1)).sum())
@@ -115,4 +110,4 @@ sampling_batch = 128
     assert f"settled {settled}/{n}" in fig.axes[0].get_title()
     assert sum(len(collection.get_offsets()) for collection in fig.axes[0].collections) == n
     with pytest.raises(ValueError, match="basin map needs two state components; this system has 1"):
-        plots.plot(_quiet(sweep_to_file, write(tmp_path, SEQUENTIAL, "one.toml"), tmp_path / "one.nc"), "basin")
+        plots.plot(quiet(sweep_to_file, write(tmp_path, SEQUENTIAL, "one.toml"), tmp_path / "one.nc"), "basin")

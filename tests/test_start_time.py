@@ -98,7 +98,7 @@ chunk_size = 7
 
 
 def test_a_t0_dimension_in_a_sweep_with_its_worst_case(tmp_path):
-    from stabjax.sweep import open_result, sweep_to_file
+    from stabjax.sweep import sweep_to_file
 
     from test_streaming import assert_same_result
     from test_sweep_spec import write

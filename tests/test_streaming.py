@@ -1,7 +1,6 @@
 """Zarr output that streams: box-shaped chunks, states made by range, exact streamed quantiles,
 and a store equal, variable for variable, to the file the in-memory path writes."""
 
-import warnings
 
 import numpy as np
 import pytest
@@ -14,6 +13,7 @@ from stabjax.sweep.layout import box_index, flat_boxes
 from stabjax.sweep.order_statistics import stream_quantiles
 
 from test_sweep_real import GRID, RAYS
+from _quiet import quiet
 from test_sweep_spec import write
 
 pytest.importorskip("zarr")
@@ -80,19 +80,14 @@ def test_states_made_by_range_equal_the_whole_sample():
     np.testing.assert_array_equal(box.rows(123, 456), sample[123:456])
 
 
-def _quiet(function, *args, **kwargs):
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        return function(*args, **kwargs)
-
 
 @pytest.mark.parametrize("text", [GRID, RAYS], ids=["grid-law-dimension-certify", "rays-bisection"])
 @pytest.mark.parametrize("budget", [7, 2**22], ids=["streamed-measures", "block-measures"])
 def test_zarr_stream_equals_the_in_memory_file(tmp_path, monkeypatch, text, budget):
     spec = write(tmp_path, text)
-    netcdf = _quiet(sweep_to_file, spec, tmp_path / "memory.nc")
+    netcdf = quiet(sweep_to_file, spec, tmp_path / "memory.nc")
     monkeypatch.setattr(zarr_output, "MEASURE_BUDGET", budget)  # 7: every point streams its initial conditions
-    _quiet(sweep_to_file, spec, tmp_path / "stream.zarr")
+    quiet(sweep_to_file, spec, tmp_path / "stream.zarr")
     assert_same_result(netcdf, open_result(tmp_path / "stream.zarr"))
     assert not partial_path(tmp_path / "stream.zarr").exists()
 
@@ -100,16 +95,16 @@ def test_zarr_stream_equals_the_in_memory_file(tmp_path, monkeypatch, text, budg
 def test_an_interrupted_stream_resumes_to_the_same_store(tmp_path):
     spec = write(tmp_path, GRID)
     out = tmp_path / "out.zarr"
-    whole = _quiet(sweep_to_file, spec, tmp_path / "whole.zarr")
+    whole = quiet(sweep_to_file, spec, tmp_path / "whole.zarr")
 
     def interrupt(computed):
         if computed == 3:
             raise KeyboardInterrupt
 
     with pytest.raises(KeyboardInterrupt):
-        _quiet(sweep_to_file, spec, out, after_chunk=interrupt)
+        quiet(sweep_to_file, spec, out, after_chunk=interrupt)
     assert not out.exists() and len(list(partial_path(out).glob("*.npz"))) == 3
-    _quiet(sweep_to_file, spec, out)
+    quiet(sweep_to_file, spec, out)
     assert_same_result(whole.load(), open_result(out))
 
 

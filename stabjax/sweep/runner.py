@@ -15,7 +15,6 @@ import numpy as np
 
 from ..laws import LAWS
 from ..simulation import plan_steps
-from ..simulation import simulate as stabjax_simulate
 from ..tolerance import default_tolerance
 from .initial_conditions import InitialConditions, from_spec
 from .layout import flat_boxes
