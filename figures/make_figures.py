@@ -35,6 +35,7 @@ FACETS = {
 #: the fraction a spec's gain planes show (default: the basin fraction within the horizon)
 MEASURE = {
     "unicycle_gains": "settled_by_horizon",  # thm:unicycle_LFTS_1: settled by T
+    "unicycle_t0": "settled_by_horizon",  # settled within T of the start time t0
 }
 
 

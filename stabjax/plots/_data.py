@@ -255,9 +255,10 @@ def theory_on_grid(ds: xr.Dataset, axes: dict, fixed: dict | None = None):
     if rebuilt is None:
         return None
     factory, parameters = rebuilt
-    parameters = {**parameters, **(fixed or {})}
+    names = set(factory.parameter_names())  # an axis such as the start time t0 is not a law parameter
+    parameters = {**parameters, **{k: v for k, v in (fixed or {}).items() if k in names}}
     grids = np.meshgrid(*[np.asarray(v, dtype=float) for v in axes.values()], indexing="ij")
-    parameters.update(dict(zip(axes, grids)))
+    parameters.update({axis: grid for axis, grid in zip(axes, grids) if axis in names})
     try:
         return factory(**parameters).theory()
     except ValueError:
