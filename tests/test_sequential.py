@@ -111,3 +111,13 @@ sampling_batch = 128
     assert sum(len(collection.get_offsets()) for collection in fig.axes[0].collections) == n
     with pytest.raises(ValueError, match="basin map needs two state components; this system has 1"):
         plots.plot(quiet(sweep_to_file, write(tmp_path, SEQUENTIAL, "one.toml"), tmp_path / "one.nc"), "basin")
+
+
+def test_gain_plane_measures_count_only_the_sampled_states(sequential):
+    from stabjax.plots import _data
+
+    ds, _, _ = sequential
+    fraction, lower, upper = _data.settled_by_horizon_fraction(ds)
+    np.testing.assert_allclose(fraction.values, ds["settled_by_horizon_fraction"].values, rtol=1e-12)
+    fraction, lower, upper = _data.basin_fraction(ds)
+    np.testing.assert_array_equal(upper.values, ds["basin_fraction_upper"].values)

@@ -129,6 +129,13 @@ def axis_label(ds: xr.Dataset, name: str) -> str:
     return f"{long_name} [{units}]"
 
 
+def sampled_count(ds: xr.Dataset):
+    """Initial conditions each parameter point ran: ``n_sampled`` (sequential sampling), else all."""
+    if "n_sampled" in ds:
+        return ds["n_sampled"]
+    return int(np.prod([ds.sizes[d] for d in ic_dims(ds)]))
+
+
 def basin_fraction(ds: xr.Dataset):
     """``(fraction, lower, upper)`` on parameter dims: read from the dataset, else computed.
 
@@ -160,7 +167,7 @@ def settled_by_horizon_fraction(ds: xr.Dataset):
     else read from ``settled_by_horizon_fraction`` (counts recovered as fraction × trials).
     """
     dims = ic_dims(ds)
-    trials = int(np.prod([ds.sizes[d] for d in dims]))
+    trials = sampled_count(ds)
     if "settled_by_horizon" in ds and "converged" in ds:
         settled = (ds["converged"] == 1) & (ds["settling_time"] <= ds["settled_by_horizon"])
         successes = settled.sum(dims)
@@ -168,7 +175,7 @@ def settled_by_horizon_fraction(ds: xr.Dataset):
         require(ds, "settled_by_horizon_fraction")
         successes = np.round(ds["settled_by_horizon_fraction"] * trials)
     fraction = successes / trials
-    low, high = wilson_interval(successes.values, np.full(successes.shape, trials))
+    low, high = wilson_interval(successes.values, np.broadcast_to(np.asarray(trials), successes.shape))
     return fraction, fraction.copy(data=low), fraction.copy(data=high)
 
 

@@ -89,9 +89,11 @@ def basin_fraction_map(ds, *, x=None, y=None, sel=None, annotate=None, measure="
         ax.set_ylim(_span(ys, log_y))
     if handles:
         ax_fraction.legend(handles=handles, fontsize="small", loc="upper left", framealpha=0.85)
-    n_ic = int(np.prod([ds.sizes[d] for d in _data.ic_dims(ds)]))
+    counts = np.asarray(_data.sampled_count(ds))
+    n_ic = (f"{int(counts.min())}-{int(counts.max())} initial states per cell (sampled to a 95% half-width of "
+            f"{ds.attrs['basin_halfwidth']:g})" if "n_sampled" in ds else f"{int(counts)} initial states per cell")
     title = ds.attrs.get("title") or f"{ds.attrs.get('law', '')} basin fraction"
-    fig.suptitle(textwrap.fill(f"{title}: {measure_label} over {n_ic} initial states per cell", 110)
+    fig.suptitle(textwrap.fill(f"{title}: {measure_label} over {n_ic}", 110)
                  + (f"\nat {chosen}" if chosen else ""), fontsize="medium")
     ax_fraction.set_title(measure_label, fontsize="small")
     ax_width.set_title("confidence: 95% interval width", fontsize="small")
