@@ -36,7 +36,7 @@ def _run(t0, steps=400, **options):
         x1 = np.array([0.5, 0.04, 0.2])
         x0 = np.stack([x1, 0 * x1, 0 * x1], -1)
         return x1, stabjax.simulate(systems.unicycle(), laws.unicycle(**LAW), x0, periods=2,
-                                    steps_per_half_period=steps, t0=t0, method="rk4", tol=1e-6, **options)
+                                    steps_per_half_period=steps, t0=t0, tol=1e-6, **{"method": "rk4", **options})
 
 
 @pytest.mark.parametrize("t0", [0.0, 0.3, 1.0, 1.9, 2.3])
@@ -126,3 +126,8 @@ def test_a_t0_dimension_in_a_sweep_with_its_worst_case(tmp_path):
     x1 = line.x1.values[line.x1.values != 0]
     exact_worst = np.max([exact_from(t0, x1, k1=10.0) for t0 in (0.0, 0.3, 1.0, 1.9)], axis=0)
     np.testing.assert_array_less(np.abs(worst.sel(k1=10.0, x2=0.0).values[line.x1.values != 0] - exact_worst), 0.03)
+
+
+def test_the_reference_solver_names_what_it_cannot_do_with_t0():
+    with pytest.raises(ValueError, match=r"t0 = 1.0: the reference solver starts at t = 0 \(mod T\) only"):
+        _run(1.0, method="reference")

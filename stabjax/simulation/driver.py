@@ -149,8 +149,8 @@ def simulate(
         law, t1=t1, periods=periods, dt=dt, steps_per_half_period=steps_per_half_period, steps=steps, t0=t0
     )
     if plan.start_step and not stepper.fixed_step:
-        raise ValueError(f"t0 = {t0}: the reference solver starts at a switching time; give t0 as a multiple "
-                         "of T/2 there, or use a fixed-step method")
+        raise ValueError(f"t0 = {t0}: the reference solver starts at t = 0 (mod T) only; "
+                         "use a fixed-step method for other start times")
     residual = residual_estimate(law, dt_values, norm)
     tol = default_tolerance(law, dt_values, dtype, norm) if tol is None else float(tol)
     if not (tol > 0 and math.isfinite(tol)):
