@@ -101,3 +101,12 @@ def test_cli_workers_and_scheduler(tmp_path, reference, client):
                                        "tcp://127.0.0.1:9"])
     assert nobody.exit_code == 2 and "no Dask scheduler answers there" in nobody.output
     assert "Traceback" not in nobody.output and not (tmp_path / "y.nc.partial").exists()
+
+
+def test_point_by_point_sweeps_refuse_a_cluster_before_starting_one(tmp_path):
+    from test_refine import SLICE
+
+    spec = write(tmp_path, SLICE)
+    result = CliRunner().invoke(main, ["sweep", str(spec), "-o", str(tmp_path / "r.nc"), "--workers", "2"])
+    assert result.exit_code == 2 and "initial_conditions.refine: runs in one process" in result.output
+    assert "dask:" not in result.output and not (tmp_path / "r.nc.partial").exists()

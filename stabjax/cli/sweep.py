@@ -77,6 +77,11 @@ def command(spec, output, quiet, restart, check, overwrite, workers, scheduler):
     if workers is not None or scheduler is not None:
         from ..sweep.distributed import connect
 
+        if loaded.initial_conditions.refine or loaded.basin_halfwidth:  # before any worker starts
+            key = "initial_conditions.refine" if loaded.initial_conditions.refine else "measures.basin_halfwidth"
+            raise click.UsageError(f"{spec}: {key}: runs in one process (each level or batch depends on the ones "
+                                   "before); run it without --workers/--scheduler")
+
         client, cluster = connect(scheduler=scheduler, workers=workers)
         if not quiet:
             threads = client.nthreads()

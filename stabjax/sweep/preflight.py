@@ -40,6 +40,7 @@ class Preflight:
     call_seconds: float | None = None  # cost of a call beyond its steps
     compile_seconds: float | None = None  # of every distinct compiled call, once per worker
     rate_source: str = "not calibrated"
+    upper_bound: str = ""  # why the counts are a ceiling (adaptive refinement, sequential sampling)
 
     def wall_seconds(self, workers: int = 1) -> float | None:
         """Estimated wall time with ``workers`` processes each as fast as this one (compile once per worker)."""
@@ -58,6 +59,8 @@ class Preflight:
                "; results stream to the Zarr store"),
             f"output: at most {_mib(self.output_bytes)} on disk (uncompressed), as much again in OUT.partial/ while it runs",
         ]
+        if self.upper_bound:
+            lines.append(f"upper bounds: {self.upper_bound}")
         if self.rate is None:
             lines.append("wall time: not estimated (no calibration run)")
         else:
@@ -105,9 +108,15 @@ def estimate(plan: SweepPlan, streaming: bool, calibrate: bool = True) -> Prefli
     steps, total = steps_of(plan)
     output = plan.n_trajectories * BYTES_PER_TRAJECTORY + plan.initial_conditions.count * n_states * 8
     calls = len(plan.chunks) * (2 if spec.integration.certify else 1)
+    ceiling = []
+    if spec.initial_conditions.refine:
+        ceiling.append("adaptive refinement runs a fraction of the effective grid (6.9 % of 512 x 512 on the paper "
+                       "slice from 16 x 16), these are the uniform map's trajectories and time")
+    if spec.basin_halfwidth:
+        ceiling.append("sequential sampling stops each point at its half-width, these count every state of the sample")
     preflight = Preflight(
         plan.n_trajectories, len(plan.chunks), steps, total, chunk_memory(spec, n_states),
-        0 if streaming else results_memory(spec, plan.laws, n_states), output, calls)
+        0 if streaming else results_memory(spec, plan.laws, n_states), output, calls, upper_bound="; ".join(ceiling))
     if not calibrate:
         return preflight
     rate, call_seconds, compile_seconds, sizes = calibration(plan)
