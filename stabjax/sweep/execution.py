@@ -101,11 +101,15 @@ def execute(plan: SweepPlan, simulate=None, partial_dir=None, progress=None, aft
         if hasattr(sink, "open"):
             sink.open(created, device_description(client))
         if plan.spec.basin_halfwidth:
-            _point_by_point(plan, sink, simulate, partial, progress, after_chunk, "sequential")
+            from .sequential import sample_point
+
+            _point_by_point(plan, sample_point, sink, simulate, partial, progress, after_chunk)
             return SweepResult(plan, getattr(sink, "fields", None), [None] * len(plan.laws), created,
                                device_description(None))
         if plan.spec.initial_conditions.refine:
-            n_simulated = _point_by_point(plan, sink, simulate, partial, progress, after_chunk, "refine")
+            from .refine import refine_point
+
+            n_simulated = _point_by_point(plan, refine_point, sink, simulate, partial, progress, after_chunk)
             if hasattr(sink, "n_simulated"):
                 sink.n_simulated = n_simulated
             return SweepResult(plan, getattr(sink, "fields", None), [None] * len(plan.laws), created,
@@ -135,21 +139,20 @@ def execute(plan: SweepPlan, simulate=None, partial_dir=None, progress=None, aft
     return SweepResult(plan, getattr(sink, "fields", None), bisection, created, device_description(client))
 
 
-def _point_by_point(plan, sink, simulate, partial, progress, after_chunk, how):
-    """Adaptive grid refinement (``refine.py``) or sequential sampling (``sequential.py``), point by
-    point in this process; returns the trajectories simulated per point (refinement)."""
-    from .refine import refine_point
+def _point_by_point(plan, run_point, sink, simulate, partial, progress, after_chunk):
+    """``run_point`` (``refine.refine_point`` or ``sequential.sample_point``) for every parameter point,
+    in this process; returns the trajectories simulated per point, where ``run_point`` reports them."""
     from .runner import Chunk
-    from .sequential import sample_point
 
-    run_point = refine_point if how == "refine" else sample_point
     count = plan.initial_conditions.count
     n_simulated, done = [], 0
     for law in plan.laws:
         per_point = np.zeros(law.n_points, np.int64)
         for point in range(law.n_points):
             arrays = run_point(plan, law.index, point, simulate, partial)
-            per_point[point] = int(arrays.pop("n_simulated", arrays.get("sampled", np.zeros(0)).sum()))
+            simulated = arrays.pop("n_simulated", None)
+            if simulated is not None:
+                per_point[point] = int(simulated)
             sink.add(Chunk(law.index, point, slice(point, point + 1), slice(0, count)),
                      {name: value.reshape(1, count) for name, value in arrays.items()})
             done += count

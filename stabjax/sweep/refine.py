@@ -25,7 +25,7 @@ import numpy as np
 
 from ..laws import LAWS
 from .initial_conditions import cell_centres
-from .runner import CERTIFY_FIELDS, FIELDS, encode_fields, start_time
+from .runner import CERTIFY_FIELDS, FIELDS, encode_fields, pad_rows, start_time
 from .spec import build_system
 
 
@@ -99,7 +99,7 @@ def refine_point(plan, law_index: int, point: int, simulate, partial=None) -> di
             # padded to a power of two (repeating the last state): a few compiled shapes serve every level
             count = len(x0)
             bucket = max(256, 1 << (count - 1).bit_length())
-            padded = np.concatenate([x0, np.repeat(x0[-1:], bucket - count, axis=0)])
+            padded = pad_rows(x0, bucket)
             result = simulate(system, law, padded, **plan.simulate_kwargs(), **start_time(law_plan, point))
             arrays = encode_fields({f: np.asarray(getattr(result, f)).reshape(-1)[:count] for f in fields})
             if partial is not None:

@@ -242,11 +242,10 @@ def _dilation_weights(spec, law_plans):
 
 
 # -- execution ---------------------------------------------------------------------------
-def _take(array, index_slice, block):
-    """Rows ``index_slice`` of ``array`` padded to ``block`` rows by repeating the last one."""
-    idx = np.arange(index_slice.start, index_slice.stop)
-    idx = np.concatenate([idx, np.full(block - len(idx), idx[-1], dtype=int)])
-    return array[idx]
+def pad_rows(array, block):
+    """``array`` padded to ``block`` rows by repeating its last row: one compiled shape for every call."""
+    array = np.asarray(array)
+    return np.concatenate([array, np.repeat(array[-1:], block - len(array), axis=0)])
 
 
 def run_chunk(plan: SweepPlan, chunk: Chunk, simulate) -> dict:
@@ -276,11 +275,9 @@ def _run_points(plan, chunk, points, simulate, extra) -> dict:
     spec = plan.spec
     law_plan = plan.laws[chunk.law]
     point_block = min(plan.point_block, law_plan.n_points)
-    index = np.concatenate([points, np.full(point_block - len(points), points[-1])])
-    params = {p: v[index] for p, v in law_plan.values.items()}
+    params = {p: pad_rows(v[points], point_block) for p, v in law_plan.values.items()}
     law = LAWS[law_plan.name](**params)
-    x0 = _take(plan.initial_conditions.rows(chunk.ics.start, chunk.ics.stop), slice(0, chunk.ics.stop - chunk.ics.start),
-               plan.ic_block)
+    x0 = pad_rows(plan.initial_conditions.rows(chunk.ics.start, chunk.ics.stop), plan.ic_block)
     system = build_system(spec, law_plan.name)
     result = simulate(system, law, x0, **plan.simulate_kwargs(), **extra)
     n_points = len(points)

@@ -16,7 +16,7 @@ import numpy as np
 
 from ..laws import LAWS
 from . import basin
-from .runner import CERTIFY_FIELDS, FIELDS, dtype_of, encode_fields, start_time
+from .runner import CERTIFY_FIELDS, FIELDS, dtype_of, encode_fields, pad_rows, start_time
 from .spec import build_system
 
 #: the values of a state that a point did not sample
@@ -48,7 +48,7 @@ def sample_point(plan, law_index: int, point: int, simulate, partial=None) -> di
         arrays = partial.load(name, identity, fields) if partial is not None else None
         if arrays is None:
             x0 = plan.initial_conditions.rows(start, stop)
-            padded = np.concatenate([x0, np.repeat(x0[-1:], batch - len(x0), axis=0)])  # one compiled shape
+            padded = pad_rows(x0, batch)
             result = simulate(system, law, padded, **plan.simulate_kwargs(), **start_time(law_plan, point))
             arrays = encode_fields({f: np.asarray(getattr(result, f)).reshape(-1)[: stop - start] for f in fields})
             if partial is not None:

@@ -109,30 +109,35 @@ class ZarrSink:
         """Zarr chunks of the per-trajectory variables: the extent of the sweep's first chunk."""
         plan = self.plan
         chunk = plan.chunks[0]
-        region = self._region(chunk)
+        region, _ = self._region_and_shape(chunk)
         return tuple(max(1, s.stop - s.start) for s in region)
 
-    def _region(self, chunk) -> tuple:
-        """The slices of ``chunk`` in the dataset layout (swept dimensions a law lacks: all of them)."""
+    def _region_and_shape(self, chunk) -> tuple:
+        """``(region, shape)``: the chunk's slices in the dataset layout (swept dimensions a law lacks:
+        all of them), and the shape its (points, ics) arrays take in
+        them before broadcasting (1 along the law dimension and the swept dimensions the law lacks)."""
         plan = self.plan
         law_plan = plan.laws[chunk.law]
         spec = plan.spec
         own = iter(box_index(law_plan.shape, chunk.points.start, chunk.points.stop))
         region = [slice(chunk.law, chunk.law + 1)] if spec.law_dimension else []
+        shape = [1] if spec.law_dimension else []
         for p in spec.swept_names:
-            region.append(next(own) if p in law_plan.swept else slice(0, len(dict(spec.swept)[p])))
-        return tuple(region) + box_index(self.ic_shape, chunk.ics.start, chunk.ics.stop)
+            if p in law_plan.swept:
+                region.append(next(own))
+                shape.append(region[-1].stop - region[-1].start)
+            else:
+                region.append(slice(0, len(dict(spec.swept)[p])))
+                shape.append(1)
+        ics = box_index(self.ic_shape, chunk.ics.start, chunk.ics.stop)
+        return tuple(region) + ics, tuple(shape) + box_shape(ics)
 
     # -- chunks -------------------------------------------------------------------------
     def add(self, chunk, arrays: dict) -> None:
         plan = self.plan
         law_plan = plan.laws[chunk.law]
-        region = self._region(chunk)
-        target = tuple(s.stop - s.start for s in region)
-        own_shape = (((1,) if plan.spec.law_dimension else ())
-                     + tuple(s.stop - s.start if p in law_plan.swept else 1
-                             for p, s in zip(plan.spec.swept_names, region[len(self.param_dims) - len(plan.spec.swept_names):]))
-                     + box_shape(region[len(self.param_dims):]))
+        region, own_shape = self._region_and_shape(chunk)
+        target = box_shape(region)
         for name in self.fields:
             self.group[name][region] = np.broadcast_to(np.asarray(arrays[name]).reshape(own_shape), target)
         if chunk.law == 0 and chunk.points.start == 0:
