@@ -8,7 +8,8 @@ sets its own ``system_name`` registers itself in ``SYSTEMS``.
 
 ``actuated`` lists the pairs (state index, control index) for which ẋ_i is driven
 directly by u_j (near the origin ẋ_i increases with u_j): the semi-implicit integrator
-treats those components implicitly (see ``stabjax.integrators``).
+treats those components implicitly (see ``stabjax.integrators``). ``actuation(x)`` says how:
+ẋ_i = drift + input_gain·u_j for each pair, both from the other components.
 """
 
 from __future__ import annotations
@@ -61,6 +62,15 @@ class ControlSystem(eqx.Module):
     def __call__(self, x, u):
         raise NotImplementedError
 
+    def actuation(self, x):
+        """(drift, input_gain) per ``actuated`` pair (i, j), with ẋ_i = drift + input_gain·u_j.
+
+        Neither may depend on x_i. ``None``: not declared (the semi-implicit scheme then solves
+        the component's implicit equation by bisection on the field).
+        """
+        del x
+        return None
+
     def check_shapes(self, x, u):
         """Raise ``ValueError`` when the last axes of ``x`` or ``u`` do not fit the system."""
         if jnp.shape(x)[-1:] != (self.n_states,):
@@ -85,6 +95,10 @@ class Integrator(ControlSystem):
     state_names = ("x",)
     control_names = ("u",)
     actuated = ((0, 0),)
+
+    def actuation(self, x):
+        one = jnp.ones_like(x[..., 0])
+        return ((jnp.zeros_like(one), one),)
 
     def __call__(self, x, u):
         return jnp.broadcast_to(u[..., :1], jnp.broadcast_shapes(x.shape, u.shape[:-1] + (1,)))
@@ -115,6 +129,10 @@ class ChainOfIntegrators(ControlSystem):
     def actuated(self) -> tuple:
         return ((self.n - 1, 0),)
 
+    def actuation(self, x):
+        one = jnp.ones_like(x[..., 0])
+        return ((jnp.zeros_like(one), one),)
+
     def __call__(self, x, u):
         return _stack(*(x[..., i + 1] for i in range(self.n - 1)), u[..., 0])
 
@@ -127,6 +145,10 @@ class DoubleIntegrator(ControlSystem):
     state_names = ("x1", "x2")
     control_names = ("u",)
     actuated = ((1, 0),)
+
+    def actuation(self, x):
+        one = jnp.ones_like(x[..., 0])
+        return ((jnp.zeros_like(one), one),)
 
     def __call__(self, x, u):
         return _stack(x[..., 1], u[..., 0])
@@ -143,6 +165,10 @@ class ModifiedDoubleIntegrator(ControlSystem):
     control_names = ("u",)
     actuated = ((1, 0),)
 
+    def actuation(self, x):
+        one = jnp.ones_like(x[..., 0])
+        return ((jnp.zeros_like(one), one),)
+
     def __call__(self, x, u):
         # DI_modif_nu: ẋ1 = |x1|^ν x2, ẋ2 = u
         return _stack(abspow(x[..., 0], self.nu) * x[..., 1], u[..., 0])
@@ -157,6 +183,10 @@ class Unicycle(ControlSystem):
     control_names = ("u1", "u2")
     actuated = ((0, 0), (2, 1))
 
+    def actuation(self, x):
+        zero = jnp.zeros_like(x[..., 0])
+        return ((zero, jnp.cos(x[..., 2])), (zero, jnp.ones_like(zero)))
+
     def __call__(self, x, u):
         return _stack(u[..., 0] * jnp.cos(x[..., 2]), u[..., 0] * jnp.sin(x[..., 2]), u[..., 1])
 
@@ -170,6 +200,10 @@ class UnicycleApprox(ControlSystem):
     control_names = ("u1", "u2")
     actuated = ((0, 0), (2, 1))
     approximates = "unicycle"
+
+    def actuation(self, x):
+        zero = jnp.zeros_like(x[..., 0])
+        return ((zero, jnp.ones_like(zero)), (zero, jnp.ones_like(zero)))
 
     def __call__(self, x, u):
         return _stack(u[..., 0], u[..., 0] * x[..., 2], u[..., 1])
@@ -189,6 +223,10 @@ class Slider(ControlSystem):
     state_names = _SLIDER_STATES
     control_names = ("u1", "u2")
     actuated = ((1, 0), (5, 1))
+
+    def actuation(self, x):
+        zero = jnp.zeros_like(x[..., 0])
+        return ((zero, jnp.cos(x[..., 4])), (zero, jnp.ones_like(zero)))
 
     def __call__(self, x, u):
         return _stack(
@@ -213,6 +251,10 @@ class SliderApprox(ControlSystem):
     control_names = ("u1", "u2")
     actuated = ((1, 0), (5, 1))
     approximates = "slider"
+
+    def actuation(self, x):
+        zero = jnp.zeros_like(x[..., 0])
+        return ((zero, jnp.ones_like(zero)), (zero, jnp.ones_like(zero)))
 
     def __call__(self, x, u):
         return _stack(x[..., 1], u[..., 0], x[..., 3], u[..., 0] * x[..., 4], x[..., 5], u[..., 1])

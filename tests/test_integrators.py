@@ -54,8 +54,13 @@ def test_semi_implicit_euler_first_order_and_contracts_without_cycle():
 def test_field_evaluation_counts_and_unknown_method():
     system = systems.unicycle()
     assert [integrators.resolve_method(m).field_evaluations(system) for m in ("euler", "heun", "rk4")] == [1, 2, 4]
-    assert integrators.resolve_method("semi_implicit_euler").field_evaluations(system) == 1 + 2 * (
-        2 + integrators.BISECTION_STEPS
-    )
+    # power-gap Newton: the explicit prediction and one control-form evaluation per implicit component
+    assert integrators.resolve_method("semi_implicit_euler").field_evaluations(system) == 1 + 2
+    bisection = integrators.SemiImplicitEuler(solver="bisection")
+    assert bisection.field_evaluations(system) == 1 + 2 * (2 + integrators.BISECTION_STEPS)
+    with pytest.raises(ValueError, match="solver"):
+        integrators.SemiImplicitEuler(solver="brent")
+    with pytest.raises(ValueError, match="newton_iterations"):
+        integrators.SemiImplicitEuler(newton_iterations=0)
     with pytest.raises(ValueError, match="method"):
         integrators.resolve_method("leapfrog")

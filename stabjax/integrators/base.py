@@ -20,6 +20,8 @@ class AbstractStepper(eqx.Module):
     """
 
     method_name = "stepper"
+    #: what a results file says about the method beyond its name (e.g. the implicit solver)
+    detail = ""
     #: order of the global error for smooth fields
     order = 0
     #: whether the step tracks the residual floor of explicit schemes (see ``stabjax.tolerance``)

@@ -1,13 +1,23 @@
 """Semi-implicit Euler: implicit in the actuated components, explicit elsewhere.
 
 The scheme for stiff, nearly-sign-like last controls: the actuated components
-(``system.actuated``) are advanced by implicit Euler, the others by explicit Euler.
-Implicit Euler applied to ẏ = -k{y}^β (β < 1) contracts monotonically to 0 without the
-2-cycle that explicit schemes leave at amplitude ~h^{1/(1-β)}: it is the "consistent
-discretization" idea of Polyakov, Efimov and Brogliato (SIAM J. Control Optim. 2019)
-applied componentwise. Each implicit component costs ``BISECTION_STEPS`` evaluations of
-F per step (safeguarded bisection; the scalar equation is monotone because ẋ_j
-decreases with x_j for every law of the paper).
+(``system.actuated``) are advanced by implicit Euler, the others by explicit Euler, in
+Gauss–Seidel order. Implicit Euler applied to ẏ = -k{y}^β (β < 1) contracts monotonically
+to 0 without the 2-cycle that explicit schemes leave at amplitude ~h^{1/(1-β)}: it is the
+"consistent discretization" idea of Polyakov, Efimov and Brogliato (SIAM J. Control Optim.
+2019) applied componentwise.
+
+Two solvers for the scalar implicit equation of a component, with the same root:
+
+- ``"power_gap"`` (the default): where the law declares the form of the control
+  (``law.phase_control_forms()``, :class:`stabjax.control_forms.ControlForm`) and the
+  system how the control enters (``system.actuation``), ``NEWTON_ITERATIONS`` Newton steps
+  in the normalized control (:mod:`stabjax.integrators.power_gap`); no field evaluations.
+  A component without a declared form falls back to bisection.
+- ``"bisection"``: ``BISECTION_STEPS`` halvings of the bracket between x_j and the
+  explicit prediction, each one evaluation of the field (the scalar equation is monotone
+  because ẋ_j decreases with x_j for every law of the paper). Kept as the reference the
+  Newton solver is checked against (``tests/test_power_gap.py``).
 """
 
 from __future__ import annotations
@@ -16,9 +26,13 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 
+from ..control_forms import is_independent
+from ..signed_power import spow
 from .base import AbstractStepper
+from .power_gap import NEWTON_ITERATIONS, solve_power_gap
 
 BISECTION_STEPS = 48
+SOLVERS = ("power_gap", "bisection")
 
 
 def implicit_component(field, y, x_old_j, j, h):
@@ -45,14 +59,35 @@ def implicit_component(field, y, x_old_j, j, h):
     return 0.5 * (low + high)
 
 
+def power_gap_component(drift, input_gain, form, x_old_j, h, iterations=NEWTON_ITERATIONS):
+    """Implicit Euler for ẋ_j = drift + input_gain·u_c with u_c of power-gap form ``form``.
+
+    z + H{{z}^l − X}^q = A with H = h·input_gain·gain, A = x_j + h(drift + input_gain·offset)
+    (``drift``, ``input_gain`` and ``form`` computed from the other components). Where H <= 0
+    (an input gain that changed sign, e.g. cos x3 < 0 far from the origin) the equation need not
+    be monotone and the component is advanced by explicit Euler instead.
+    """
+    A = x_old_j + h * (drift + input_gain * form.offset)
+    if is_independent(form):
+        return A
+    H = h * input_gain * form.gain
+    solved = solve_power_gap(A, H, form.inner, form.target, form.outer, iterations)
+    explicit = A - H * spow(spow(x_old_j, form.inner) - form.target, form.outer)
+    return jnp.where(H > 0, solved, explicit)
+
+
 class SemiImplicitEuler(AbstractStepper):
     """Semi-implicit Euler, implicit in ``implicit_components`` (Gauss–Seidel order), explicit elsewhere.
 
     ``implicit_components = None`` (the default) means: the system's actuated components,
-    filled in by :meth:`for_system`.
+    filled in by :meth:`for_system`. ``solver``: ``"power_gap"`` (Newton in the normalized
+    control where the law declares its control form, bisection elsewhere) or ``"bisection"``
+    everywhere; ``newton_iterations``: Newton steps per component.
     """
 
     implicit_components: tuple | None = eqx.field(static=True, default=None)
+    solver: str = eqx.field(static=True, default="power_gap")
+    newton_iterations: int = eqx.field(static=True, default=NEWTON_ITERATIONS)
 
     method_name = "semi_implicit_euler"
     order = 1
@@ -62,19 +97,42 @@ class SemiImplicitEuler(AbstractStepper):
             isinstance(j, int) and j >= 0 for j in self.implicit_components
         ):
             raise ValueError(f"implicit_components must be state indices >= 0, got {self.implicit_components!r}")
+        if self.solver not in SOLVERS:
+            raise ValueError(f"solver must be one of {SOLVERS}, got {self.solver!r}")
+        if not (isinstance(self.newton_iterations, int) and self.newton_iterations >= 1):
+            raise ValueError(f"newton_iterations must be an integer >= 1, got {self.newton_iterations!r}")
+
+    @property
+    def detail(self) -> str:
+        if self.solver == "bisection":
+            return f"implicit components by bisection ({BISECTION_STEPS} halvings)"
+        return (f"implicit components by {self.newton_iterations} Newton steps in the normalized control "
+                f"where the law declares its control form, else bisection ({BISECTION_STEPS} halvings)")
 
     def for_system(self, system) -> "SemiImplicitEuler":
         if self.implicit_components is not None:
             return self
-        return SemiImplicitEuler(tuple(int(j) for j, _ in system.actuated))
+        return SemiImplicitEuler(tuple(int(j) for j, _ in system.actuated), self.solver, self.newton_iterations)
+
+    def _component(self, field, y, x_old_j, j, h):
+        if self.solver == "power_gap":
+            declared = getattr(field, "actuated_form", None)
+            found = declared(y, j) if declared is not None else None
+            if found is not None:
+                drift, input_gain, form = found
+                return power_gap_component(drift, input_gain, form, x_old_j, h, self.newton_iterations)
+        return implicit_component(field, y, x_old_j, j, h)
 
     def step(self, field, x, h):
         if self.implicit_components is None:
             raise ValueError("SemiImplicitEuler: call for_system(system) first, or give implicit_components")
         y = x + h * field(x)
         for j in self.implicit_components:
-            y = y.at[j].set(implicit_component(field, y, x[j], j, h))
+            y = y.at[j].set(self._component(field, y, x[j], j, h))
         return y
 
     def field_evaluations(self, system) -> int:
-        return 1 + len(self.for_system(system).implicit_components) * (2 + BISECTION_STEPS)
+        implicit = len(self.for_system(system).implicit_components)
+        if self.solver == "power_gap":
+            return 1 + implicit  # the control forms, about one field evaluation per component
+        return 1 + implicit * (2 + BISECTION_STEPS)

@@ -18,6 +18,7 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
+from ..control_forms import power_gap_form
 from ..signed_power import spow
 from ..theory import TheoryReport, condition
 from .base import AutonomousLaw, PhaseHomogeneity, as_parameter, concrete
@@ -52,6 +53,10 @@ class VirtualControl(eqx.Module):
     def conditions(self) -> tuple:
         return ()
 
+    def form(self, x):
+        """Its power-gap form in the last state it reads (``stabjax.control_forms``)."""
+        raise NotImplementedError
+
     def __call__(self, x):
         raise NotImplementedError
 
@@ -82,6 +87,9 @@ class PowerVirtualControl(VirtualControl):
     @property
     def c1_power(self):
         return 1.0 / self.exponent
+
+    def form(self, x):
+        return power_gap_form(x[..., 0], self.k, 1.0, 0.0, self.exponent)
 
     def __call__(self, x):
         return -self.k * spow(x[..., 0], self.exponent)
@@ -129,6 +137,13 @@ class BacksteppingStep(VirtualControl):
         gap = spow(z[..., n], self.l) - spow(self.inner(z[..., :n]), self.l)
         return -self.k * spow(gap, (self.kappa + r_next) / (self.l * r_next))
 
+    def form(self, z):
+        # feedback-v(x,y): inner l, target {ȳ(x)}^l, outer (κ+r_{n+1})/(l r_{n+1})
+        n = self.inner.n_inputs
+        r_next = self.inner.degree
+        target = spow(self.inner(z[..., :n]), self.l)
+        return power_gap_form(z[..., n], self.k, self.l, target, (self.kappa + r_next) / (self.l * r_next))
+
     def conditions(self):
         """Hypotheses of ``thmcascaded`` for this step, then those of the inner steps."""
         n = self.inner.n_inputs
@@ -175,6 +190,9 @@ class BacksteppingLaw(AutonomousLaw):
 
     def feedback(self, x):
         return self.virtual(x)[..., None]
+
+    def control_forms(self, x):
+        return (self.virtual.form(x),)
 
     def homogeneity(self):
         return (PhaseHomogeneity(tuple(self.virtual.input_weights), self.kappa, "stated (homogeneity-vxy)"),)

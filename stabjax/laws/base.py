@@ -121,6 +121,15 @@ class FeedbackLaw(eqx.Module):
         """Length of each phase as a fraction of the period (``(1.0,)`` when autonomous)."""
         return (1.0,)
 
+    def phase_control_forms(self) -> tuple[Callable, ...]:
+        """Per phase, x ↦ the power-gap form of each control (``stabjax.control_forms``).
+
+        The form of control c is taken with respect to the component it drives
+        (``system.actuated``), from the other components of x. A function may return ``None``
+        (no form declared: the semi-implicit scheme then uses bisection on the field).
+        """
+        return tuple((lambda x: None) for _ in self.phase_feedbacks())
+
     def homogeneity(self) -> tuple[PhaseHomogeneity, ...]:
         """Weights and degree of the closed loop on each phase."""
         raise NotImplementedError
@@ -249,6 +258,14 @@ class AutonomousLaw(FeedbackLaw):
     def phase_feedbacks(self):
         return (self.feedback,)
 
+    def control_forms(self, x):
+        """The power-gap form of each control (see ``phase_control_forms``); ``None``: not declared."""
+        del x
+        return None
+
+    def phase_control_forms(self):
+        return (self.control_forms,)
+
     def __call__(self, t, x):
         del t
         return self.feedback(jnp.asarray(x))
@@ -278,6 +295,19 @@ class TwoPhasePeriodicLaw(FeedbackLaw):
 
     def phase_feedbacks(self):
         return (self.phase_1, self.phase_2)
+
+    def phase_1_forms(self, x):
+        """The power-gap form of each control in phase 1 (see ``phase_control_forms``)."""
+        del x
+        return None
+
+    def phase_2_forms(self, x):
+        """The power-gap form of each control in phase 2 (see ``phase_control_forms``)."""
+        del x
+        return None
+
+    def phase_control_forms(self):
+        return (self.phase_1_forms, self.phase_2_forms)
 
     def phase_fractions(self):
         return (0.5, 0.5)

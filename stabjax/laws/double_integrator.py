@@ -9,6 +9,7 @@ from __future__ import annotations
 import equinox as eqx
 import jax.numpy as jnp
 
+from ..control_forms import power_gap_form
 from ..signed_power import spow
 from ..theory import TheoryReport, condition, g, g2_bound, h, in_interval
 from .base import AutonomousLaw, PhaseHomogeneity, as_parameter, concrete
@@ -42,6 +43,12 @@ class DoubleIntegratorG1(AutonomousLaw):
             x[..., 1], (1 + 2 * kappa) / (1 + kappa)
         )
         return u[..., None]
+
+    def control_forms(self, x):
+        # FLDIBP as offset − k2{x2}^{(1+2κ)/(1+κ)}: the outer power is 1, so no steep point
+        kappa = self.kappa
+        offset = -self.k1 * spow(x[..., 0], 1 + 2 * kappa)
+        return (power_gap_form(x[..., 1], self.k2, (1 + 2 * kappa) / (1 + kappa), 0.0, 1.0, offset=offset),)
 
     def homogeneity(self):
         return (PhaseHomogeneity((1.0, 1 + self.kappa), self.kappa, "stated (proof of thmG1)"),)
@@ -85,6 +92,13 @@ class DoubleIntegratorG2(AutonomousLaw):
         )
         return (-self.k2 * spow(inner, (1 + 2 * kappa) / (1 - kappa)))[..., None]
 
+    def control_forms(self, x):
+        # FLDIH: inner (1-κ)/(1+κ), target -k1^{(1-κ)/(1+κ)}{x1}^{1-κ}, outer (1+2κ)/(1-κ)
+        kappa = self.kappa
+        inner = (1 - kappa) / (1 + kappa)
+        target = -self.k1**inner * spow(x[..., 0], 1 - kappa)
+        return (power_gap_form(x[..., 1], self.k2, inner, target, (1 + 2 * kappa) / (1 - kappa)),)
+
     def homogeneity(self):
         return (PhaseHomogeneity((1.0, 1 + self.kappa), self.kappa, "stated (proof of thmG2)"),)
 
@@ -125,6 +139,12 @@ class DoubleIntegratorDesingularized(AutonomousLaw):
         x2_bar = -self.k1 * spow(x[..., 0], 1 + kappa)  # FLDI1
         gap = spow(x[..., 1], l) - spow(x2_bar, l)
         return (-self.k2 * spow(gap, (1 + 2 * kappa) / (l * (1 + kappa))))[..., None]
+
+    def control_forms(self, x):
+        # FLDI: inner l, target {x̄2}^l (FLDI1), outer (1+2κ)/(l(1+κ))
+        kappa, l = self.kappa, self.l
+        target = spow(-self.k1 * spow(x[..., 0], 1 + kappa), l)
+        return (power_gap_form(x[..., 1], self.k2, l, target, (1 + 2 * kappa) / (l * (1 + kappa))),)
 
     def homogeneity(self):
         return (PhaseHomogeneity((1.0, 1 + self.kappa), self.kappa, "stated (proof of thmDI)"),)
@@ -181,6 +201,12 @@ class ModifiedDoubleIntegratorLaw(AutonomousLaw):
         x2_bar = -self.k1 * spow(x[..., 0], 1 + kappa - nu)  # eq:FLDImdif
         gap = spow(x[..., 1], l) - spow(x2_bar, l)
         return (-self.k2 * spow(gap, (1 + 2 * kappa - nu) / (l * (1 + kappa - nu))))[..., None]
+
+    def control_forms(self, x):
+        # FLDImodif: inner l, target {x̄2}^l (eq:FLDImdif), outer (1+2κ-ν)/(l(1+κ-ν))
+        nu, kappa, l = self.nu, self.kappa, self.l
+        target = spow(-self.k1 * spow(x[..., 0], 1 + kappa - nu), l)
+        return (power_gap_form(x[..., 1], self.k2, l, target, (1 + 2 * kappa - nu) / (l * (1 + kappa - nu))),)
 
     def homogeneity(self):
         return (

@@ -9,6 +9,7 @@ from __future__ import annotations
 import equinox as eqx
 import jax.numpy as jnp
 
+from ..control_forms import power_gap_form
 from ..signed_power import spow
 from ..theory import TheoryReport, condition, in_interval
 from .base import AutonomousLaw, PhaseHomogeneity, as_parameter
@@ -33,6 +34,10 @@ class IntegratorPowerLaw(AutonomousLaw):
 
     def feedback(self, x):
         return (-self.k * spow(x[..., 0], 1 + self.kappa))[..., None]
+
+    def control_forms(self, x):
+        # u = -k{x}^{1+κ}: inner 1, target 0
+        return (power_gap_form(x[..., 0], self.k, 1.0, 0.0, 1 + self.kappa),)
 
     def homogeneity(self):
         return (PhaseHomogeneity((1.0,), self.kappa, "r = 1"),)

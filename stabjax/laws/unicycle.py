@@ -15,6 +15,7 @@ from __future__ import annotations
 import equinox as eqx
 import jax.numpy as jnp
 
+from ..control_forms import independent_of_component, power_gap_form
 from ..signed_power import abspow, spow
 from ..theory import TheoryReport, condition, h, in_interval
 from .base import PhaseHomogeneity, TwoPhasePeriodicLaw, as_parameter, concrete
@@ -74,6 +75,18 @@ class UnicycleLaw(TwoPhasePeriodicLaw):
     def phase_2(self, x):
         u1 = -self.k1 * spow(x[..., 0], 1 + self.kappa1)
         return jnp.stack([u1, jnp.zeros_like(u1)], axis=-1)
+
+    def phase_1_forms(self, x):
+        # u1 = |x2|^ν does not depend on x1; u2: inner l, target {x̄3}^l, outer (1+2κ2-ν)/(l(1+κ2-ν))
+        nu, kappa2, l = self.nu, self.kappa2, self.l
+        u1 = independent_of_component(abspow(x[..., 1], nu))
+        outer = (1 + 2 * kappa2 - nu) / (l * (1 + kappa2 - nu))
+        return u1, power_gap_form(x[..., 2], self.k3, l, spow(self.x3_bar(x), l), outer)
+
+    def phase_2_forms(self, x):
+        # u1 = -k1{x1}^{1+κ1}: inner 1, target 0; u2 = 0
+        zero = jnp.zeros_like(x[..., 0])
+        return power_gap_form(x[..., 0], self.k1, 1.0, 0.0, 1 + self.kappa1), independent_of_component(zero)
 
     def homogeneity(self):
         nu, kappa2 = self.nu, self.kappa2

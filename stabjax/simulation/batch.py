@@ -21,14 +21,10 @@ from .. import settling
 from ..integrators.registry import resolve_method
 from ..norms import settling_norm_of_rows
 from .metrics import keep_candidate, metrics_from_ladders, no_candidates, window_bounds
+from .fields import phase_fields
 from .pairs import split_params
 from .plan import StepPlan, plan_steps
 from .schedule import fixed_steps, run_schedule
-
-
-def phase_fields(system, law):
-    """The closed-loop field x -> f(x, u_phase(x)) of each phase of ``law``, in time order."""
-    return tuple((lambda x, fb=fb: system(x, fb(x))) for fb in law.phase_feedbacks())
 
 
 def settling_weights(law, dtype):

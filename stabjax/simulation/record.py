@@ -8,7 +8,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..integrators import registry
-from .batch import phase_fields, step_size
+from .batch import step_size
+from .fields import phase_fields
 from .driver import check_inputs
 from .pairs import batch_shape
 from .plan import StepPlan, plan_steps

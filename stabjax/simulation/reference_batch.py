@@ -14,7 +14,8 @@ import jax.numpy as jnp
 
 from .. import settling
 from ..norms import settling_norm
-from .batch import phase_fields, settling_weights, step_size
+from .batch import settling_weights, step_size
+from .fields import phase_fields
 from .metrics import choose_first_settling, keep_candidate, metrics_from_carry, no_candidates, window_bounds
 from .plan import StepPlan
 from .schedule import run_schedule

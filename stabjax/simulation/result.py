@@ -52,6 +52,7 @@ class SimulationResult:
     steps_per_half_period: int | None
     batch_shape: tuple
     t0: float = 0.0  # start time; settling times are durations from it
+    method_detail: str = ""  # what the method does beyond its name (the semi-implicit solver)
 
     def attrs(self) -> dict:
         """The numerical settings, as flat attributes for a labelled results file."""
@@ -68,6 +69,8 @@ class SimulationResult:
                 "the first settling (first period end within tol), power-law interpolation within the step"
             ),
         }
+        if self.method_detail:
+            attrs["method_detail"] = self.method_detail
         if self.steps_per_half_period is not None:
             attrs["steps_per_half_period"] = self.steps_per_half_period
         if self.t0:
