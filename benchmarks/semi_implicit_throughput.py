@@ -1,14 +1,16 @@
 """Semi-implicit Euler's cost against RK4, and the stiff unicycle workload, in one run.
 
 Part 1, the throughput benchmark's workload (paper-figure unicycle, ``workload.Workload``,
-one period): trajectory-steps per second of RK4 and of semi-implicit Euler (48-step
-bisection per implicit component), same states, same steps; the ratio to RK4.
+one period): trajectory-steps per second of RK4 and of semi-implicit Euler with its two
+solvers (power-gap Newton, the default, and the former 48-step bisection), same states,
+same steps; the ratio to RK4.
 
 Part 2, the stiff workload (the issue's stiff gains: unicycle_approx, κ2 = -0.2, ν = 0.5,
 l = 4, k2 = 5, k3 = 1200, T = 2, κ1 = -0.5, k1 = 10; states uniform in the 0.1-box, one
-period, tol 1e-4 in ρ̄): semi-implicit Euler at h = 1e-3, RK4 at the step
-where it no longer chatters, and diffrax's Kvaerno5 (implicit, adaptive, PID) on a sample,
-extrapolated per trajectory. Prints a markdown table; ``--json`` writes the numbers.
+period, tol 1e-4 in ρ̄): semi-implicit Euler (Newton and bisection) at h = 1e-3, RK4 at a
+step where it chatters less, and diffrax's implicit solvers on a sample, extrapolated per
+trajectory: Kvaerno5 (adaptive, PID) and ImplicitEuler (fixed step h = 1e-3, its default
+chord-Newton root finder). Prints a markdown table; ``--json`` writes the numbers.
 
 Run from the repository root: ``python -m benchmarks.semi_implicit_throughput``.
 """
@@ -57,7 +59,10 @@ def workload_part(n, repeats, log):
     x0 = w.initial_states()
     options = dict(periods=w.periods, steps_per_half_period=w.steps_per_half_period, tol=1e-4, chunk_size=n)
     rows = {}
-    for name, method, reps in (("rk4", RK4(), repeats), ("semi_implicit_euler", SemiImplicitEuler(), 1)):
+    cases = (("rk4", RK4(), repeats),
+             ("semi_implicit_euler (power-gap Newton)", SemiImplicitEuler(), repeats),
+             ("semi_implicit_euler (bisection)", SemiImplicitEuler(solver="bisection"), 1))
+    for name, method, reps in cases:
         seconds, result = _timed(lambda m=method: _simulate(stabjax.systems.unicycle(), law, x0, m, **options), reps)
         steps = n * w.n_steps
         rows[name] = dict(seconds=seconds, rate=steps / seconds, status=result.status_counts())
@@ -73,8 +78,11 @@ def stiff_part(n, repeats, rk4_steps, diffrax_sample, log):
     law, system = stabjax.laws.unicycle(**STIFF), stabjax.systems.unicycle_approx()
     x0 = np.random.default_rng(0).uniform(-0.1, 0.1, size=(n, 3))
     rows = {}
-    cases = (("semi_implicit_euler at 1000 steps per half period", SemiImplicitEuler(), 1000, 1),
+    cases = (("semi_implicit_euler (power-gap Newton), 1000 steps per half period", SemiImplicitEuler(), 1000, 1),
+             ("semi_implicit_euler (bisection), 1000 steps per half period", SemiImplicitEuler(solver="bisection"),
+              1000, 1),
              (f"rk4 at {rk4_steps} steps per half period", RK4(), rk4_steps, 1))
+    results = {}
     for name, method, steps, reps in cases:
         seconds, result = _timed(lambda m=method, s=steps: _simulate(
             system, law, x0, m, periods=1, steps_per_half_period=s, tol=1e-4, chunk_size=min(n, 16384)), reps)
@@ -83,27 +91,44 @@ def stiff_part(n, repeats, rk4_steps, diffrax_sample, log):
                           median_settling=float(np.median(result.settling_time[result.converged]))
                           if result.converged.any() else None,
                           largest_floor=float(np.max(result.floor)))
+        results[name] = result
         log(f"[part 2] {name}: {seconds:.2f} s, status {result.status_counts()}")
-    rows["diffrax Kvaerno5 (PID rtol 1e-8, atol 1e-10)"] = _kvaerno(law, system, x0[:diffrax_sample], log)
-    return dict(n_trajectories=n, rows=rows)
+    newton, bisection = (results[name] for name in list(results)[:2])
+    both = np.isfinite(newton.settling_time) & np.isfinite(bisection.settling_time)
+    agreement = dict(same_status=int(np.sum(newton.status == bisection.status)), of=n,
+                     max_settling_difference=float(np.max(np.abs(newton.settling_time - bisection.settling_time)[both])))
+    log(f"[part 2] Newton vs bisection: {agreement}")
+    rows["diffrax Kvaerno5 (PID rtol 1e-8, atol 1e-10)"] = _diffrax_implicit(law, system, x0[:diffrax_sample], log,
+                                                                              "Kvaerno5")
+    rows["diffrax ImplicitEuler (fixed h = 1e-3)"] = _diffrax_implicit(law, system, x0[:diffrax_sample], log,
+                                                                       "ImplicitEuler")
+    return dict(n_trajectories=n, rows=rows, newton_against_bisection=agreement)
 
 
-def _kvaerno(law, system, x0, log):
-    """diffrax's Kvaerno5 phase by phase; wall time per trajectory and ρ̄ at T."""
+def _diffrax_implicit(law, system, x0, log, solver_name):
+    """A diffrax implicit solver phase by phase; wall time per trajectory and ρ̄ at T."""
     import diffrax
     import jax
     import jax.numpy as jnp
 
     fields = [lambda t, y, args, fb=fb: system(y, fb(y)) for fb in law.phase_feedbacks()]
+    if solver_name == "Kvaerno5":
+        solver = diffrax.Kvaerno5()
+        controller = dict(stepsize_controller=diffrax.PIDController(rtol=1e-8, atol=1e-10, dtmin=1e-9,
+                                                                     force_dtmin=True), dt0=None)
+    else:
+        import optimistix
+
+        root_finder = diffrax.VeryChord(rtol=1e-10, atol=1e-12, norm=optimistix.max_norm)
+        solver = diffrax.ImplicitEuler(root_finder=root_finder)
+        controller = dict(stepsize_controller=diffrax.ConstantStepSize(), dt0=1e-3)
 
     def one(y0):
         y = y0
         ok = True
         for phase, (t0, t1) in enumerate(((0.0, 1.0), (1.0, 2.0))):
             solution = diffrax.diffeqsolve(
-                diffrax.ODETerm(fields[phase]), diffrax.Kvaerno5(), t0, t1, None, y,
-                stepsize_controller=diffrax.PIDController(rtol=1e-8, atol=1e-10, dtmin=1e-9, force_dtmin=True),
-                max_steps=200_000, throw=False)
+                diffrax.ODETerm(fields[phase]), solver, t0, t1, y0=y, max_steps=200_000, throw=False, **controller)
             y = solution.ys[-1]
             ok = ok & (solution.result == diffrax.RESULTS.successful)
         return y, ok
@@ -116,7 +141,8 @@ def _kvaerno(law, system, x0, log):
     seconds = time.perf_counter() - start
     weights = np.array([float(w) for w in law.settling_weights()])
     rho = np.sum(np.abs(y) ** (1 / weights), axis=-1)
-    log(f"[part 2] Kvaerno5: {seconds:.2f} s for {len(x0)}, solved {int(np.sum(ok))}, rho(T) <= 1e-4: {int(np.sum(rho <= 1e-4))}")
+    log(f"[part 2] {solver_name}: {seconds:.2f} s for {len(x0)}, solved {int(np.sum(ok))}, "
+        f"rho(T) <= 1e-4: {int(np.sum(rho <= 1e-4))}")
     return dict(seconds=seconds, sample=len(x0), wall_per_trajectory=seconds / len(x0),
                 solved=int(np.sum(ok)), within_tol_at_T=int(np.sum(rho <= 1e-4)), median_rho_at_T=float(np.median(rho)))
 
@@ -136,6 +162,9 @@ def markdown(report) -> str:
                                        f" (sample of {row['sample']}, extrapolated)")
         extra = f", floor max {row['largest_floor']:.2g}, median settling {row['median_settling']}" if "largest_floor" in row else ""
         lines.append(f"| {name} | {row['seconds']:.2f} | {row['wall_per_trajectory'] * 1e6:.1f} | {status}{extra} |")
+    agreement = two["newton_against_bisection"]
+    lines += ["", f"Newton against bisection on the stiff workload: same status for {agreement['same_status']} of "
+                  f"{agreement['of']}, settling times within {agreement['max_settling_difference']:.2g} s"]
     return "\n".join(lines)
 
 

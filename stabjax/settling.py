@@ -49,6 +49,10 @@ GAP_STEPS = 10
 ERROR_SAFETY = 2.0
 #: smallest error estimate, in steps h (see :func:`settling_estimate`)
 STEP_ERROR = 0.01
+#: … for the periodic laws, whose arrival at the origin after a switch is first order in h for
+#: every method (measured: 2.0 h for semi-implicit Euler at the stiff unicycle point at h = 2.5e-4
+#: and 1.25e-4, at most 0.8 h at the paper's figure point; docs/numerics.md)
+PERIODIC_STEP_ERROR = 3.0
 #: decay exponents p used by the power-law interpolation are clipped to this range
 MIN_EXPONENT, MAX_EXPONENT = 0.01, 4.0
 
@@ -352,6 +356,7 @@ def settling_estimate(carry: SettlingCarry, levels, h, passes=2, horizon=None, i
     error = jnp.maximum(error, STEP_ERROR * h)
     spans_switch = jnp.bool_(False)
     if interval is not None:
+        error = jnp.maximum(error, PERIODIC_STEP_ERROR * h)
         found = jnp.any(usable)
         single = found & (jnp.sum(usable) < 2)
         interval_start = tail_index.astype(h.dtype) * interval

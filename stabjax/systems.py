@@ -8,8 +8,9 @@ sets its own ``system_name`` registers itself in ``SYSTEMS``.
 
 ``actuated`` lists the pairs (state index, control index) for which ẋ_i is driven
 directly by u_j (near the origin ẋ_i increases with u_j): the semi-implicit integrator
-treats those components implicitly (see ``stabjax.integrators``). ``actuation(x)`` says how:
-ẋ_i = drift + input_gain·u_j for each pair, both from the other components.
+treats those components implicitly (see ``stabjax.integrators``), with any further pairs of
+``implicit_pairs``. ``actuation(x)`` says how, for each pair of ``implicit_pairs``:
+ẋ_i = drift + input_gain·u_j, both from the other components.
 """
 
 from __future__ import annotations
@@ -62,8 +63,13 @@ class ControlSystem(eqx.Module):
     def __call__(self, x, u):
         raise NotImplementedError
 
+    @property
+    def implicit_pairs(self) -> tuple:
+        """The (state, control) pairs the semi-implicit scheme treats implicitly: ``actuated`` by default."""
+        return tuple(self.actuated)
+
     def actuation(self, x):
-        """(drift, input_gain) per ``actuated`` pair (i, j), with ẋ_i = drift + input_gain·u_j.
+        """(drift, input_gain) per ``implicit_pairs`` pair (i, j), with ẋ_i = drift + input_gain·u_j.
 
         Neither may depend on x_i. ``None``: not declared (the semi-implicit scheme then solves
         the component's implicit equation by bisection on the field).
@@ -183,9 +189,15 @@ class Unicycle(ControlSystem):
     control_names = ("u1", "u2")
     actuated = ((0, 0), (2, 1))
 
+    #: x2 too (``SemiImplicitEuler(components="declared")``): ẋ2 = sin(x3) u1 with u1 = |x2|^ν
+    #: (phase 1). Explicit in x2, the scheme leaves a 2-cycle x2 = ±(k2 h/2)^{1/(-κ2)} (±1e-13 at
+    #: κ2 = -0.2, h = 1e-3) that x̄3 = -k2{x2}^{1+κ2-ν} turns into x3 = ∓6e-4, which phase 2 feeds
+    #: back into x2 (docs/numerics.md)
+    implicit_pairs = ((0, 0), (2, 1), (1, 0))
+
     def actuation(self, x):
         zero = jnp.zeros_like(x[..., 0])
-        return ((zero, jnp.cos(x[..., 2])), (zero, jnp.ones_like(zero)))
+        return ((zero, jnp.cos(x[..., 2])), (zero, jnp.ones_like(zero)), (zero, jnp.sin(x[..., 2])))
 
     def __call__(self, x, u):
         return _stack(u[..., 0] * jnp.cos(x[..., 2]), u[..., 0] * jnp.sin(x[..., 2]), u[..., 1])
@@ -201,9 +213,12 @@ class UnicycleApprox(ControlSystem):
     actuated = ((0, 0), (2, 1))
     approximates = "unicycle"
 
+    #: x2 too, as for the unicycle: ẋ2 = x3 u1
+    implicit_pairs = ((0, 0), (2, 1), (1, 0))
+
     def actuation(self, x):
         zero = jnp.zeros_like(x[..., 0])
-        return ((zero, jnp.ones_like(zero)), (zero, jnp.ones_like(zero)))
+        return ((zero, jnp.ones_like(zero)), (zero, jnp.ones_like(zero)), (zero, x[..., 2]))
 
     def __call__(self, x, u):
         return _stack(u[..., 0], u[..., 0] * x[..., 2], u[..., 1])

@@ -70,3 +70,27 @@ def reference_settling_times(params: dict, x0, *, periods: int, steps_per_half_p
         new = np.isinf(settled) & at_origin & (arrival <= start + T / 2)
         settled[new] = arrival[new]
     return settled
+
+
+def sliding_settling_times(params: dict, x0, *, reach_time: float = 0.05, h: float = 1e-5):
+    """Reference settling times for ``unicycle-simp1`` with a stiff last gain (k3 >> 1), inf if not by T.
+
+    For stiff k3 the phase-1 control u2 brings x3 onto the manifold x3 = x̄3(x2) within a few ms
+    (``thmDI``: the last state reaches its virtual control in finite time) and keeps it there.
+    Numpy RK4 at step ``h`` covers that reaching, up to ``reach_time``; afterwards the state is on
+    the manifold and the rest is exact: ẋ2 = u1 x3 = -k2{x2}^{1+κ2}, so s = |x2|^{-κ2} falls at the
+    rate -κ2 k2 and x2 reaches 0 after s/(-κ2 k2); meanwhile ẋ1 = |x2|^ν = s^{ν/(-κ2)}, so x1 gains
+    s^{e+1}/((-κ2 k2)(e+1)), e = ν/(-κ2), by T/2; x3 = x̄3(0) = 0 then, phase 2 leaves x2 and x3 at 0
+    and x1 arrives |x1(T/2)|^{-κ1}/(-κ1 k1) after T/2 (``cl2_unicycle-simp1``). Valid when x2 reaches
+    0 before T/2 (else inf: not settled by T on this reference).
+    """
+    x = np.array(x0, dtype=float)
+    nu, kappa1, kappa2, k1, k2, T = (params[k] for k in ("nu", "kappa1", "kappa2", "k1", "k2", "T"))
+    for _ in range(int(round(reach_time / h))):
+        x = _rk4(x, h, params, 0, True)
+    s = np.abs(x[:, 1]) ** (-kappa2)
+    rate = -kappa2 * k2
+    exponent = nu / (-kappa2)
+    x1_half = x[:, 0] + s ** (exponent + 1) / (rate * (exponent + 1))
+    arrival = T / 2 + np.abs(x1_half) ** (-kappa1) / (-kappa1 * k1)
+    return np.where(reach_time + s / rate < T / 2, arrival, np.inf)

@@ -7,8 +7,9 @@ import numpy as np
 import pytest
 
 from stabjax import laws, simulate, systems
+from stabjax.integrators import SemiImplicitEuler
 
-from _unicycle_reference import reference_settling_times
+from _unicycle_reference import reference_settling_times, sliding_settling_times
 
 # the paper's planned figure (fig:simu1): T = 2, ν = 0.5, κ1 = -0.5, κ2 = -0.1, l = 3, k1 = 10, k2 = k3 = 5
 PAPER = dict(T=2.0, nu=0.5, kappa1=-0.5, kappa2=-0.1, l=3.0, k1=10.0, k2=5.0, k3=5.0)
@@ -54,6 +55,56 @@ def test_paper_point_arrivals_are_in_phase_2(paper_point):
     assert np.all(phase_2[np.isfinite(reference)])
     # and the time after which the state stays in the tol ball is not after the arrival
     assert np.all(result.settling_time_at_tol <= result.settling_time + 1e-12)
+
+
+# the stiff gains: k3 = 1200 > h(l, κ2, ν, k2) ≈ 1126
+STIFF = dict(T=2.0, nu=0.5, kappa1=-0.5, kappa2=-0.2, l=4.0, k1=10.0, k2=5.0, k3=1200.0)
+
+
+@pytest.fixture(scope="module")
+def stiff_point():
+    x0 = np.random.default_rng(3).uniform(-0.1, 0.1, size=(24, 3))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        # two periods: the settling (by T) must not move when the horizon is longer
+        runs = {components: simulate(systems.unicycle_approx(), laws.unicycle(**STIFF), x0, periods=2,
+                                     steps_per_half_period=1000, method=SemiImplicitEuler(components=components),
+                                     tol=TOL, certify=True)
+                for components in ("declared", "actuated")}
+    return x0, runs["declared"], sliding_settling_times(STIFF, x0), runs["actuated"]
+
+
+def test_stiff_reference_is_converged(stiff_point):
+    x0, _, reference, _ = stiff_point
+    assert np.all(np.isfinite(reference))
+    # a longer RK4 reaching phase at a finer step moves it by less than 1e-5 s (measured 6e-7)
+    finer = sliding_settling_times(STIFF, x0, reach_time=0.1, h=5e-6)
+    np.testing.assert_allclose(finer, reference, rtol=0, atol=1e-5)
+
+
+def test_stiff_point_intervals_contain_the_reference(stiff_point):
+    _, result, reference, _ = stiff_point
+    assert np.all(result.converged)
+    gap = np.abs(result.settling_time - reference)
+    # measured: 24 of 24 contained, median error 2.1e-3 relative (the step's first-order error:
+    # 9.1e-4 at 2000 steps per half period), bars 8.6e-3 s; before x2 was implicit (its 2-cycle
+    # ±1e-13 set x3 = x̄3 = ∓6e-4, which phase 2 fed back into x2) 22 of 24, 10 within 0.5%, and 4
+    # of 24 on two periods
+    assert np.mean(gap <= result.settling_time_error) >= 0.95
+    assert np.mean(gap <= 5e-3 * reference) >= 0.95
+    assert np.median(result.settling_time_error) < 2e-2
+    assert np.mean(result.certified[result.converged] == 1) >= 0.95
+    assert not np.any(result.reexcited)
+
+
+def test_stiff_point_with_x2_explicit_is_flagged_not_falsely_certain(stiff_point):
+    # the default scheme (implicit in x1 and x3 only): on two periods the leaked residual is settled
+    # again in period 2 and most times are a period late; their bars do not claim otherwise: measured
+    # 4 of 24 contained, 11 of 24 certified
+    _, _, reference, explicit_x2 = stiff_point
+    late = explicit_x2.settling_time > reference + 0.5
+    assert late.mean() >= 0.5
+    assert np.mean(explicit_x2.certified[late] == 1) <= 0.6
 
 
 def test_a_longer_horizon_does_not_move_the_settling_time():

@@ -141,23 +141,24 @@ def _law_cases():
 def test_control_forms_reproduce_the_feedback_and_ignore_their_component(law, system):
     rng = np.random.default_rng(1)
     x = jnp.asarray(rng.uniform(-0.3, 0.3, (64, system.n_states)))
-    moved = x.at[:, 0].add(0.0)
     for phase, (feedback, forms) in enumerate(zip(law.phase_feedbacks(), law.phase_control_forms())):
-        declared = forms(x)
-        assert declared is not None, (law.name, phase)
         u = feedback(x)
-        for j, c in system.actuated:
+        for j, c in system.implicit_pairs:
+            declared = forms(x, j)
+            assert declared is not None and declared[c] is not None, (law.name, phase, j)
             np.testing.assert_allclose(form_value(declared[c], x[:, j]), u[:, c], rtol=1e-13, atol=1e-15)
-            # the form is computed from the other components: moving x_j changes none of its fields
-            moved = x.at[:, j].set(jnp.asarray(rng.uniform(-0.3, 0.3, 64)))
-            for field, again in zip(declared[c], forms(moved)[c]):
+            # the form is computed from the other components and the sign of x_j: moving x_j on its
+            # side changes none of its fields
+            moved = x.at[:, j].multiply(jnp.asarray(rng.uniform(0.2, 3.0, 64)))
+            for field, again in zip(declared[c], forms(moved, j)[c]):
                 np.testing.assert_array_equal(np.broadcast_to(field, (64,)), np.broadcast_to(again, (64,)))
     actuation = system.actuation(x)
-    closed_loop = phase_fields(system, law)[0]
-    for k, (j, c) in enumerate(system.actuated):
-        drift, input_gain = actuation[k]
-        u = law.phase_feedbacks()[0](x)
-        np.testing.assert_allclose(drift + input_gain * u[:, c], jax.vmap(closed_loop)(x)[:, j], rtol=1e-13, atol=1e-15)
+    for phase, feedback in enumerate(law.phase_feedbacks()):
+        closed_loop = phase_fields(system, law)[phase]
+        for k, (j, c) in enumerate(system.implicit_pairs):
+            drift, input_gain = actuation[k]
+            np.testing.assert_allclose(drift + input_gain * feedback(x)[:, c], jax.vmap(closed_loop)(x)[:, j],
+                                       rtol=1e-13, atol=1e-15)
 
 
 SIMULATIONS = {
@@ -180,8 +181,11 @@ def test_simulations_agree_with_bisection(case):
     x0 = np.random.default_rng(2).uniform(-box, box, (32, system.n_states))
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        newton = stabjax.simulate(system, law, x0, method=SemiImplicitEuler(), tol=1e-4, **options)
-        bisection = stabjax.simulate(system, law, x0, method=SemiImplicitEuler(solver="bisection"), tol=1e-4, **options)
+        # the same scheme (implicit in the actuated components) with the two solvers
+        implicit = tuple(j for j, _ in system.actuated)
+        newton = stabjax.simulate(system, law, x0, method=SemiImplicitEuler(implicit), tol=1e-4, **options)
+        bisection = stabjax.simulate(system, law, x0, method=SemiImplicitEuler(implicit, solver="bisection"),
+                                     tol=1e-4, **options)
     np.testing.assert_array_equal(newton.status, bisection.status)
     both = np.isfinite(newton.settling_time) & np.isfinite(bisection.settling_time)
     assert np.array_equal(np.isfinite(newton.settling_time), np.isfinite(bisection.settling_time))

@@ -1,8 +1,9 @@
 """Semi-implicit Euler: implicit in the actuated components, explicit elsewhere.
 
 The scheme for stiff, nearly-sign-like last controls: the actuated components
-(``system.actuated``) are advanced by implicit Euler, the others by explicit Euler, in
-Gauss–Seidel order. Implicit Euler applied to ẏ = -k{y}^β (β < 1) contracts monotonically
+(``system.actuated``; with ``components="declared"`` those of ``system.implicit_pairs``, for the
+unicycle x2 too) are advanced by implicit Euler, the others by explicit Euler, in Gauss–Seidel
+order. Implicit Euler applied to ẏ = -k{y}^β (β < 1) contracts monotonically
 to 0 without the 2-cycle that explicit schemes leave at amplitude ~h^{1/(1-β)}: it is the
 "consistent discretization" idea of Polyakov, Efimov and Brogliato (SIAM J. Control Optim.
 2019) applied componentwise.
@@ -33,6 +34,7 @@ from .power_gap import NEWTON_ITERATIONS, solve_power_gap
 
 BISECTION_STEPS = 48
 SOLVERS = ("power_gap", "bisection")
+COMPONENTS = ("actuated", "declared")
 
 
 def implicit_component(field, y, x_old_j, j, h):
@@ -79,15 +81,18 @@ def power_gap_component(drift, input_gain, form, x_old_j, h, iterations=NEWTON_I
 class SemiImplicitEuler(AbstractStepper):
     """Semi-implicit Euler, implicit in ``implicit_components`` (Gauss–Seidel order), explicit elsewhere.
 
-    ``implicit_components = None`` (the default) means: the system's actuated components,
-    filled in by :meth:`for_system`. ``solver``: ``"power_gap"`` (Newton in the normalized
-    control where the law declares its control form, bisection elsewhere) or ``"bisection"``
-    everywhere; ``newton_iterations``: Newton steps per component.
+    ``implicit_components = None`` (the default) means: the system's actuated components
+    (``components="actuated"``) or its ``implicit_pairs`` (``components="declared"``: the
+    unicycle's x2 too, whose explicit 2-cycle otherwise leaks into x3 and back, see
+    ``docs/numerics.md``), filled in by :meth:`for_system`. ``solver``: ``"power_gap"`` (Newton
+    in the normalized control where the law declares its control form, bisection elsewhere) or
+    ``"bisection"`` everywhere; ``newton_iterations``: Newton steps per component.
     """
 
     implicit_components: tuple | None = eqx.field(static=True, default=None)
     solver: str = eqx.field(static=True, default="power_gap")
     newton_iterations: int = eqx.field(static=True, default=NEWTON_ITERATIONS)
+    components: str = eqx.field(static=True, default="actuated")
 
     method_name = "semi_implicit_euler"
     order = 1
@@ -101,23 +106,28 @@ class SemiImplicitEuler(AbstractStepper):
             raise ValueError(f"solver must be one of {SOLVERS}, got {self.solver!r}")
         if not (isinstance(self.newton_iterations, int) and self.newton_iterations >= 1):
             raise ValueError(f"newton_iterations must be an integer >= 1, got {self.newton_iterations!r}")
+        if self.components not in COMPONENTS:
+            raise ValueError(f"components must be one of {COMPONENTS}, got {self.components!r}")
 
     @property
     def detail(self) -> str:
+        which = f"implicit in {self.implicit_components}" if self.implicit_components is not None else self.components
         if self.solver == "bisection":
-            return f"implicit components by bisection ({BISECTION_STEPS} halvings)"
-        return (f"implicit components by {self.newton_iterations} Newton steps in the normalized control "
+            return f"{which}, by bisection ({BISECTION_STEPS} halvings)"
+        return (f"{which}, by {self.newton_iterations} Newton steps in the normalized control "
                 f"where the law declares its control form, else bisection ({BISECTION_STEPS} halvings)")
 
     def for_system(self, system) -> "SemiImplicitEuler":
         if self.implicit_components is not None:
             return self
-        return SemiImplicitEuler(tuple(int(j) for j, _ in system.actuated), self.solver, self.newton_iterations)
+        pairs = system.actuated if self.components == "actuated" else getattr(system, "implicit_pairs", system.actuated)
+        return SemiImplicitEuler(tuple(int(j) for j, _ in pairs), self.solver, self.newton_iterations, self.components)
 
     def _component(self, field, y, x_old_j, j, h):
         if self.solver == "power_gap":
             declared = getattr(field, "actuated_form", None)
-            found = declared(y, j) if declared is not None else None
+            # the form is taken at the step's start value of x_j (a form may depend on its sign)
+            found = declared(y.at[j].set(x_old_j), j) if declared is not None else None
             if found is not None:
                 drift, input_gain, form = found
                 return power_gap_component(drift, input_gain, form, x_old_j, h, self.newton_iterations)

@@ -191,8 +191,8 @@ class BacksteppingLaw(AutonomousLaw):
     def feedback(self, x):
         return self.virtual(x)[..., None]
 
-    def control_forms(self, x):
-        return (self.virtual.form(x),)
+    def control_forms(self, x, j):
+        return (self.virtual.form(x),) if j == self.virtual.n_inputs - 1 else None
 
     def homogeneity(self):
         return (PhaseHomogeneity(tuple(self.virtual.input_weights), self.kappa, "stated (homogeneity-vxy)"),)

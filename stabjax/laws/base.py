@@ -122,13 +122,14 @@ class FeedbackLaw(eqx.Module):
         return (1.0,)
 
     def phase_control_forms(self) -> tuple[Callable, ...]:
-        """Per phase, x ↦ the power-gap form of each control (``stabjax.control_forms``).
+        """Per phase, (x, j) ↦ the power-gap form of each control with respect to x_j.
 
-        The form of control c is taken with respect to the component it drives
-        (``system.actuated``), from the other components of x. A function may return ``None``
-        (no form declared: the semi-implicit scheme then uses bisection on the field).
+        (``stabjax.control_forms``), computed from the other components of x and, where the form
+        depends on it (a |x_j|^ν), the sign of x_j; the semi-implicit scheme asks for the
+        components of ``system.implicit_pairs``. A function may return ``None``, or ``None`` for
+        a control (no form declared: the semi-implicit scheme then uses bisection on the field).
         """
-        return tuple((lambda x: None) for _ in self.phase_feedbacks())
+        return tuple((lambda x, j: None) for _ in self.phase_feedbacks())
 
     def homogeneity(self) -> tuple[PhaseHomogeneity, ...]:
         """Weights and degree of the closed loop on each phase."""
@@ -258,9 +259,9 @@ class AutonomousLaw(FeedbackLaw):
     def phase_feedbacks(self):
         return (self.feedback,)
 
-    def control_forms(self, x):
-        """The power-gap form of each control (see ``phase_control_forms``); ``None``: not declared."""
-        del x
+    def control_forms(self, x, j):
+        """The power-gap form of each control w.r.t. x_j (see ``phase_control_forms``); ``None``: not declared."""
+        del x, j
         return None
 
     def phase_control_forms(self):
@@ -296,14 +297,14 @@ class TwoPhasePeriodicLaw(FeedbackLaw):
     def phase_feedbacks(self):
         return (self.phase_1, self.phase_2)
 
-    def phase_1_forms(self, x):
-        """The power-gap form of each control in phase 1 (see ``phase_control_forms``)."""
-        del x
+    def phase_1_forms(self, x, j):
+        """The power-gap form of each control w.r.t. x_j in phase 1 (see ``phase_control_forms``)."""
+        del x, j
         return None
 
-    def phase_2_forms(self, x):
-        """The power-gap form of each control in phase 2 (see ``phase_control_forms``)."""
-        del x
+    def phase_2_forms(self, x, j):
+        """The power-gap form of each control w.r.t. x_j in phase 2 (see ``phase_control_forms``)."""
+        del x, j
         return None
 
     def phase_control_forms(self):

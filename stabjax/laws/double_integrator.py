@@ -44,7 +44,9 @@ class DoubleIntegratorG1(AutonomousLaw):
         )
         return u[..., None]
 
-    def control_forms(self, x):
+    def control_forms(self, x, j):
+        if j != 1:
+            return None
         # FLDIBP as offset − k2{x2}^{(1+2κ)/(1+κ)}: the outer power is 1, so no steep point
         kappa = self.kappa
         offset = -self.k1 * spow(x[..., 0], 1 + 2 * kappa)
@@ -92,7 +94,9 @@ class DoubleIntegratorG2(AutonomousLaw):
         )
         return (-self.k2 * spow(inner, (1 + 2 * kappa) / (1 - kappa)))[..., None]
 
-    def control_forms(self, x):
+    def control_forms(self, x, j):
+        if j != 1:
+            return None
         # FLDIH: inner (1-κ)/(1+κ), target -k1^{(1-κ)/(1+κ)}{x1}^{1-κ}, outer (1+2κ)/(1-κ)
         kappa = self.kappa
         inner = (1 - kappa) / (1 + kappa)
@@ -140,7 +144,9 @@ class DoubleIntegratorDesingularized(AutonomousLaw):
         gap = spow(x[..., 1], l) - spow(x2_bar, l)
         return (-self.k2 * spow(gap, (1 + 2 * kappa) / (l * (1 + kappa))))[..., None]
 
-    def control_forms(self, x):
+    def control_forms(self, x, j):
+        if j != 1:
+            return None
         # FLDI: inner l, target {x̄2}^l (FLDI1), outer (1+2κ)/(l(1+κ))
         kappa, l = self.kappa, self.l
         target = spow(-self.k1 * spow(x[..., 0], 1 + kappa), l)
@@ -202,7 +208,9 @@ class ModifiedDoubleIntegratorLaw(AutonomousLaw):
         gap = spow(x[..., 1], l) - spow(x2_bar, l)
         return (-self.k2 * spow(gap, (1 + 2 * kappa - nu) / (l * (1 + kappa - nu))))[..., None]
 
-    def control_forms(self, x):
+    def control_forms(self, x, j):
+        if j != 1:
+            return None
         # FLDImodif: inner l, target {x̄2}^l (eq:FLDImdif), outer (1+2κ-ν)/(l(1+κ-ν))
         nu, kappa, l = self.nu, self.kappa, self.l
         target = spow(-self.k1 * spow(x[..., 0], 1 + kappa - nu), l)

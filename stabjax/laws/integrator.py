@@ -35,9 +35,9 @@ class IntegratorPowerLaw(AutonomousLaw):
     def feedback(self, x):
         return (-self.k * spow(x[..., 0], 1 + self.kappa))[..., None]
 
-    def control_forms(self, x):
+    def control_forms(self, x, j):
         # u = -k{x}^{1+κ}: inner 1, target 0
-        return (power_gap_form(x[..., 0], self.k, 1.0, 0.0, 1 + self.kappa),)
+        return (power_gap_form(x[..., 0], self.k, 1.0, 0.0, 1 + self.kappa),) if j == 0 else None
 
     def homogeneity(self):
         return (PhaseHomogeneity((1.0,), self.kappa, "r = 1"),)

@@ -137,20 +137,25 @@ class SliderLaw(TwoPhasePeriodicLaw):
         )  # def_u-1-part-2
         return jnp.stack([u1, jnp.zeros_like(u1)], axis=-1)
 
-    def phase_1_forms(self, x):
+    def phase_1_forms(self, x, j):
         # u1 = |e4|^{…} does not depend on x2; u2: inner r3/r6, target {x̄6}^{r3/r6}, outer (r6+κ2)/r3
         _, _, r3, _, _, r6, _ = self._weights()
         e4, _, _, x6_bar = self.virtual_controls(x)
-        u1 = independent_of_component(abspow(e4, self.u1_power()))
-        u2 = power_gap_form(x[..., 5], self.k6, r3 / r6, spow(x6_bar, r3 / r6), (r6 + self.kappa2) / r3)
-        return u1, u2
+        if j == 1:
+            return independent_of_component(abspow(e4, self.u1_power())), None
+        if j == 5:
+            return None, power_gap_form(x[..., 5], self.k6, r3 / r6, spow(x6_bar, r3 / r6), (r6 + self.kappa2) / r3)
+        return None
 
-    def phase_2_forms(self, x):
+    def phase_2_forms(self, x, j):
         # def_u-1-part-2 as offset − k2{x2}^{(r2+κ1)/r2} (outer power 1); u2 = 0
         r1, r2 = 1.0, 1 + self.kappa1
-        offset = -self.k1 * spow(x[..., 0], (r2 + self.kappa1) / r1)
-        u1 = power_gap_form(x[..., 1], self.k2, (r2 + self.kappa1) / r2, 0.0, 1.0, offset=offset)
-        return u1, independent_of_component(jnp.zeros_like(x[..., 0]))
+        if j == 1:
+            offset = -self.k1 * spow(x[..., 0], (r2 + self.kappa1) / r1)
+            return power_gap_form(x[..., 1], self.k2, (r2 + self.kappa1) / r2, 0.0, 1.0, offset=offset), None
+        if j == 5:
+            return None, independent_of_component(jnp.zeros_like(x[..., 0]))
+        return None
 
     def homogeneity(self):
         _, _, r3, r4, r5, r6, _ = self._weights()

@@ -76,17 +76,25 @@ class UnicycleLaw(TwoPhasePeriodicLaw):
         u1 = -self.k1 * spow(x[..., 0], 1 + self.kappa1)
         return jnp.stack([u1, jnp.zeros_like(u1)], axis=-1)
 
-    def phase_1_forms(self, x):
-        # u1 = |x2|^ν does not depend on x1; u2: inner l, target {x̄3}^l, outer (1+2κ2-ν)/(l(1+κ2-ν))
+    def phase_1_forms(self, x, j):
         nu, kappa2, l = self.nu, self.kappa2, self.l
-        u1 = independent_of_component(abspow(x[..., 1], nu))
-        outer = (1 + 2 * kappa2 - nu) / (l * (1 + kappa2 - nu))
-        return u1, power_gap_form(x[..., 2], self.k3, l, spow(self.x3_bar(x), l), outer)
+        if j == 0:  # u1 = |x2|^ν does not depend on x1
+            return independent_of_component(abspow(x[..., 1], nu)), None
+        if j == 1:  # u1 = |x2|^ν = sign(x2){x2}^ν on the side of x2 (implicit Euler does not cross 0)
+            return power_gap_form(x[..., 1], -jnp.sign(x[..., 1]), 1.0, 0.0, nu), None
+        if j == 2:  # u2: inner l, target {x̄3}^l, outer (1+2κ2-ν)/(l(1+κ2-ν))
+            outer = (1 + 2 * kappa2 - nu) / (l * (1 + kappa2 - nu))
+            return None, power_gap_form(x[..., 2], self.k3, l, spow(self.x3_bar(x), l), outer)
+        return None
 
-    def phase_2_forms(self, x):
-        # u1 = -k1{x1}^{1+κ1}: inner 1, target 0; u2 = 0
-        zero = jnp.zeros_like(x[..., 0])
-        return power_gap_form(x[..., 0], self.k1, 1.0, 0.0, 1 + self.kappa1), independent_of_component(zero)
+    def phase_2_forms(self, x, j):
+        if j == 0:  # u1 = -k1{x1}^{1+κ1}: inner 1, target 0
+            return power_gap_form(x[..., 0], self.k1, 1.0, 0.0, 1 + self.kappa1), None
+        if j == 1:  # u1 does not depend on x2
+            return independent_of_component(-self.k1 * spow(x[..., 0], 1 + self.kappa1)), None
+        if j == 2:  # u2 = 0
+            return None, independent_of_component(jnp.zeros_like(x[..., 0]))
+        return None
 
     def homogeneity(self):
         nu, kappa2 = self.nu, self.kappa2
