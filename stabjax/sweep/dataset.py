@@ -321,6 +321,7 @@ def _global_attrs(plan, created: str, device: str) -> dict:
         "device": device,
         "created": created,
         "method": integration.method,
+        **({"implicit_components": integration.implicit} if integration.method == "semi_implicit_euler" else {}),
         "horizon": f"{integration.periods:g} periods" if integration.periods is not None else f"t1 = {integration.t1:g} s",
         "tol": plan.tol,
         "tol_rule": "given in the spec" if integration.tol is not None

@@ -45,6 +45,7 @@ class IntegrationSpec:
     chunk_size: int = 16384
     blowup: float = 1e6
     t0: float = 0.0  # start time (a [sweep] t0 makes it a dimension instead)
+    implicit: str = "actuated"  # semi_implicit_euler: its implicit components ("actuated" or "declared")
 
     def step_kwargs(self) -> dict:
         """The horizon and step options, as ``plan_steps`` takes them (unset ones left out)."""
@@ -56,7 +57,12 @@ class IntegrationSpec:
 
     def simulate_kwargs(self) -> dict:
         """Keyword arguments for ``stabjax.simulate`` (unset ones left out)."""
-        return {"method": self.method, "tol": self.tol, "norm": self.norm, "dtype": self.dtype,
+        method = self.method
+        if self.implicit != "actuated":
+            from ..integrators.semi_implicit import SemiImplicitEuler
+
+            method = SemiImplicitEuler(components=self.implicit)
+        return {"method": method, "tol": self.tol, "norm": self.norm, "dtype": self.dtype,
                 "certify": self.certify, "blowup": self.blowup, **self.step_kwargs()}
 
 
@@ -207,6 +213,8 @@ def parse_spec(raw: dict, source="<spec>") -> Spec:
 
 
 # -- sections --------------------------------------------------------------------------
+#: ``integration.implicit``: the semi-implicit scheme's components (``SemiImplicitEuler.components``)
+IMPLICIT_CHOICES = ("actuated", "declared")
 #: the swept name of the start time (``simulate(t0=...)``), a dimension like a parameter's
 START_TIME = "t0"
 
@@ -215,7 +223,7 @@ def _parse_integration(check, table) -> IntegrationSpec:
     table = check.table("integration", table)
     check.keys("integration", table, optional=(
         "method", "steps_per_half_period", "dt", "steps", "periods", "t1", "tol", "norm", "certify",
-        "dtype", "chunk_size", "blowup", "t0"))
+        "dtype", "chunk_size", "blowup", "t0", "implicit"))
     key = "integration"
     step_keys = [k for k in ("steps_per_half_period", "dt", "steps") if k in table]
     if len(step_keys) != 1:
@@ -225,6 +233,10 @@ def _parse_integration(check, table) -> IntegrationSpec:
         check.fail(key, f"exactly one of periods, t1; got {horizon_keys or 'none'}")
     method = table.get("method", "rk4")
     check.choice(f"{key}.method", method, METHOD_NAMES)
+    implicit = table.get("implicit", "actuated")
+    check.choice(f"{key}.implicit", implicit, IMPLICIT_CHOICES)
+    if "implicit" in table and method != "semi_implicit_euler":
+        check.fail(f"{key}.implicit", f"applies to method = \"semi_implicit_euler\" only, not {method!r}")
     dtype = table.get("dtype", "float64")
     check.choice(f"{key}.dtype", dtype, DTYPES)
     norm = table.get("norm", "homogeneous")
@@ -253,6 +265,7 @@ def _parse_integration(check, table) -> IntegrationSpec:
         chunk_size=check.integer(f"{key}.chunk_size", table.get("chunk_size", 16384), low=1),
         blowup=check.number(f"{key}.blowup", table.get("blowup", 1e6), low=0.0, closed=False),
         t0=check.number(f"{key}.t0", table.get("t0", 0.0), low=0.0),
+        implicit=implicit,
     )
 
 
