@@ -39,6 +39,7 @@ class Reference(eqx.Module):
     max_steps: int = eqx.field(static=True, default=DEFAULT_MAX_STEPS)
 
     method_name = "reference"
+    detail = ""
     fixed_step = False
     max_chunk = MAX_CHUNK
 

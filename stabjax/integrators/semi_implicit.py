@@ -120,7 +120,7 @@ class SemiImplicitEuler(AbstractStepper):
     def for_system(self, system) -> "SemiImplicitEuler":
         if self.implicit_components is not None:
             return self
-        pairs = system.actuated if self.components == "actuated" else getattr(system, "implicit_pairs", system.actuated)
+        pairs = system.actuated if self.components == "actuated" else system.implicit_pairs
         return SemiImplicitEuler(tuple(int(j) for j, _ in pairs), self.solver, self.newton_iterations, self.components)
 
     def _component(self, field, y, x_old_j, j, h):

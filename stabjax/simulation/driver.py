@@ -244,5 +244,5 @@ def simulate(
         steps_per_half_period=plan.steps_per_phase if plan.periodic else None,
         batch_shape=shape,
         t0=float(t0),
-        method_detail=getattr(stepper, "detail", ""),
+        method_detail=stepper.detail,
     )
