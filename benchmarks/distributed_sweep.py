@@ -17,7 +17,6 @@ in-process numbers of the same run.
 from __future__ import annotations
 
 import argparse
-import json
 import platform
 import tempfile
 import time
@@ -26,6 +25,8 @@ from pathlib import Path
 
 from stabjax.sweep import load_spec, sweep_to_file
 from stabjax.sweep.distributed import local_cluster
+
+from .report import emit_report
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -130,10 +131,7 @@ def main(argv=None):
         folder = Path(tmp)
         results = {"machine": machine(), "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
                    "chunk_overhead": chunk_overhead(folder), "scaling": scaling(folder)}
-    print(json.dumps(results, indent=1))
-    if args.json is not None:
-        args.json.write_text(json.dumps(results, indent=1))
-    return results
+    return emit_report(results, args.json)
 
 
 if __name__ == "__main__":

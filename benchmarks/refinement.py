@@ -14,13 +14,14 @@ settling period or settling time (beyond the rule's 5 %) differ.
 from __future__ import annotations
 
 import argparse
-import json
 import tempfile
 import time
 import warnings
 from pathlib import Path
 
 import numpy as np
+
+from .report import emit_report
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -88,10 +89,7 @@ def main(argv=None):
               "refine": args.refine, "effective": list(ds["status"].shape), "n_simulated": int(ds.attrs["n_simulated"]),
               "simulated_share": int(ds.attrs["n_simulated"]) / ds["status"].size,
               "refined_wall_s": refined_s, "uniform_wall_s": uniform_s, **compare(ds, uniform)}
-    print(json.dumps(report, indent=1))
-    if args.json is not None:
-        args.json.write_text(json.dumps(report, indent=1))
-    return report
+    return emit_report(report, args.json)
 
 
 if __name__ == "__main__":

@@ -10,13 +10,14 @@ peak resident set size (``getrusage`` of the child), with the ``--check`` estima
 from __future__ import annotations
 
 import argparse
-import json
 import resource
 import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
+
+from .report import emit_report
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -47,10 +48,7 @@ def main(argv=None):
         report["zarr"]["store_gib"] = sum(f.stat().st_size for f in store.rglob("*") if f.is_file()) / 2**30
         if not args.skip_netcdf:
             report["netcdf"] = _run([str(args.spec), "-o", f"{tmp}/out.nc", "-q"])
-    print(json.dumps(report, indent=1))
-    if args.json is not None:
-        args.json.write_text(json.dumps(report, indent=1))
-    return report
+    return emit_report(report, args.json)
 
 
 if __name__ == "__main__":
