@@ -131,3 +131,37 @@ def test_a_t0_dimension_in_a_sweep_with_its_worst_case(tmp_path):
 def test_the_reference_solver_names_what_it_cannot_do_with_t0():
     with pytest.raises(ValueError, match=r"t0 = 1.0: the reference solver starts at t = 0 \(mod T\) only"):
         _run(1.0, method="reference")
+
+
+# the stiff gains (k3 = 1200 > h ≈ 1126), as in test_periodic_settling
+STIFF = dict(T=2.0, nu=0.5, kappa1=-0.5, kappa2=-0.2, l=4.0, k1=10.0, k2=5.0, k3=1200.0)
+
+
+def test_a_start_inside_phase_2_measures_the_floor_after_the_last_switch():
+    # from t0 = 1.25 the run ends at 3.25, a quarter period into phase 2; the settling (x1 -> 0, 7 ms
+    # after 3.0) must not be judged on a floor window that straddles 3.0: with the end of phase 1 in
+    # it (x1 ≈ 6e-4 still) no level below 0.06 was usable and every error bar was 1.0 s
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).parent))
+    from _unicycle_reference import sliding_settling_times
+    from stabjax.integrators import SemiImplicitEuler
+
+    x0 = np.random.default_rng(5).uniform(-0.1, 0.1, size=(24, 3))
+    t0 = 1.25
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        result = stabjax.simulate(systems.unicycle_approx(), laws.unicycle(**STIFF), x0, t0=t0, periods=1,
+                                  steps_per_half_period=1000, method=SemiImplicitEuler(components="declared"),
+                                  tol=1e-4, certify=True)
+    # the rest of phase 2 by hand on the approximation: u2 = 0 holds x3, x1 reaches 0 (within
+    # 2 |x1|^{1/2}/k1 <= 0.064 s < 0.75 s) and x2 moves by ∫ u1 x3 = -x1(t0) x3; then a period from 2.0
+    at_period_start = np.stack([0 * x0[:, 0], x0[:, 1] - x0[:, 0] * x0[:, 2], x0[:, 2]], -1)
+    reference = (STIFF["T"] - t0) + sliding_settling_times(STIFF, at_period_start)
+    assert np.all(np.isfinite(reference)) and np.all(result.converged)
+    gap = np.abs(result.settling_time - reference)
+    assert np.mean(gap <= result.settling_time_error) >= 0.95, (gap, result.settling_time_error)
+    assert np.mean(gap <= 5e-3 * reference) >= 0.95
+    assert np.median(result.settling_time_error) < 2e-2
+    assert np.mean(result.certified[result.converged] == 1) >= 0.95

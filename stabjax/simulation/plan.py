@@ -13,6 +13,10 @@ import math
 import numpy as np
 
 
+#: fewest steps a final window may have (two per half, for a 2-cycle)
+MIN_WINDOW = 4
+
+
 @dataclasses.dataclass(frozen=True)
 class StepPlan:
     """Static step structure: how many steps in each phase and how many phases.
@@ -32,9 +36,17 @@ class StepPlan:
 
     @property
     def window(self) -> int:
-        """Steps in the final window that measures the chattering floor."""
+        """Steps in the final window that measures the chattering floor.
+
+        Periodic laws: the last phase interval, or the part of it the run covers when it starts
+        (and so ends) inside one (t0 off the grid of T/2). A window across the last switch would
+        take the phase before it for the floor: the unicycle's phase 1 leaves x1 ≈ 6e-4 for
+        phase 2 to settle, and a run from t0 = 1.25 (T = 2) that settles 7 ms after 3.0 read
+        that as a floor, so that no level below 0.06 was usable and the error was 1.0 s.
+        """
         if self.periodic:
-            return self.steps_per_phase
+            partial = self.start_step % self.steps_per_phase
+            return partial if partial >= MIN_WINDOW else self.steps_per_phase
         return max(2, self.total_steps // 10)
 
     def refined(self) -> "StepPlan":
