@@ -194,3 +194,31 @@ def test_unicycle_fixed_step_against_reference_one_state():
     # semi-implicit Euler is first order: 2e-3 s at h = 2e-3 (docs/numerics.md); the bar covers it
     assert np.abs(fixed.settling_time - reference.settling_time)[0] < 5e-3
     assert np.abs(fixed.settling_time - reference.settling_time)[0] <= fixed.settling_time_error[0] + reference.settling_time_error[0] + 5e-3
+
+
+def test_the_unicycle_knows_its_tail_exponent_and_the_slider_does_not():
+    from stabjax import laws as law_registry
+
+    law = law_registry.unicycle(T=2.0, nu=0.5, kappa1=-0.5, kappa2=-0.2, l=4.0, k1=10.0, k2=5.0, k3=1200.0)
+    # phase 2: ẋ1 = -k1 cos(x3) {x1}^{1+κ1}, time left ∝ |x1|^{-κ1}; ρ̄ ∋ |x1|^{1/(ν-κ2)}, |x|_inf = |x1|
+    assert float(law.tail_exponent()) == pytest.approx(0.5 * 0.7, rel=1e-12)
+    assert float(law.tail_exponent("max")) == pytest.approx(0.5, rel=1e-12)
+    assert law_registry.default_law("slider").tail_exponent() is None
+
+
+def test_a_known_exponent_extrapolates_two_exit_times_exactly():
+    from stabjax.extrapolation import known_exponent_settling_time
+
+    arrival, scale, exponent = 3.0, 0.8, 0.35
+    levels = 1e-4 * 10.0 ** np.arange(-4, 4)
+    times = jnp.asarray(arrival - scale * levels**exponent)
+    usable = jnp.asarray([False, False, False, False, True, True, False, False])  # tol and 10 tol only
+    estimate, error, found = known_exponent_settling_time(times, usable, 0.0, exponent)
+    assert bool(found)
+    assert float(estimate) == pytest.approx(arrival, abs=1e-12)
+    # the bar is the spread over p (1 ± 10 %), twice: it covers an exponent 10 % off
+    off, _, _ = known_exponent_settling_time(times, usable, 0.0, 1.1 * exponent)
+    assert abs(float(off) - arrival) <= float(error)
+    assert float(error) < 0.5 * (arrival - float(times[4]))
+    _, _, none = known_exponent_settling_time(times, usable, 0.0, jnp.nan)
+    assert not bool(none)

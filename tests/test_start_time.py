@@ -165,3 +165,35 @@ def test_a_start_inside_phase_2_measures_the_floor_after_the_last_switch():
     assert np.mean(gap <= 5e-3 * reference) >= 0.95
     assert np.median(result.settling_time_error) < 2e-2
     assert np.mean(result.certified[result.converged] == 1) >= 0.95
+
+
+def test_a_start_late_in_phase_1_uses_the_laws_tail_exponent():
+    # from t0 = 0.25, phase 1 has 0.75 s to settle (x2, x3) and leaves x3 ~ 1e-4; in phase 2 only x1
+    # moves, and the ladder sees two or three levels of its descent above the floor: too few for
+    # Aitken. The law's exponent (ρ̄'s x1 term, p = -κ1 (ν - κ2) = 0.35) needs two. Before it: 0 of 24
+    # within 0.5 % (median gap 6.8e-3 s, bars 2.0e-2 s, 19 tails flagged as spanning a switch)
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).parent))
+    import _unicycle_reference as reference
+
+    x0 = np.random.default_rng(7).uniform(-0.05, 0.05, size=(24, 3))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        result = stabjax.simulate(systems.unicycle(), laws.unicycle(**STIFF), x0, t0=0.25, periods=1,
+                                  steps_per_half_period=1000, method="semi_implicit_euler", tol=1e-4, certify=True)
+    # the rest of phase 1 by numpy RK4 at h = 1e-5, then phase 2's x1 arrival exactly:
+    # |x1|^{-κ1}/(-κ1 k1 cos x3) with x3 held (u2 = 0)
+    x = x0.copy()
+    for _ in range(75_000):
+        x = reference._rk4(x, 1e-5, STIFF, 0, False)
+    assert np.abs(x[:, 1:]).max() < 2e-4
+    kappa1, k1 = STIFF["kappa1"], STIFF["k1"]
+    exact = 0.75 + np.abs(x[:, 0]) ** (-kappa1) / (-kappa1 * k1 * np.cos(x[:, 2]))
+    assert np.all(result.converged)
+    gap = np.abs(result.settling_time - exact)
+    assert np.mean(gap <= result.settling_time_error) >= 0.95, (gap, result.settling_time_error)
+    assert np.mean(gap <= 5e-3 * exact) >= 0.95, gap / exact
+    assert np.median(result.settling_time_error) < 5e-3
+    assert np.mean(result.certified == 1) >= 0.95

@@ -16,6 +16,8 @@ have phase 1 on [kT, kT + T/2] and phase 2 on (kT + T/2, (k+1)T) (``defTPC``).
 
 from __future__ import annotations
 
+import functools
+
 import dataclasses
 from typing import Callable, NamedTuple
 
@@ -287,6 +289,30 @@ class TwoPhasePeriodicLaw(FeedbackLaw):
     @property
     def period(self):
         return self.T
+
+    def tail_exponent(self, norm: str = "homogeneous"):
+        """p in T* − t(ε) ∝ ε^p in the arrival phase, where the law knows it; None (the default) where not.
+
+        Used by the settling estimate where the ladder has too few levels for Aitken
+        (``stabjax.extrapolation.known_exponent_settling_time``). A law returns
+        :meth:`homogeneous_tail_exponent` only where its arrival phase's tail is self-similar: the
+        slider's phase 2 is not (measured: 12 of 32 certified with it, 32 of 32 without).
+        """
+        del norm
+        return None
+
+    def homogeneous_tail_exponent(self, norm: str = "homogeneous"):
+        """p in T* − t(ε) ∝ ε^p for the ε-ball of the settling norm, along a self-similar arrival tail.
+
+        The arrival phase's closed loop is homogeneous of degree κ with weights r (``homogeneity()``),
+        so along a self-similar tail x_i ∝ λ^{r_i} the time left is ∝ λ^{-κ}. ρ̄ uses the settling
+        weights s (the first phase's; s = 1 for ``norm="max"``), and its slowest term gives ρ̄ ∝ λ^m,
+        m = min_i r_i/s_i. Hence p = -κ/m.
+        """
+        arrival = self.homogeneity()[self.arrival_phase]
+        settling_weights = self.settling_weights() if norm == "homogeneous" else (1.0,) * len(arrival.weights)
+        ratios = [jnp.asarray(r) / jnp.asarray(s) for r, s in zip(arrival.weights, settling_weights)]
+        return -jnp.asarray(arrival.degree) / functools.reduce(jnp.minimum, ratios)
 
     def phase_1(self, x):
         raise NotImplementedError

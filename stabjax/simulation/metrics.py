@@ -78,13 +78,14 @@ class Metrics(NamedTuple):
 
 
 def metrics_from_carry(full, x_final, final_size, levels, step, horizon, solver_ok=True, first=None,
-                       settled_once=False, interval=None, arrival_phase=None) -> Metrics:
+                       settled_once=False, interval=None, arrival_phase=None, tail_exponent=None) -> Metrics:
     """Settling estimate, status, flags and the metrics of one trajectory (fixed-step and reference paths).
 
     ``first``: the first-settling :class:`~stabjax.settling.SettlingCarry` (``None``: the full
     one), used where ``settled_once``. ``interval``: the phase interval length (T/2) of a
     periodic law, ``None`` for an autonomous one; ``arrival_phase``: the law's phase in which
-    the state arrives at the origin (``TwoPhasePeriodicLaw.arrival_phase``). ``solver_ok = False`` (a reference solve
+    the state arrives at the origin (``TwoPhasePeriodicLaw.arrival_phase``), ``tail_exponent`` its
+    ``tail_exponent()`` (see :func:`~stabjax.settling.settling_estimate`). ``solver_ok = False`` (a reference solve
     that failed) makes the trajectory NOT_SETTLED.
     """
     if first is None:
@@ -94,7 +95,8 @@ def metrics_from_carry(full, x_final, final_size, levels, step, horizon, solver_
     settled_once = jnp.asarray(settled_once) & ~full.diverged
     carry = jax.tree.map(lambda a, b: jnp.where(settled_once, a, b), first, full)
     first_at_tol, settling_time, error, spans_switch = settling.settling_estimate(
-        carry, levels, step, horizon=horizon, interval=interval, arrival_phase=arrival_phase
+        carry, levels, step, horizon=horizon, interval=interval, arrival_phase=arrival_phase,
+        tail_exponent=tail_exponent,
     )
     last_at_tol = settling.exit_times(full, levels, step)[settling.TOL_INDEX]
     status = settling.classify(full, last_at_tol)
@@ -117,7 +119,7 @@ def metrics_from_carry(full, x_final, final_size, levels, step, horizon, solver_
 
 
 def metrics_from_ladders(ladder, candidates, sizes, count, diverged, x_final, final_size,
-                         levels, step, horizon, interval, arrival_phase=None) -> Metrics:
+                         levels, step, horizon, interval, tail_exponent=None, arrival_phase=None) -> Metrics:
     """The metrics of one trajectory from the lean ladders a batched scan carries.
 
     ``candidates``: :class:`~stabjax.settling.LadderCarry` with a leading axis of
@@ -127,7 +129,8 @@ def metrics_from_ladders(ladder, candidates, sizes, count, diverged, x_final, fi
     chosen, chosen_size, settled_once = choose_first_settling(candidates, sizes, count, levels, full.window_second)
     first = settling.settling_carry(chosen, chosen_size, levels, step, diverged)
     return metrics_from_carry(full, x_final, final_size, levels, step, horizon, first=first,
-                              settled_once=settled_once, interval=interval, arrival_phase=arrival_phase)
+                              settled_once=settled_once, interval=interval, arrival_phase=arrival_phase,
+                              tail_exponent=tail_exponent)
 
 
 def window_bounds(plan):

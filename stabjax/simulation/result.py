@@ -66,7 +66,9 @@ class SimulationResult:
             "settling_extrapolation": (
                 "Aitken delta-squared over the exit times of the ladder levels above "
                 f"{settling.FLOOR_MARGIN:g} x floor exited within the phase interval of the final descent of "
-                "the first settling (first period end within tol), power-law interpolation within the step"
+                "the first settling (first period end within tol), power-law interpolation within the step; "
+                "where no two Aitken estimates agree and the law knows its tail exponent, from the deepest "
+                f"two levels above {settling.KNOWN_FLOOR_MARGIN:g} x floor in the arrival phase"
             ),
         }
         if self.method_detail:
