@@ -29,7 +29,8 @@ _VARIABLES = {
     "status": ("1", "trajectory status"),
     "max_norm": ("1", "peak settling norm (attribute norm) along the trajectory"),
     "final_norm": ("1", "settling norm (attribute norm) of x(t1) at the horizon"),
-    "floor": ("1", "chattering floor: peak settling norm over the last half period (last 10% of the horizon)"),
+    "floor": ("1", "chattering floor: peak settling norm over the second half of the last phase interval, or of its "
+                   "part after the last switch when t0 is inside one (last 10% of the horizon: autonomous laws)"),
     "certified": ("1", "classification and settling time survive halving the step (-1: not checked)"),
     "settling_time_refined": ("s", "settling time at half the step (NaN: not checked)"),
     "status_refined": ("1", "trajectory status at half the step (-1: not checked)"),
