@@ -128,3 +128,19 @@ def test_a_longer_horizon_does_not_move_the_settling_time():
     # re-excited: the ball is left again after the arrival, so "stays settled from" comes later
     assert np.all(long.settling_time_at_tol[reexcited] > long.settling_time[reexcited] + PAPER["T"] / 2)
     assert np.all(long.reexcited[~long.converged] == 0)
+
+
+def test_the_refined_floor_tells_a_held_residual_from_the_steps():
+    # k3 = 30 below h(4, -0.1, 0.5, 2) = 45: phase 1 leaves x3 ≈ 9e-3 that phase 2 (u2 = 0) holds, ρ̄
+    # just below tol 1e-4; at dt/2 the floor stays (measured ratio 0.96 – 0.98). RK4's 2-cycle at the
+    # stiff point is the step's: it falls as h^5 in ρ̄ (ratio 1/32)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        held = simulate(systems.unicycle(), laws.unicycle(**{**STIFF, "kappa2": -0.1, "k2": 2.0, "k3": 30.0}),
+                        np.array([[0.00163202, -0.00037211, -0.06589034]]), periods=1, steps_per_half_period=2000,
+                        method="semi_implicit_euler", tol=TOL, certify=True)
+        numerical = simulate(systems.unicycle_approx(), laws.unicycle(**STIFF), np.array([[0.0, 0.0, 0.1]]),
+                             periods=1, dt=1e-4, method="rk4", tol=TOL, certify=True)
+    assert abs(held.final_state[0, 2]) > 5e-3 and held.floor[0] > TOL / 10
+    assert held.floor_refined[0] / held.floor[0] > 0.9
+    assert numerical.floor_refined[0] / numerical.floor[0] < 0.5

@@ -34,6 +34,8 @@ _VARIABLES = {
     "certified": ("1", "classification and settling time survive halving the step (-1: not checked)"),
     "settling_time_refined": ("s", "settling time at half the step (NaN: not checked)"),
     "status_refined": ("1", "trajectory status at half the step (-1: not checked)"),
+    "floor_refined": ("1", "chattering floor at half the step (NaN: not checked): a floor that does not shrink "
+                           "at dt/2 is the law's residual, not the step's"),
     "sampled": ("1", "this parameter point ran this state (1) or stopped sampling before it (0; its other "
                      "fields then hold status -1, NaN times)"),
     "refinement_level": ("1", "refinement level whose simulated cell centre this cell's values come from "

@@ -25,7 +25,7 @@ from .spec import START_TIME, Spec, SpecError, build_system
 FIELDS = ("settling_time", "settling_time_error", "settling_time_at_tol", "converged", "status",
           "max_norm", "final_norm", "floor", "reexcited", "tail_spans_switch")
 #: extra fields when certification is on
-CERTIFY_FIELDS = ("certified", "settling_time_refined", "status_refined")
+CERTIFY_FIELDS = ("certified", "settling_time_refined", "status_refined", "floor_refined")
 
 
 @dataclasses.dataclass(frozen=True)
