@@ -27,6 +27,12 @@ TAIL_EXPONENT_RTOL = 0.1
 MIN_EXPONENT, MAX_EXPONENT = 0.01, 4.0
 
 
+def at_least(estimate, error, lower_bound):
+    """An estimate below ``lower_bound`` (a known exit time) raised to it, the gap added to its error."""
+    error = jnp.where(estimate < lower_bound, jnp.maximum(error, lower_bound - estimate), error)
+    return jnp.maximum(estimate, lower_bound), error
+
+
 def _aitken(t0, t1, t2):
     """T = t0 + (t0-t1) ρ/(1-ρ), ρ = (t0-t1)/(t1-t2); valid when 0 < ρ < 1."""
     d01, d12 = t0 - t1, t1 - t2
@@ -125,8 +131,7 @@ def extrapolated_settling_time(times, usable=None, min_gap=0.0, lower_bound=0.0,
         ERROR_SAFETY * disagreement[best],
         jnp.where(has_triple, jnp.abs(aitken_all[lowest] - times[lowest]), last_error),
     )
-    error = jnp.where(estimate < lower_bound, jnp.maximum(error, lower_bound - estimate), error)
-    estimate = jnp.maximum(estimate, lower_bound)
+    estimate, error = at_least(estimate, error, lower_bound)
     settled = jnp.isfinite(t0)
     return jnp.where(settled, estimate, jnp.inf), jnp.where(settled, error, jnp.inf), has_window
 

@@ -18,7 +18,7 @@ from .extrapolation import (  # noqa: F401  (re-exported)
     ERROR_SAFETY,
     MAX_EXPONENT,
     MIN_EXPONENT,
-    TAIL_EXPONENT_RTOL,
+    at_least,
     decay_exponent,
     extrapolated_settling_time,
     known_exponent_settling_time,
@@ -162,8 +162,8 @@ def settling_estimate(carry: SettlingCarry, levels, h, passes=2, horizon=None, i
                                                                              tail_exponent)
             resolved = carry.window_second <= levels[TOL_INDEX - 1]
             use_known = has_pair & resolved & (near_index % n_phases == arrival_phase) & ~has_window
-            known_error = jnp.maximum(known_error, jnp.maximum(latest_exit - known_time, 0.0))
-            settling_time = jnp.where(use_known, jnp.maximum(known_time, latest_exit), settling_time)
+            known_time, known_error = at_least(known_time, known_error, latest_exit)
+            settling_time = jnp.where(use_known, known_time, settling_time)
             error = jnp.where(use_known, jnp.maximum(known_error, PERIODIC_STEP_ERROR * h), error)
             spans_switch = spans_switch & ~use_known
     if horizon is not None:

@@ -5,8 +5,10 @@ import warnings
 import numpy as np
 import pytest
 
+import _unicycle_reference as reference
 import stabjax
 from stabjax import laws, systems
+from stabjax.integrators import SemiImplicitEuler
 
 LAW = dict(T=2.0, nu=0.5, kappa1=-0.5, kappa2=-0.1, l=3.0, k1=10.0, k2=5.0, k3=5.0)
 
@@ -141,13 +143,6 @@ def test_a_start_inside_phase_2_measures_the_floor_after_the_last_switch():
     # from t0 = 1.25 the run ends at 3.25, a quarter period into phase 2; the settling (x1 -> 0, 7 ms
     # after 3.0) must not be judged on a floor window that straddles 3.0: with the end of phase 1 in
     # it (x1 ≈ 6e-4 still) no level below 0.06 was usable and every error bar was 1.0 s
-    import sys
-    from pathlib import Path
-
-    sys.path.insert(0, str(Path(__file__).parent))
-    from _unicycle_reference import sliding_settling_times
-    from stabjax.integrators import SemiImplicitEuler
-
     x0 = np.random.default_rng(5).uniform(-0.1, 0.1, size=(24, 3))
     t0 = 1.25
     with warnings.catch_warnings():
@@ -158,11 +153,11 @@ def test_a_start_inside_phase_2_measures_the_floor_after_the_last_switch():
     # the rest of phase 2 by hand on the approximation: u2 = 0 holds x3, x1 reaches 0 (within
     # 2 |x1|^{1/2}/k1 <= 0.064 s < 0.75 s) and x2 moves by ∫ u1 x3 = -x1(t0) x3; then a period from 2.0
     at_period_start = np.stack([0 * x0[:, 0], x0[:, 1] - x0[:, 0] * x0[:, 2], x0[:, 2]], -1)
-    reference = (STIFF["T"] - t0) + sliding_settling_times(STIFF, at_period_start)
-    assert np.all(np.isfinite(reference)) and np.all(result.converged)
-    gap = np.abs(result.settling_time - reference)
+    expected = (STIFF["T"] - t0) + reference.sliding_settling_times(STIFF, at_period_start)
+    assert np.all(np.isfinite(expected)) and np.all(result.converged)
+    gap = np.abs(result.settling_time - expected)
     assert np.mean(gap <= result.settling_time_error) >= 0.95, (gap, result.settling_time_error)
-    assert np.mean(gap <= 5e-3 * reference) >= 0.95
+    assert np.mean(gap <= 5e-3 * expected) >= 0.95
     assert np.median(result.settling_time_error) < 2e-2
     assert np.mean(result.certified[result.converged] == 1) >= 0.95
 
@@ -172,12 +167,6 @@ def test_a_start_late_in_phase_1_uses_the_laws_tail_exponent():
     # moves, and the ladder sees two or three levels of its descent above the floor: too few for
     # Aitken. The law's exponent (ρ̄'s x1 term, p = -κ1 (ν - κ2) = 0.35) needs two. Before it: 0 of 24
     # within 0.5 % (median gap 6.8e-3 s, bars 2.0e-2 s, 19 tails flagged as spanning a switch)
-    import sys
-    from pathlib import Path
-
-    sys.path.insert(0, str(Path(__file__).parent))
-    import _unicycle_reference as reference
-
     x0 = np.random.default_rng(7).uniform(-0.05, 0.05, size=(24, 3))
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")

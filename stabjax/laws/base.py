@@ -16,9 +16,8 @@ have phase 1 on [kT, kT + T/2] and phase 2 on (kT + T/2, (k+1)T) (``defTPC``).
 
 from __future__ import annotations
 
-import functools
-
 import dataclasses
+import functools
 from typing import Callable, NamedTuple
 
 import equinox as eqx

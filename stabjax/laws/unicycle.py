@@ -80,7 +80,7 @@ class UnicycleLaw(TwoPhasePeriodicLaw):
         """p = -κ1 (ν - κ2) in ρ̄ (0.35 at ν = 0.5, κ2 = -0.2, κ1 = -0.5), -κ1 in |x|_inf.
 
         Phase 2 holds x3 (u2 = 0) and moves x1 alone by ẋ1 = -k1 cos(x3) {x1}^{1+κ1}
-        (``cl2_unicycle-simp1``), so the time left is 2 |x1|^{-κ1}/(-κ1 k1 cos x3) exactly, and ρ̄'s
+        (``cl2_unicycle-simp1``), so the time left is |x1|^{-κ1}/(-κ1 k1 cos x3) exactly, and ρ̄'s
         term |x1|^{1/(ν-κ2)} gives the exponent (x2 moves by x3 Δx1, at x3's floor).
         """
         return self.homogeneous_tail_exponent(norm)

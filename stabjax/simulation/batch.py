@@ -132,14 +132,14 @@ def simulate_batch(params, constants, x0, horizon, tol, blowup, plan: StepPlan, 
 
     interval = steps * plan.steps_per_phase if plan.periodic else None
     arrival_phase = getattr(law, "arrival_phase", None) if plan.periodic else None
-    tail_exponent = (per_trajectory(lambda p: jnp.asarray(p[1].tail_exponent(norm), dtype), params, constants, batch)
-                     if arrival_phase is not None and law.tail_exponent(norm) is not None else None)
+    # elementwise in the parameters, so the structure's (B,) leaves give it per trajectory
+    exponent = law.tail_exponent(norm) if arrival_phase is not None else None
+    tail_exponent = None if exponent is None else jnp.broadcast_to(jnp.asarray(exponent, dtype), (batch,))
 
     def metrics(*args):
         return metrics_from_ladders(*args, arrival_phase=arrival_phase)
 
-    periodic_axis = 0 if plan.periodic else None
-    found = jax.vmap(metrics, in_axes=(0, 0, 0, 0, 0, 0, 0, None, 0, 0, periodic_axis,
+    found = jax.vmap(metrics, in_axes=(0, 0, 0, 0, 0, 0, 0, None, 0, 0, 0 if plan.periodic else None,
                                        0 if tail_exponent is not None else None))(
         by_trajectory(carry), by_trajectory(candidates), sizes.T, count, diverged, x_final_rows.T, final_size,
         levels, steps, steps * (plan.start_step + plan.total_steps), interval, tail_exponent,
