@@ -86,13 +86,21 @@ def chunk_overhead(folder: Path) -> dict:
     finally:
         client.close()
         cluster.close()
-    return {"chunks": chunks, "in_process_ms_per_chunk": 1e3 * here / chunks,
-            "scheduler_ms_per_chunk": 1e3 * there / chunks, "ratio": there / here, "cluster_start_s": started}
+    return {
+        "chunks": chunks,
+        "in_process_ms_per_chunk": 1e3 * here / chunks,
+        "scheduler_ms_per_chunk": 1e3 * there / chunks,
+        "ratio": there / here,
+        "cluster_start_s": started,
+    }
 
 
 def scaling(folder: Path) -> dict:
-    text = (ROOT / "sweeps" / "unicycle_paper.toml").read_text().replace(
-        "certify = 256", "certify = 256\nchunk_size = 225")
+    text = (
+        (ROOT / "sweeps" / "unicycle_paper.toml")
+        .read_text()
+        .replace("certify = 256", "certify = 256\nchunk_size = 225")
+    )
     spec_path = folder / "unicycle_paper_per_point.toml"
     spec_path.write_text(text)
     spec = load_spec(spec_path)
@@ -119,8 +127,10 @@ def machine() -> str:
 
     import jax
 
-    return (f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
-            f"jax {jax.__version__} on {jax.devices()[0].platform}")
+    return (
+        f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
+        f"jax {jax.__version__} on {jax.devices()[0].platform}"
+    )
 
 
 def main(argv=None):
@@ -129,8 +139,12 @@ def main(argv=None):
     args = parser.parse_args(argv)
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
-        results = {"machine": machine(), "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
-                   "chunk_overhead": chunk_overhead(folder), "scaling": scaling(folder)}
+        results = {
+            "machine": machine(),
+            "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
+            "chunk_overhead": chunk_overhead(folder),
+            "scaling": scaling(folder),
+        }
     return emit_report(results, args.json)
 
 

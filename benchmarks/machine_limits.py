@@ -42,12 +42,22 @@ def elementwise_costs() -> dict:
     jax.config.update("jax_enable_x64", True)
     x = np.random.default_rng(0).uniform(1e-3, 0.1, N)
     out = np.empty_like(x)
-    numpy_fns = {"pow": lambda: np.power(x, 0.4, out=out), "exp": lambda: np.exp(x, out=out),
-                 "log": lambda: np.log(x, out=out), "sin": lambda: np.sin(x, out=out), "cos": lambda: np.cos(x, out=out)}
+    numpy_fns = {
+        "pow": lambda: np.power(x, 0.4, out=out),
+        "exp": lambda: np.exp(x, out=out),
+        "log": lambda: np.log(x, out=out),
+        "sin": lambda: np.sin(x, out=out),
+        "cos": lambda: np.cos(x, out=out),
+    }
     xj = jax.device_put(jnp.asarray(x), jax.devices()[0])
     a = jnp.asarray(0.4)
-    jax_fns = {"pow": jax.jit(lambda v: v**a), "exp": jax.jit(jnp.exp), "log": jax.jit(jnp.log),
-               "sin": jax.jit(jnp.sin), "cos": jax.jit(jnp.cos)}
+    jax_fns = {
+        "pow": jax.jit(lambda v: v**a),
+        "exp": jax.jit(jnp.exp),
+        "log": jax.jit(jnp.log),
+        "sin": jax.jit(jnp.sin),
+        "cos": jax.jit(jnp.cos),
+    }
 
     @numba.njit
     def nb_pow(v, o):
@@ -74,7 +84,7 @@ def elementwise_costs() -> dict:
         for i in range(v.size):
             o[i] = math.cos(v[i])
 
-    numba_fns = dict(zip(UNARY, (nb_pow, nb_exp, nb_log, nb_sin, nb_cos)))
+    numba_fns = dict(zip(UNARY, (nb_pow, nb_exp, nb_log, nb_sin, nb_cos), strict=False))
     return {
         "numpy": {k: _best(f) for k, f in numpy_fns.items()},
         "jax": {k: _best(lambda f=f: f(xj).block_until_ready()) for k, f in jax_fns.items()},
@@ -86,7 +96,6 @@ def stabjax_hlo_counts(n_trajectories=256) -> dict:
     """Transcendental HLO instructions in stabjax's optimised chunk function (all loop bodies)."""
     import warnings
 
-
     import stabjax
 
     from .workload import Workload
@@ -96,8 +105,14 @@ def stabjax_hlo_counts(n_trajectories=256) -> dict:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         compiled = stabjax.simulation.lowered_batch(
-            stabjax.systems.unicycle(), law, w.initial_states(), method="rk4", tol=w.tol, norm="max",
-            periods=w.periods, steps_per_half_period=w.steps_per_half_period,
+            stabjax.systems.unicycle(),
+            law,
+            w.initial_states(),
+            method="rk4",
+            tol=w.tol,
+            norm="max",
+            periods=w.periods,
+            steps_per_half_period=w.steps_per_half_period,
         ).compile()
     text = compiled.as_text()
     ops = Counter(re.findall(r"= f64\[[^\]]*\]\S* (\w+)\(", text))
@@ -135,7 +150,9 @@ def loop_body_counts(text: str) -> list:
     rows = []
     for body in dict.fromkeys(re.findall(r"body=%([\w.\-]+)", text)):
         ops = Counter(
-            op for name in reachable(body, set()) for line in computations.get(name, [])
+            op
+            for name in reachable(body, set())
+            for line in computations.get(name, [])
             for op in re.findall(r"= f64\[[^\]]*\]\S* (\w+)\(", line)
         )
         rows.append({k: ops[k] for k in TRANSCENDENTAL if ops[k]})

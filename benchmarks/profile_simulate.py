@@ -32,9 +32,15 @@ def _simulate(package, workload, x0):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         return package.simulate(
-            package.systems.unicycle(), law, x0, periods=workload.periods,
-            steps_per_half_period=workload.steps_per_half_period, method="rk4", tol=workload.tol,
-            chunk_size=x0.shape[0], norm="max",
+            package.systems.unicycle(),
+            law,
+            x0,
+            periods=workload.periods,
+            steps_per_half_period=workload.steps_per_half_period,
+            method="rk4",
+            tol=workload.tol,
+            chunk_size=x0.shape[0],
+            norm="max",
         )
 
 
@@ -52,8 +58,14 @@ def hlo_counts(package, workload, n=256) -> dict:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         lowered = simulation.lowered_batch(
-            package.systems.unicycle(), law, x0, method="rk4", tol=workload.tol, norm="max",
-            periods=workload.periods, steps_per_half_period=workload.steps_per_half_period,
+            package.systems.unicycle(),
+            law,
+            x0,
+            method="rk4",
+            tol=workload.tol,
+            norm="max",
+            periods=workload.periods,
+            steps_per_half_period=workload.steps_per_half_period,
         )
     text = lowered.compile().as_text()
     ops = Counter(re.findall(r"= \w+\[[^\]]*\]\S* (\w+)\(", text))
@@ -84,10 +96,12 @@ def main():
             cpu[package.__name__].append(time.process_time() - cpu_start)
     for name in names:
         best = min(times[name])
-        print(f"{name}: best {best:.3f} s (all {', '.join(f'{t:.2f}' for t in times[name])}), "
-              f"compile {compile_times[name] - best:.2f} s, {n * workload.n_steps / best / 1e6:.3f} M traj-steps/s; "
-              f"CPU time best {min(cpu[name]):.3f} s = {min(cpu[name]) / n / workload.n_steps * 1e9:.0f} ns per traj-step",
-              flush=True)
+        print(
+            f"{name}: best {best:.3f} s (all {', '.join(f'{t:.2f}' for t in times[name])}), "
+            f"compile {compile_times[name] - best:.2f} s, {n * workload.n_steps / best / 1e6:.3f} M traj-steps/s; "
+            f"CPU time best {min(cpu[name]):.3f} s = {min(cpu[name]) / n / workload.n_steps * 1e9:.0f} ns per traj-step",
+            flush=True,
+        )
     if len(names) > 1:
         for name in names[1:]:
             print(f"  {name} / {names[0]} wall-time throughput: {min(times[names[0]]) / min(times[name]):.3f}")
@@ -101,8 +115,10 @@ def main():
                 finite = np.isfinite(a) & np.isfinite(b)
                 rel = np.max(np.abs(a[finite] - b[finite]) / np.maximum(np.abs(a[finite]), 1e-300), initial=0.0)
                 absdiff = np.max(np.abs(a[finite] - b[finite]), initial=0.0)
-                print(f"  {name} vs {names[0]}: {field}: inf pattern equal {same_inf}, "
-                      f"max rel diff {rel:.3g}, max abs diff {absdiff:.3g}")
+                print(
+                    f"  {name} vs {names[0]}: {field}: inf pattern equal {same_inf}, "
+                    f"max rel diff {rel:.3g}, max abs diff {absdiff:.3g}"
+                )
 
 
 if __name__ == "__main__":

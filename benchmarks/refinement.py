@@ -28,10 +28,12 @@ ROOT = Path(__file__).resolve().parent.parent
 
 def spec_text(resolution: int, refine: int) -> str:
     text = (ROOT / "sweeps" / "unicycle_paper.toml").read_text()
-    text = text.replace("[sweep]\nk3 = [5.0, 50.0, 250.0, 1000.0]\nkappa2 = [-0.2, -0.1, -0.05]",
-                        "k3 = 5.0\nkappa2 = -0.1")
+    text = text.replace(
+        "[sweep]\nk3 = [5.0, 50.0, 250.0, 1000.0]\nkappa2 = [-0.2, -0.1, -0.05]", "k3 = 5.0\nkappa2 = -0.1"
+    )
     return text.replace("resolution = 15", f"resolution = {resolution}\nrefine = {refine}").replace(
-        "certify = 256", "certify = false")
+        "certify = 256", "certify = false"
+    )
 
 
 def uniform_map(ds) -> dict:
@@ -42,11 +44,21 @@ def uniform_map(ds) -> dict:
     x0 = ds["initial_state"].values.reshape(-1, 3)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        result = stabjax.simulate(stabjax.systems.unicycle(), law, x0, periods=4, steps_per_half_period=200,
-                                  method="semi_implicit_euler", tol=1e-4, chunk_size=16384)
+        result = stabjax.simulate(
+            stabjax.systems.unicycle(),
+            law,
+            x0,
+            periods=4,
+            steps_per_half_period=200,
+            method="semi_implicit_euler",
+            tol=1e-4,
+            chunk_size=16384,
+        )
     shape = ds["status"].shape
-    return {"status": np.asarray(result.status).reshape(shape),
-            "settling_time": np.asarray(result.settling_time).reshape(shape)}
+    return {
+        "status": np.asarray(result.status).reshape(shape),
+        "settling_time": np.asarray(result.settling_time).reshape(shape),
+    }
 
 
 def compare(ds, uniform) -> dict:
@@ -56,14 +68,19 @@ def compare(ds, uniform) -> dict:
     both = np.isfinite(times) & np.isfinite(uniform["settling_time"])
     period_differs = both & (np.floor(times / 2.0) != np.floor(uniform["settling_time"] / 2.0))
     with np.errstate(invalid="ignore"):
-        time_differs = both & (np.abs(times - uniform["settling_time"]) > 0.05 * np.maximum(times, uniform["settling_time"]))
+        time_differs = both & (
+            np.abs(times - uniform["settling_time"]) > 0.05 * np.maximum(times, uniform["settling_time"])
+        )
     level = ds["refinement_level"].values
     finest = level == level.max()
-    return {"cells": int(status.size), "status_differs_share": float(np.mean(~same_status)),
-            "settling_period_differs_share": float(np.mean(period_differs)),
-            "settling_time_differs_5pct_share": float(np.mean(time_differs)),
-            "finest_cells_equal_uniform": bool(np.array_equal(status[finest], uniform["status"][finest])),
-            "cells_per_level": np.bincount(level.ravel()).tolist()}
+    return {
+        "cells": int(status.size),
+        "status_differs_share": float(np.mean(~same_status)),
+        "settling_period_differs_share": float(np.mean(period_differs)),
+        "settling_time_differs_5pct_share": float(np.mean(time_differs)),
+        "finest_cells_equal_uniform": bool(np.array_equal(status[finest], uniform["status"][finest])),
+        "cells_per_level": np.bincount(level.ravel()).tolist(),
+    }
 
 
 def main(argv=None):
@@ -85,10 +102,17 @@ def main(argv=None):
         start = time.perf_counter()
         uniform = uniform_map(ds)
         uniform_s = time.perf_counter() - start
-    report = {"date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()), "resolution": args.resolution,
-              "refine": args.refine, "effective": list(ds["status"].shape), "n_simulated": int(ds.attrs["n_simulated"]),
-              "simulated_share": int(ds.attrs["n_simulated"]) / ds["status"].size,
-              "refined_wall_s": refined_s, "uniform_wall_s": uniform_s, **compare(ds, uniform)}
+    report = {
+        "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
+        "resolution": args.resolution,
+        "refine": args.refine,
+        "effective": list(ds["status"].shape),
+        "n_simulated": int(ds.attrs["n_simulated"]),
+        "simulated_share": int(ds.attrs["n_simulated"]) / ds["status"].size,
+        "refined_wall_s": refined_s,
+        "uniform_wall_s": uniform_s,
+        **compare(ds, uniform),
+    }
     return emit_report(report, args.json)
 
 

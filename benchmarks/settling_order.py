@@ -41,15 +41,30 @@ def main():
         x0 = np.random.default_rng(3).uniform(-0.1, 0.1, size=(24, 3))
         reference = sliding_settling_times(STIFF, x0)
         for steps in (500, 1000, 2000):
-            result = simulate(systems.unicycle_approx(), laws.unicycle(**STIFF), x0, periods=1,
-                              steps_per_half_period=steps, method=SemiImplicitEuler(components="declared"),
-                              tol=1e-4, certify=True)
+            result = simulate(
+                systems.unicycle_approx(),
+                laws.unicycle(**STIFF),
+                x0,
+                periods=1,
+                steps_per_half_period=steps,
+                method=SemiImplicitEuler(components="declared"),
+                tol=1e-4,
+                certify=True,
+            )
             row(f'stiff ("declared"), {steps}', result, reference)
         x0 = np.random.default_rng(1).uniform(-0.2, 0.2, size=(24, 3))
         reference = reference_settling_times(PAPER, x0, periods=5, steps_per_half_period=16000, depth=1e-8)
         for steps in (250, 500, 1000):
-            result = simulate(systems.unicycle(), laws.unicycle(**PAPER), x0, periods=5, steps_per_half_period=steps,
-                              method="semi_implicit_euler", tol=1e-4, certify=True)
+            result = simulate(
+                systems.unicycle(),
+                laws.unicycle(**PAPER),
+                x0,
+                periods=5,
+                steps_per_half_period=steps,
+                method="semi_implicit_euler",
+                tol=1e-4,
+                certify=True,
+            )
             row(f"paper (default), {steps}", result, reference)
 
 

@@ -25,12 +25,18 @@ ROOT = Path(__file__).resolve().parent.parent
 def _run(arguments) -> dict:
     before = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
     start = time.perf_counter()
-    done = subprocess.run([sys.executable, "-m", "stabjax", "sweep", *arguments], cwd=ROOT,
-                          capture_output=True, text=True, check=False)
+    done = subprocess.run(
+        [sys.executable, "-m", "stabjax", "sweep", *arguments], cwd=ROOT, capture_output=True, text=True, check=False
+    )
     wall = time.perf_counter() - start
     peak = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss  # KiB on Linux, the largest child so far
-    return {"exit": done.returncode, "wall_s": wall, "peak_rss_gib": peak / 2**20,
-            "peak_is_this_run": peak > before, "output": (done.stdout + done.stderr)[-1500:]}
+    return {
+        "exit": done.returncode,
+        "wall_s": wall,
+        "peak_rss_gib": peak / 2**20,
+        "peak_is_this_run": peak > before,
+        "output": (done.stdout + done.stderr)[-1500:],
+    }
 
 
 def main(argv=None):

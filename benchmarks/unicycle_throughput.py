@@ -45,9 +45,15 @@ def stabjax_run(workload: Workload, x0: np.ndarray) -> Metrics:
         # tol = 1e-6 sits below what this law reaches by t = 4: stabjax warns, by design
         warnings.simplefilter("ignore")
         result = stabjax.simulate(
-            stabjax.systems.unicycle(), law, x0,
-            periods=workload.periods, steps_per_half_period=workload.steps_per_half_period,
-            method="rk4", tol=workload.tol, norm="max", chunk_size=max(16384, x0.shape[0]),
+            stabjax.systems.unicycle(),
+            law,
+            x0,
+            periods=workload.periods,
+            steps_per_half_period=workload.steps_per_half_period,
+            method="rk4",
+            tol=workload.tol,
+            norm="max",
+            chunk_size=max(16384, x0.shape[0]),
         )
     return Metrics(result.settling_time_at_tol, result.final_state, result.max_norm)
 
@@ -192,7 +198,8 @@ def run_benchmark(
     reference = outputs["stabjax"]
     agreement = {
         name: compare(out, reference.take(slice(0, len(out.max_norm))))
-        for name, out in outputs.items() if name != "stabjax"
+        for name, out in outputs.items()
+        if name != "stabjax"
     }
 
     # untimed check at a tolerance that trajectories do reach within the horizon
@@ -206,7 +213,8 @@ def run_benchmark(
     check_reference = check_outputs["stabjax"]
     check_agreement = {
         name: compare(out, check_reference.take(slice(0, len(out.max_norm))))
-        for name, out in check_outputs.items() if name != "stabjax"
+        for name, out in check_outputs.items()
+        if name != "stabjax"
     }
     conditioning = None
     if "numba" in implementations:
@@ -233,7 +241,8 @@ def run_benchmark(
         "workload": dataclasses.asdict(workload) | {"dt": workload.dt, "n_steps": workload.n_steps},
         "repeats": repeats,
         "timings": {
-            name: dataclasses.asdict(t) | {
+            name: dataclasses.asdict(t)
+            | {
                 "best_s": t.best_s,
                 "compile_s": t.compile_s,
                 "stabjax_speedup": stabjax_rate / t.traj_steps_per_s,
@@ -268,9 +277,13 @@ def markdown(report: dict) -> str:
             f"| {name}: {t['description']} | {t['n_trajectories']} | {t['best_s']:.3f} | {t['compile_s']:.2f} | "
             f"{t['traj_steps_per_s'] / 1e6:.3f} | {t['stabjax_speedup']:.2f}x | {t['cpu_per_wall']:.2f} |"
         )
-    lines += ["", f"Agreement with stabjax (relative, rtol = {RTOL:g}):", "",
-              "| implementation | tol | n | settled | inf mismatch | settling max rel | final states within rtol (componentwise) | (normwise) | final max abs | max_norm max rel |",
-              "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
+    lines += [
+        "",
+        f"Agreement with stabjax (relative, rtol = {RTOL:g}):",
+        "",
+        "| implementation | tol | n | settled | inf mismatch | settling max rel | final states within rtol (componentwise) | (normwise) | final max abs | max_norm max rel |",
+        "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
+    ]
     blocks = [(w["tol"], report["agreement"]), (report["check_tol"], report["check_agreement"])]
     if report.get("conditioning"):
         blocks.append((report["check_tol"], {"numba from x0(1+1e-15) vs numba": report["conditioning"]}))
@@ -311,36 +324,109 @@ def _request_host_devices(count: int) -> int:
 
 
 @click.command(context_settings={"help_option_names": ["-h", "--help"]})
-@click.option("-n", "--trajectories", default=16384, show_default=True, type=click.IntRange(1),
-              help="Initial states, uniform in [-0.1, 0.1]^3.")
+@click.option(
+    "-n",
+    "--trajectories",
+    default=16384,
+    show_default=True,
+    type=click.IntRange(1),
+    help="Initial states, uniform in [-0.1, 0.1]^3.",
+)
 @click.option("--periods", default=2, show_default=True, type=click.IntRange(1), help="Horizon in periods T = 2.")
-@click.option("--steps-per-half-period", default=1000, show_default=True, type=click.IntRange(2),
-              help="RK4 steps per half period (h = 1/steps).")
-@click.option("--tol", default=1e-6, show_default=True, type=click.FloatRange(min=0, min_open=True),
-              help="Settling tolerance on |x|_inf of the timed runs.")
-@click.option("--check-tol", default=1e-3, show_default=True, type=click.FloatRange(min=0, min_open=True),
-              help="Tolerance of the untimed agreement check (one that trajectories reach).")
-@click.option("--check-sample", default=1024, show_default=True, type=click.IntRange(1),
-              help="Trajectories in the untimed agreement check.")
+@click.option(
+    "--steps-per-half-period",
+    default=1000,
+    show_default=True,
+    type=click.IntRange(2),
+    help="RK4 steps per half period (h = 1/steps).",
+)
+@click.option(
+    "--tol",
+    default=1e-6,
+    show_default=True,
+    type=click.FloatRange(min=0, min_open=True),
+    help="Settling tolerance on |x|_inf of the timed runs.",
+)
+@click.option(
+    "--check-tol",
+    default=1e-3,
+    show_default=True,
+    type=click.FloatRange(min=0, min_open=True),
+    help="Tolerance of the untimed agreement check (one that trajectories reach).",
+)
+@click.option(
+    "--check-sample",
+    default=1024,
+    show_default=True,
+    type=click.IntRange(1),
+    help="Trajectories in the untimed agreement check.",
+)
 @click.option("--repeats", default=3, show_default=True, type=click.IntRange(1), help="Timed repeats (best is kept).")
-@click.option("--only", "implementations", default="stabjax,numpy,numba,scipy,diffrax", show_default=True,
-              help="Comma-separated implementations to run (stabjax is required).")
-@click.option("--scipy-sample", default=16, show_default=True, type=click.IntRange(1),
-              help="Trajectories timed for scipy (extrapolated).")
-@click.option("--diffrax-sample", default=2048, show_default=True, type=click.IntRange(1),
-              help="Trajectories timed for diffrax (extrapolated).")
-@click.option("--diffrax-chunk", default=2048, show_default=True, type=click.IntRange(1),
-              help="diffrax trajectories per vmapped call (memory ~ chunk x steps).")
-@click.option("--reference-sample", default=0, show_default=True, type=click.IntRange(0),
-              help="Trajectories checked against scipy RK45 (rtol 1e-10, atol 1e-12); ~1.5 min each.")
-@click.option("--devices", default=os.cpu_count() or 1, show_default=True, type=click.IntRange(1),
-              help="JAX CPU devices (stabjax shards over them; one per core). Ignored if XLA_FLAGS sets a count.")
+@click.option(
+    "--only",
+    "implementations",
+    default="stabjax,numpy,numba,scipy,diffrax",
+    show_default=True,
+    help="Comma-separated implementations to run (stabjax is required).",
+)
+@click.option(
+    "--scipy-sample",
+    default=16,
+    show_default=True,
+    type=click.IntRange(1),
+    help="Trajectories timed for scipy (extrapolated).",
+)
+@click.option(
+    "--diffrax-sample",
+    default=2048,
+    show_default=True,
+    type=click.IntRange(1),
+    help="Trajectories timed for diffrax (extrapolated).",
+)
+@click.option(
+    "--diffrax-chunk",
+    default=2048,
+    show_default=True,
+    type=click.IntRange(1),
+    help="diffrax trajectories per vmapped call (memory ~ chunk x steps).",
+)
+@click.option(
+    "--reference-sample",
+    default=0,
+    show_default=True,
+    type=click.IntRange(0),
+    help="Trajectories checked against scipy RK45 (rtol 1e-10, atol 1e-12); ~1.5 min each.",
+)
+@click.option(
+    "--devices",
+    default=os.cpu_count() or 1,
+    show_default=True,
+    type=click.IntRange(1),
+    help="JAX CPU devices (stabjax shards over them; one per core). Ignored if XLA_FLAGS sets a count.",
+)
 @click.option("--seed", default=0, show_default=True, type=int, help="Seed of the initial states.")
 @click.option("--json", "json_path", type=click.Path(dir_okay=False, writable=True), help="Write the full report here.")
-@click.option("--markdown", "markdown_path", type=click.Path(dir_okay=False, writable=True),
-              help="Write the results table here.")
-def main(trajectories, periods, steps_per_half_period, tol, check_tol, check_sample, repeats, implementations,
-         scipy_sample, diffrax_sample, diffrax_chunk, reference_sample, devices, seed, json_path, markdown_path):
+@click.option(
+    "--markdown", "markdown_path", type=click.Path(dir_okay=False, writable=True), help="Write the results table here."
+)
+def main(
+    trajectories,
+    periods,
+    steps_per_half_period,
+    tol,
+    check_tol,
+    check_sample,
+    repeats,
+    implementations,
+    scipy_sample,
+    diffrax_sample,
+    diffrax_chunk,
+    reference_sample,
+    devices,
+    seed,
+    json_path,
+    markdown_path,
+):
     """Time stabjax against numpy, numba, scipy and diffrax on the unicycle workload.
 
     The real unicycle under the law of Theorem thm:unicycle_LFTS_1 with the parameters of
@@ -359,9 +445,16 @@ def main(trajectories, periods, steps_per_half_period, tol, check_tol, check_sam
     )
     try:
         report = run_benchmark(
-            workload, names, repeats=repeats, scipy_sample=scipy_sample, diffrax_sample=diffrax_sample,
-            diffrax_chunk=diffrax_chunk, check_tol=check_tol, check_sample=check_sample,
-            reference_sample=reference_sample, log=lambda line: click.echo(line, err=True),
+            workload,
+            names,
+            repeats=repeats,
+            scipy_sample=scipy_sample,
+            diffrax_sample=diffrax_sample,
+            diffrax_chunk=diffrax_chunk,
+            check_tol=check_tol,
+            check_sample=check_sample,
+            reference_sample=reference_sample,
+            log=lambda line: click.echo(line, err=True),
         )
     except ValueError as error:
         raise click.UsageError(str(error)) from None

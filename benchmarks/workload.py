@@ -73,19 +73,25 @@ class Workload:
     @property
     def law_parameters(self) -> dict:
         return dict(
-            T=self.T, nu=self.nu, kappa1=self.kappa1, kappa2=self.kappa2,
-            l=self.l, k1=self.k1, k2=self.k2, k3=self.k3,
+            T=self.T,
+            nu=self.nu,
+            kappa1=self.kappa1,
+            kappa2=self.kappa2,
+            l=self.l,
+            k1=self.k1,
+            k2=self.k2,
+            k3=self.k3,
         )
 
     @property
     def exponents(self) -> dict:
         """The law's exponents, computed with the same float64 operations as ``stabjax.laws``."""
         return dict(
-            u1_phase1=self.nu,                                        # u1_FTS_unicycle_1
-            x3_bar=1 + self.kappa2 - self.nu,                         # x̄3 = -k2{x2}^{1+κ2-ν}
+            u1_phase1=self.nu,  # u1_FTS_unicycle_1
+            x3_bar=1 + self.kappa2 - self.nu,  # x̄3 = -k2{x2}^{1+κ2-ν}
             l=self.l,
             u2=(1 + 2 * self.kappa2 - self.nu) / (self.l * (1 + self.kappa2 - self.nu)),
-            u1_phase2=1 + self.kappa1,                                # u1 = -k1{x1}^{1+κ1}
+            u1_phase2=1 + self.kappa1,  # u1 = -k1{x1}^{1+κ1}
         )
 
     def initial_states(self) -> np.ndarray:
@@ -127,7 +133,7 @@ def settling_from_norms(norms: np.ndarray, dt: float, tol: float) -> np.ndarray:
 def relative_difference(a, b) -> np.ndarray:
     """|a − b| / max(|a|, |b|), 0 where both are equal (inf matching inf), inf on an inf mismatch."""
     a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
-    same = (a == b)
+    same = a == b
     with np.errstate(invalid="ignore", divide="ignore"):
         rel = np.abs(a - b) / np.maximum(np.abs(a), np.abs(b))
     rel = np.where(same, 0.0, rel)

@@ -53,15 +53,20 @@ def sweep_figures(spec_path: Path, force: bool) -> list[Path]:
     if stem in FACETS:
         facet, x, y = FACETS[stem]
         written = [
-            plots.save_figure(plots.basin_fraction_map(ds, x=x, y=y, sel={facet: value},
-                                                       measure=MEASURE.get(stem, "basin")),
-                              ROOT / "figures" / f"{stem}_{facet}{_label(value)}.png")
+            plots.save_figure(
+                plots.basin_fraction_map(ds, x=x, y=y, sel={facet: value}, measure=MEASURE.get(stem, "basin")),
+                ROOT / "figures" / f"{stem}_{facet}{_label(value)}.png",
+            )
             for value in ds[facet].values.tolist()
         ]
     else:
         written = [plots.save_figure(plots.plot(ds, kind), ROOT / "figures" / f"{stem}.png")]
     if kind != "basin" and ds.attrs.get("ic_kind") == "grid":
-        written.append(plots.save_figure(plots.basin_map(ds, sel=BASIN_SELECTION.get(stem)), ROOT / "figures" / f"{stem}_basin.png"))
+        written.append(
+            plots.save_figure(
+                plots.basin_map(ds, sel=BASIN_SELECTION.get(stem)), ROOT / "figures" / f"{stem}_basin.png"
+            )
+        )
     return [Path(p) for p in written]
 
 

@@ -86,7 +86,7 @@ class HomogeneityAudit:
             + ("" if self.expected_degree is None else f", expected degree {self.expected_degree:.6g}"),
         ]
         for i, (d, s, zero, ok) in enumerate(
-            zip(self.component_degrees, self.spread, self.zero_components, self.component_homogeneous)
+            zip(self.component_degrees, self.spread, self.zero_components, self.component_homogeneous, strict=False)
         ):
             if zero:
                 lines.append(f"  F{i + 1}: identically 0 (homogeneous of every degree)")
@@ -229,6 +229,7 @@ def _relative_error(ratio, lam, exponent):
 
 # -- closed loops of feedback laws -------------------------------------------------------
 
+
 def closed_loop(system, feedback):
     """The vector field x -> system(x, feedback(x))."""
 
@@ -275,10 +276,12 @@ def audit_law(law, system=None, *, n_samples: int = 1000, seed: int = 0, rtol: f
         weights = np.asarray([float(w) for w in stated.weights])
         if not np.all(np.isfinite(weights) & (weights > 0)):
             parameters = ", ".join(f"{k} = {float(v):g}" for k, v in law.parameters.items() if np.ndim(v) == 0)
-            raise ValueError(f"{law.name}: the weights of phase {index + 1} ({stated.stated}) are "
-                             f"{weights.tolist()}, not all > 0 (deflambdar), at {parameters}: the closed loop has no "
-                             "homogeneity to audit there")
-    for index, (feedback, stated) in enumerate(zip(law.phase_feedbacks(), law.homogeneity())):
+            raise ValueError(
+                f"{law.name}: the weights of phase {index + 1} ({stated.stated}) are "
+                f"{weights.tolist()}, not all > 0 (deflambdar), at {parameters}: the closed loop has no "
+                "homogeneity to audit there"
+            )
+    for index, (feedback, stated) in enumerate(zip(law.phase_feedbacks(), law.homogeneity(), strict=False)):
         phases.append(
             audit(
                 closed_loop(system, feedback),

@@ -86,8 +86,17 @@ def tail_interval_levels(carry: SettlingCarry, usable, h, interval):
     return usable & (index == index[deepest]), index[deepest].astype(jnp.int32)
 
 
-def settling_estimate(carry: SettlingCarry, levels, h, passes=2, horizon=None, interval=None,
-                      arrival_phase=None, n_phases=2, tail_exponent=None):
+def settling_estimate(
+    carry: SettlingCarry,
+    levels,
+    h,
+    passes=2,
+    horizon=None,
+    interval=None,
+    arrival_phase=None,
+    n_phases=2,
+    tail_exponent=None,
+):
     """(time at tol, extrapolated settling time, its error estimate, tail spans a switch).
 
     Periodic laws (``interval``: the length T/2 of their phase intervals; ``None`` for
@@ -123,8 +132,9 @@ def settling_estimate(carry: SettlingCarry, levels, h, passes=2, horizon=None, i
     # floor a 2-cycle straddling a level, or a reference solver's own residual, delays its exit
     trusted = usable & jnp.isfinite(times)
     latest_exit = jnp.maximum(time_at_tol, jnp.max(jnp.where(trusted, times, 0.0)))
-    settling_time, error, has_window = extrapolated_settling_time(times, usable, GAP_STEPS * h, latest_exit,
-                                                                  tail_fallback=interval is not None)
+    settling_time, error, has_window = extrapolated_settling_time(
+        times, usable, GAP_STEPS * h, latest_exit, tail_fallback=interval is not None
+    )
     # the ladder measures the tail, not the integrator's own error; a floor of STEP_ERROR
     # steps keeps the estimate honest where the ladder is geometric to many digits (the DI
     # laws in the homogeneous norm: ladder 1.7e-7, actual RK4 error 9.4e-7 at h = 1e-3)
@@ -157,9 +167,11 @@ def settling_estimate(carry: SettlingCarry, levels, h, passes=2, horizon=None, i
             # KNOWN_FLOOR_MARGIN × floor: a descent whose last usable levels lay in phase 1 then
             # often has its pair (tol, tol/10) in phase 2
             near, near_index = tail_interval_levels(
-                carry, usable_levels(carry, levels, KNOWN_FLOOR_MARGIN) & jnp.isfinite(times), h, interval)
-            known_time, known_error, has_pair = known_exponent_settling_time(times, near, KNOWN_GAP_STEPS * h,
-                                                                             tail_exponent)
+                carry, usable_levels(carry, levels, KNOWN_FLOOR_MARGIN) & jnp.isfinite(times), h, interval
+            )
+            known_time, known_error, has_pair = known_exponent_settling_time(
+                times, near, KNOWN_GAP_STEPS * h, tail_exponent
+            )
             resolved = carry.window_second <= levels[TOL_INDEX - 1]
             use_known = has_pair & resolved & (near_index % n_phases == arrival_phase) & ~has_window
             known_time, known_error = at_least(known_time, known_error, latest_exit)
@@ -171,7 +183,6 @@ def settling_estimate(carry: SettlingCarry, levels, h, passes=2, horizon=None, i
         error = jnp.where(beyond, jnp.maximum(error, settling_time - horizon), error)
         settling_time = jnp.where(beyond, horizon, settling_time)
     return time_at_tol, settling_time, error, spans_switch
-
 
 
 def classify(carry: SettlingCarry, time_at_tol, chatter_ratio=0.1, decrease_ratio=0.5):

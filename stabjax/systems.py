@@ -80,13 +80,9 @@ class ControlSystem(eqx.Module):
     def check_shapes(self, x, u):
         """Raise ``ValueError`` when the last axes of ``x`` or ``u`` do not fit the system."""
         if jnp.shape(x)[-1:] != (self.n_states,):
-            raise ValueError(
-                f"{self.name}: state x must have last axis {self.n_states}, got shape {jnp.shape(x)}"
-            )
+            raise ValueError(f"{self.name}: state x must have last axis {self.n_states}, got shape {jnp.shape(x)}")
         if jnp.shape(u)[-1:] != (self.n_controls,):
-            raise ValueError(
-                f"{self.name}: control u must have last axis {self.n_controls}, got shape {jnp.shape(u)}"
-            )
+            raise ValueError(f"{self.name}: control u must have last axis {self.n_controls}, got shape {jnp.shape(u)}")
 
 
 def _stack(*components):

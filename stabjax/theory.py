@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import dataclasses
 
-
 import numpy as np
 
 
@@ -32,18 +31,15 @@ def h(l, kappa, nu, k1):
     l, kappa, nu, k1 = (np.asarray(v, dtype=float) for v in (l, kappa, nu, k1))
     s = 1.0 + kappa - nu
     alpha_plus_kappa = (l + 1.0) * s + kappa
-    return (
-        2.0 * l * s**2 / alpha_plus_kappa
-        * 2.0 ** ((l - 1.0) * alpha_plus_kappa / (l * s))
-        * k1 ** (1.0 / s)
-    )
+    return 2.0 * l * s**2 / alpha_plus_kappa * 2.0 ** ((l - 1.0) * alpha_plus_kappa / (l * s)) * k1 ** (1.0 / s)
 
 
 def g2_bound(kappa, k1):
     """Gain bound of Theorem ``thmG2``: (1-κ²)/(2+κ) · 2^{(1-4κ-3κ²)/(1-κ²)} · k1^{1/(1+κ)}."""
     kappa, k1 = np.asarray(kappa, dtype=float), np.asarray(k1, dtype=float)
     return (
-        (1.0 - kappa**2) / (2.0 + kappa)
+        (1.0 - kappa**2)
+        / (2.0 + kappa)
         * 2.0 ** ((1.0 - 4.0 * kappa - 3.0 * kappa**2) / (1.0 - kappa**2))
         * k1 ** (1.0 / (1.0 + kappa))
     )

@@ -44,7 +44,7 @@ def residual_estimate(law, dt, norm: str = "homogeneous") -> float:
     if norm == "max":
         return float(per_coordinate.max())
     settle = [np.min(np.asarray(w, dtype=float)) for w in law.settling_weights()]
-    return float(sum(c ** (1.0 / w) for c, w in zip(per_coordinate, settle)))
+    return float(sum(c ** (1.0 / w) for c, w in zip(per_coordinate, settle, strict=False)))
 
 
 def default_tolerance(law, dt, dtype: str = "float64", norm: str = "homogeneous") -> float:

@@ -14,11 +14,18 @@ def fake_simulate(system, law, x0, **kwargs):
     converged = product < 3.0
     status = np.where(converged, 0, 1).astype(np.int8)
     fields = dict(
-        converged=converged, status=status, settling_time=np.where(converged, product, np.inf),
-        settling_time_error=0.01 * product, settling_time_at_tol=0.9 * product, max_norm=product + 1,
-        final_norm=0 * product, floor=0 * product + 1e-9, reexcited=np.zeros(product.shape, np.int8),
+        converged=converged,
+        status=status,
+        settling_time=np.where(converged, product, np.inf),
+        settling_time_error=0.01 * product,
+        settling_time_at_tol=0.9 * product,
+        max_norm=product + 1,
+        final_norm=0 * product,
+        floor=0 * product + 1e-9,
+        reexcited=np.zeros(product.shape, np.int8),
         tail_spans_switch=np.zeros(product.shape, np.int8),
-        certified=converged.astype(np.int8), settling_time_refined=np.where(converged, product, np.inf),
+        certified=converged.astype(np.int8),
+        settling_time_refined=np.where(converged, product, np.inf),
         status_refined=status,
     )
     return types.SimpleNamespace(**fields)

@@ -20,7 +20,6 @@ from __future__ import annotations
 import numpy as np
 
 
-
 def _spow(x, a):
     return np.sign(x) * np.abs(x) ** a
 
@@ -49,8 +48,7 @@ def _rk4(x, h, p, phase, approx):
     return x + (h / 6) * (k1 + 2 * k2 + 2 * k3 + k4)
 
 
-def reference_settling_times(params: dict, x0, *, periods: int, steps_per_half_period: int, depth: float,
-                             approx=False):
+def reference_settling_times(params: dict, x0, *, periods: int, steps_per_half_period: int, depth: float, approx=False):
     """Reference settling times (inf where none within the horizon) from fine-step numpy RK4."""
     x = np.array(x0, dtype=float)
     T = params["T"]

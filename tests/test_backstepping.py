@@ -49,8 +49,12 @@ def test_triple_integrator_law_matches_hand_transcription(rng):
     np.testing.assert_allclose(np.asarray(law(0.0, x))[:, 0], hand_triple(x, kappa, k1, k2, k3, l2, l3), rtol=1e-12)
     # the same law assembled by hand from the building blocks
     assembled = backstepping_law(
-        backstepping_step(backstepping_step(PowerVirtualControl(k=k1, exponent=1 + kappa), l=l2, kappa=kappa, k=k2),
-                          l=l3, kappa=kappa, k=k3),
+        backstepping_step(
+            backstepping_step(PowerVirtualControl(k=k1, exponent=1 + kappa), l=l2, kappa=kappa, k=k2),
+            l=l3,
+            kappa=kappa,
+            k=k3,
+        ),
         kappa,
     )
     np.testing.assert_allclose(assembled(0.0, x), law(0.0, x), rtol=1e-15)

@@ -5,13 +5,12 @@ import warnings
 import numpy as np
 import pytest
 from click.testing import CliRunner
+from test_sweep_cli import TINY
+from test_sweep_spec import write
 
 from stabjax import laws, simulate, systems
 from stabjax.cli import main
 from stabjax.sweep import load_spec, plan_sweep, sweep_to_file
-
-from test_sweep_cli import TINY
-from test_sweep_spec import write
 
 UNICYCLE_SPEC = """
 law = "unicycle"
@@ -45,12 +44,15 @@ def test_check_runs_the_step_planning_and_names_the_key(tmp_path):
     assert not (tmp_path / "x.nc.partial").exists()
 
 
-@pytest.mark.parametrize("options, named", [
-    (dict(periods=-2, steps_per_half_period=100), "periods must be a finite positive number"),
-    (dict(periods=0, steps_per_half_period=100), "periods must be a finite positive number"),
-    (dict(periods=1, dt=-0.01), "dt must be a finite positive number"),
-    (dict(periods=1, steps_per_half_period=100, blowup=0.0), "blowup must be a finite positive"),
-])
+@pytest.mark.parametrize(
+    "options, named",
+    [
+        (dict(periods=-2, steps_per_half_period=100), "periods must be a finite positive number"),
+        (dict(periods=0, steps_per_half_period=100), "periods must be a finite positive number"),
+        (dict(periods=1, dt=-0.01), "dt must be a finite positive number"),
+        (dict(periods=1, steps_per_half_period=100, blowup=0.0), "blowup must be a finite positive"),
+    ],
+)
 def test_signs_are_named_before_anything_runs(options, named):
     law = laws.default_law("unicycle")
     with pytest.raises(ValueError, match=named):
@@ -64,8 +66,14 @@ def test_parameters_outside_the_hypotheses_warn_and_run():
     assert result.status.shape == (1,)
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # inside the hypotheses: no such warning
-        simulate(systems.unicycle(), laws.default_law("unicycle"), [[0.0, 0.0, 0.0]], periods=1,
-                 steps_per_half_period=50, tol=1e-3)
+        simulate(
+            systems.unicycle(),
+            laws.default_law("unicycle"),
+            [[0.0, 0.0, 0.0]],
+            periods=1,
+            steps_per_half_period=50,
+            tol=1e-3,
+        )
 
 
 def test_outputs_of_another_format_are_refused(tmp_path):
@@ -99,10 +107,32 @@ def test_simulate_rejects_bad_trajectory_options_before_simulating(tmp_path):
 
 
 def test_the_readme_cli_example_settles_as_shown():
-    result = CliRunner().invoke(main, [
-        "simulate", "unicycle", "--param", "kappa2=-0.2", "--param", "l=4", "--param", "k2=5", "--param",
-        "k3=1200", "--x0", "0.05,0.02,-0.02", "--periods", "1", "--steps-per-half-period", "1000",
-        "--method", "semi_implicit_euler", "--tol", "1e-4", "--certify"])
+    result = CliRunner().invoke(
+        main,
+        [
+            "simulate",
+            "unicycle",
+            "--param",
+            "kappa2=-0.2",
+            "--param",
+            "l=4",
+            "--param",
+            "k2=5",
+            "--param",
+            "k3=1200",
+            "--x0",
+            "0.05,0.02,-0.02",
+            "--periods",
+            "1",
+            "--steps-per-half-period",
+            "1000",
+            "--method",
+            "semi_implicit_euler",
+            "--tol",
+            "1e-4",
+            "--certify",
+        ],
+    )
     assert result.exit_code == 0, result.output
     row = result.output.strip().splitlines()[-1].split()
     assert row[-3] == "settled" and row[-1] == "yes"
@@ -131,8 +161,11 @@ def test_an_unwritable_output_folder_is_named(tmp_path):
 
 def test_a_bound_on_two_parameters_names_both_keys(tmp_path):
     # nu = 2 breaks 1+κ2-ν > 0 (unicycle-u-2-0-T/2) for every swept kappa2: the fixed nu is named too
-    spec = write(tmp_path, UNICYCLE_SPEC.replace("dt = 0.3", "dt = 0.01").replace("nu = 0.5", "nu = 2.0")
-                 .replace("kappa2 = -0.1\n", "") + "[sweep]\nkappa2 = [-0.2, -0.1]\n")
+    spec = write(
+        tmp_path,
+        UNICYCLE_SPEC.replace("dt = 0.3", "dt = 0.01").replace("nu = 0.5", "nu = 2.0").replace("kappa2 = -0.1\n", "")
+        + "[sweep]\nkappa2 = [-0.2, -0.1]\n",
+    )
     result = CliRunner().invoke(main, ["sweep", str(spec), "-o", str(tmp_path / "x.nc"), "--check"])
     assert result.exit_code == 2 and "Traceback" not in result.output
     assert "parameters.nu" in result.output and "sweep.kappa2" in result.output

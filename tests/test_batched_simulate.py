@@ -39,8 +39,13 @@ def _lean(norms, levels, h, first_start, second_start):
     ladder = settling.init_ladder(jnp.asarray(norms[0]), levels)
     for k in range(1, norms.shape[0]):
         ladder = settling.update_ladder(
-            ladder, jnp.int32(k), jnp.asarray(norms[k - 1]), jnp.asarray(norms[k]), levels,
-            (k > first_start) & (k <= second_start), k > second_start,
+            ladder,
+            jnp.int32(k),
+            jnp.asarray(norms[k - 1]),
+            jnp.asarray(norms[k]),
+            levels,
+            (k > first_start) & (k <= second_start),
+            k > second_start,
         )
     return settling.settling_carry(ladder, jnp.asarray(norms[-1]), levels, jnp.asarray(h), jnp.asarray(False))
 
@@ -55,10 +60,14 @@ def test_lean_ladder_gives_the_step_by_step_exit_times_and_estimates(rng):
         assert np.array_equal(np.asarray(reference.pending), np.asarray(lean.pending))
         exits = np.asarray(settling.exit_times(reference, levels, h))
         assert np.array_equal(exits, np.asarray(settling.exit_times(lean, levels, h)))
-        for a, b in zip(settling.settling_estimate(reference, levels, h), settling.settling_estimate(lean, levels, h)):
+        for a, b in zip(
+            settling.settling_estimate(reference, levels, h), settling.settling_estimate(lean, levels, h), strict=False
+        ):
             assert np.array_equal(np.asarray(a), np.asarray(b))
-        assert np.array_equal(np.asarray(settling.classify(reference, exits[settling.TOL_INDEX])),
-                              np.asarray(settling.classify(lean, exits[settling.TOL_INDEX])))
+        assert np.array_equal(
+            np.asarray(settling.classify(reference, exits[settling.TOL_INDEX])),
+            np.asarray(settling.classify(lean, exits[settling.TOL_INDEX])),
+        )
 
 
 @pytest.mark.parametrize("method", ["rk4", "semi_implicit_euler"])

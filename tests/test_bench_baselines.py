@@ -74,12 +74,14 @@ def test_exact_settling_time_of_phase_two(name):
 
 def test_settling_from_norms_definition():
     dt = 0.1
-    norms = np.array([
-        [3.0, 2.0, 1.0, 0.5, 0.0],  # last above tol at k = 2: 0.2 + 0.1 (1 - 0.75)/(1 - 0.5)
-        [0.5, 2.0, 0.5, 0.4, 0.3],  # re-exit: last above at k = 1
-        [0.1, 0.2, 0.3, 0.2, 0.1],  # never above: 0
-        [0.1, 0.2, 0.3, 0.2, 0.9],  # above at the end: inf
-    ])
+    norms = np.array(
+        [
+            [3.0, 2.0, 1.0, 0.5, 0.0],  # last above tol at k = 2: 0.2 + 0.1 (1 - 0.75)/(1 - 0.5)
+            [0.5, 2.0, 0.5, 0.4, 0.3],  # re-exit: last above at k = 1
+            [0.1, 0.2, 0.3, 0.2, 0.1],  # never above: 0
+            [0.1, 0.2, 0.3, 0.2, 0.9],  # above at the end: inf
+        ]
+    )
     expected = [0.25, 0.1 + 0.1 * (2.0 - 0.75) / 1.5, 0.0, np.inf]
     np.testing.assert_allclose(settling_from_norms(norms, dt, 0.75), expected, rtol=1e-15)
 
@@ -117,9 +119,26 @@ def test_bench_cli_help_and_bad_option():
 def test_bench_cli_end_to_end(tmp_path):
     from benchmarks.unicycle_throughput import main
 
-    arguments = ["-n", "8", "--periods", "1", "--steps-per-half-period", "100", "--repeats", "1",
-                 "--scipy-sample", "2", "--diffrax-sample", "8", "--check-sample", "8", "--devices", "1",
-                 "--json", str(tmp_path / "r.json")]
+    arguments = [
+        "-n",
+        "8",
+        "--periods",
+        "1",
+        "--steps-per-half-period",
+        "100",
+        "--repeats",
+        "1",
+        "--scipy-sample",
+        "2",
+        "--diffrax-sample",
+        "8",
+        "--check-sample",
+        "8",
+        "--devices",
+        "1",
+        "--json",
+        str(tmp_path / "r.json"),
+    ]
     result = CliRunner().invoke(main, arguments)
     assert result.exit_code == 0, result.output
     assert "M traj-steps/s" in result.output and (tmp_path / "r.json").is_file()

@@ -9,10 +9,31 @@ from stabjax.cli import main
 
 def test_simulate_table_and_trajectory(tmp_path):
     out = tmp_path / "traj.nc"
-    result = CliRunner().invoke(main, [
-        "simulate", "integrator_power", "--param", "kappa=-0.5", "--param", "k=1",
-        "--x0", "0.25", "--x0", "-0.64", "--t1", "3", "--dt", "0.001", "--tol", "1e-4",
-        "--trajectory", str(out), "--save-every", "10"])
+    result = CliRunner().invoke(
+        main,
+        [
+            "simulate",
+            "integrator_power",
+            "--param",
+            "kappa=-0.5",
+            "--param",
+            "k=1",
+            "--x0",
+            "0.25",
+            "--x0",
+            "-0.64",
+            "--t1",
+            "3",
+            "--dt",
+            "0.001",
+            "--tol",
+            "1e-4",
+            "--trajectory",
+            str(out),
+            "--save-every",
+            "10",
+        ],
+    )
     assert result.exit_code == 0, result.output
     rows = [line.split() for line in result.output.splitlines()[2:4]]
     # exact: |x0|^{1/2} / (k/2) = 1.0 and 1.6 (READING.md, scalar check)
@@ -25,10 +46,12 @@ def test_simulate_table_and_trajectory(tmp_path):
 
 def test_simulate_bad_input_exit_2():
     runner = CliRunner()
-    for args in (["unicycle", "--param", "kappa1=-2", "--x0", "0,0,0"],
-                 ["unicycle", "--param", "nope=1", "--x0", "0,0,0"],
-                 ["unicycle", "--x0", "0,0"],
-                 ["unicycle", "--system", "slider", "--x0", "0,0,0"]):
+    for args in (
+        ["unicycle", "--param", "kappa1=-2", "--x0", "0,0,0"],
+        ["unicycle", "--param", "nope=1", "--x0", "0,0,0"],
+        ["unicycle", "--x0", "0,0"],
+        ["unicycle", "--system", "slider", "--x0", "0,0,0"],
+    ):
         result = runner.invoke(main, ["simulate", *args])
         assert result.exit_code == 2, (args, result.output)
         assert "Traceback" not in result.output

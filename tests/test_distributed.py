@@ -5,23 +5,23 @@ import os
 import signal
 
 import pytest
+from _quiet import quiet
 from click.testing import CliRunner
+from test_streaming import assert_same_result
+from test_sweep_real import GRID
+from test_sweep_spec import write
 
 from stabjax.cli import main
 from stabjax.sweep import open_result, partial_path, sweep_to_file
 from stabjax.sweep.distributed import local_cluster
 
-from test_streaming import assert_same_result
-from test_sweep_real import GRID
-from _quiet import quiet
-from test_sweep_spec import write
-
 distributed = pytest.importorskip("distributed")
 
 #: a unicycle grid of 2 x 25 trajectories in 10 chunks of one row, each long enough (a few tenths of
 #: a second) for a worker to die while it holds some of them
-CHUNKED = GRID.replace("steps_per_half_period = 200", "steps_per_half_period = 400").replace("chunk_size = 7", "chunk_size = 5")
-
+CHUNKED = GRID.replace("steps_per_half_period = 200", "steps_per_half_period = 400").replace(
+    "chunk_size = 7", "chunk_size = 5"
+)
 
 
 @pytest.fixture(scope="module")
@@ -94,11 +94,13 @@ def test_cli_workers_and_scheduler(tmp_path, reference, client):
     assert result.exit_code == 0, result.output
     assert "dask: 2 worker(s), 2 thread(s) at tcp://" in result.output
     assert_same_result(reference, open_result(tmp_path / "cli.nc"))
-    both = CliRunner().invoke(main, ["sweep", str(spec), "-o", str(tmp_path / "x.nc"), "--workers", "2",
-                                     "--scheduler", address])
+    both = CliRunner().invoke(
+        main, ["sweep", str(spec), "-o", str(tmp_path / "x.nc"), "--workers", "2", "--scheduler", address]
+    )
     assert both.exit_code == 2 and "give one" in both.output
-    nobody = CliRunner().invoke(main, ["sweep", str(spec), "-o", str(tmp_path / "y.nc"), "--scheduler",
-                                       "tcp://127.0.0.1:9"])
+    nobody = CliRunner().invoke(
+        main, ["sweep", str(spec), "-o", str(tmp_path / "y.nc"), "--scheduler", "tcp://127.0.0.1:9"]
+    )
     assert nobody.exit_code == 2 and "no Dask scheduler answers there" in nobody.output
     assert "Traceback" not in nobody.output and not (tmp_path / "y.nc.partial").exists()
 

@@ -15,8 +15,13 @@ ROOT = Path(__file__).resolve().parent.parent
 def test_gpu_check_script_runs_here_and_reports_both_precisions(tmp_path):
     spec = write(tmp_path, TINY)
     out = tmp_path / "check"
-    done = subprocess.run(["bash", str(ROOT / "benchmarks" / "gpu_check.sh"), str(out), "256", str(spec)],
-                          env={**os.environ, "PYTHON": sys.executable}, capture_output=True, text=True, timeout=600)
+    done = subprocess.run(
+        ["bash", str(ROOT / "benchmarks" / "gpu_check.sh"), str(out), "256", str(spec)],
+        env={**os.environ, "PYTHON": sys.executable},
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
     report = json.loads((out / "gpu_check.json").read_text())
     rows = {row["dtype"]: row for row in report["throughput"]}

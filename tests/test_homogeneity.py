@@ -12,8 +12,8 @@ from hypothesis import strategies as st
 import stabjax
 from stabjax.cli import main
 from stabjax.homogeneity import closed_loop
-from stabjax.systems import resolve_system
 from stabjax.laws import LAWS, chain_of_integrators_law, default_law, slider_weights
+from stabjax.systems import resolve_system
 
 
 def test_dilate_and_norm_values():
@@ -140,7 +140,7 @@ def test_every_other_law_is_homogeneous_with_its_stated_degree(name):
     law = default_law(name)
     audit = stabjax.audit_law(law, n_samples=300)
     assert audit.is_homogeneous, str(audit)
-    for phase, stated in zip(audit.phases, law.homogeneity()):
+    for phase, stated in zip(audit.phases, law.homogeneity(), strict=False):
         assert phase.degree == pytest.approx(float(stated.degree), abs=1e-10)
 
 
@@ -176,17 +176,47 @@ LAW_STRATEGIES = {
     "di_desingularized": st.fixed_dictionaries(
         dict(kappa=negative_kappa, l=st.floats(1.0, 4.0), k1=st.floats(0.1, 10), k2=st.floats(0.1, 50))
     ),
-    "di_modified": st.floats(0.0, 0.8).flatmap(lambda nu: st.fixed_dictionaries(dict(
-        nu=st.just(nu), kappa=st.floats(-(1 - nu) / 2 * 0.95, -0.01), l=st.floats(1.0, 4.0),
-        k1=st.floats(0.1, 10), k2=st.floats(0.1, 50)))),
-    "unicycle": st.floats(0.0, 0.8).flatmap(lambda nu: st.fixed_dictionaries(dict(
-        T=st.floats(0.5, 5), nu=st.just(nu), kappa1=st.floats(-0.9, -0.05),
-        kappa2=st.floats(-(1 - nu) / 2 * 0.95, -0.01), l=st.floats(1.0, 4.0),
-        k1=st.floats(0.1, 10), k2=st.floats(0.1, 10), k3=st.floats(0.1, 50)))),
-    "slider_homogeneous": st.floats(0.0, 0.9).flatmap(lambda mu: st.fixed_dictionaries(dict(
-        T=st.floats(0.5, 5), kappa1=st.floats(-0.45, -0.02), kappa2=st.floats(-(1 - mu) / (2 * (2 - mu)) * 0.95, -0.01),
-        mu=st.just(mu), k1=st.floats(0.1, 10), k2=st.floats(0.1, 10), k3=st.floats(0.1, 10),
-        k4=st.floats(0.1, 10), k5=st.floats(0.1, 10), k6=st.floats(0.1, 10)))),
+    "di_modified": st.floats(0.0, 0.8).flatmap(
+        lambda nu: st.fixed_dictionaries(
+            dict(
+                nu=st.just(nu),
+                kappa=st.floats(-(1 - nu) / 2 * 0.95, -0.01),
+                l=st.floats(1.0, 4.0),
+                k1=st.floats(0.1, 10),
+                k2=st.floats(0.1, 50),
+            )
+        )
+    ),
+    "unicycle": st.floats(0.0, 0.8).flatmap(
+        lambda nu: st.fixed_dictionaries(
+            dict(
+                T=st.floats(0.5, 5),
+                nu=st.just(nu),
+                kappa1=st.floats(-0.9, -0.05),
+                kappa2=st.floats(-(1 - nu) / 2 * 0.95, -0.01),
+                l=st.floats(1.0, 4.0),
+                k1=st.floats(0.1, 10),
+                k2=st.floats(0.1, 10),
+                k3=st.floats(0.1, 50),
+            )
+        )
+    ),
+    "slider_homogeneous": st.floats(0.0, 0.9).flatmap(
+        lambda mu: st.fixed_dictionaries(
+            dict(
+                T=st.floats(0.5, 5),
+                kappa1=st.floats(-0.45, -0.02),
+                kappa2=st.floats(-(1 - mu) / (2 * (2 - mu)) * 0.95, -0.01),
+                mu=st.just(mu),
+                k1=st.floats(0.1, 10),
+                k2=st.floats(0.1, 10),
+                k3=st.floats(0.1, 10),
+                k4=st.floats(0.1, 10),
+                k5=st.floats(0.1, 10),
+                k6=st.floats(0.1, 10),
+            )
+        )
+    ),
 }
 
 
@@ -230,8 +260,13 @@ def test_homogeneity_property_slider_as_written_phase_2_only():
 
 def test_homogeneity_property_backstepping_chains():
     @settings(max_examples=25, deadline=None)
-    @given(kappa=st.floats(-0.3, -0.02), gains=st.tuples(*[st.floats(0.1, 10)] * 3),
-           ls=st.tuples(st.floats(1.0, 4.0), st.floats(1.0, 4.0)), x=st.tuples(*[component] * 3), lam=lam_strategy)
+    @given(
+        kappa=st.floats(-0.3, -0.02),
+        gains=st.tuples(*[st.floats(0.1, 10)] * 3),
+        ls=st.tuples(st.floats(1.0, 4.0), st.floats(1.0, 4.0)),
+        x=st.tuples(*[component] * 3),
+        lam=lam_strategy,
+    )
     def check(kappa, gains, ls, x, lam):
         law = chain_of_integrators_law(kappa, gains, ls)
         _check_dilation_identity(law, resolve_system(law, homogeneous=True), [0], x, lam)
@@ -250,21 +285,25 @@ def test_cli_audit_of_the_slider_reports_phase_1_not_homogeneous():
 
 
 def test_cli_audit_with_params_and_system():
-    result = CliRunner().invoke(main, ["audit", "di_modified", "--param", "nu=0.5", "-p", "kappa=-0.2",
-                                       "--samples", "100"])
+    result = CliRunner().invoke(
+        main, ["audit", "di_modified", "--param", "nu=0.5", "-p", "kappa=-0.2", "--samples", "100"]
+    )
     assert result.exit_code == 0, result.output
     assert "weights r = (1, 0.3)" in result.output and "homogeneous of degree -0.2" in result.output
     assert "k2 = 5 > h(l, κ, ν, k1)" in result.output
 
 
-@pytest.mark.parametrize("args, fragment", [
-    (["audit", "boat"], "unknown law 'boat'"),
-    (["audit", "di_g1", "-p", "kk=1"], "unknown parameter(s) ['kk']"),
-    (["audit", "di_g1", "-p", "k1"], "expected name=value"),
-    (["audit", "di_g1", "-p", "k1=abc"], "--param k1: 'abc' is not a number"),
-    (["audit", "di_g1", "-p", "kappa=-0.7"], "kappa = -0.7 violates 1+2κ > 0"),
-    (["audit", "di_g1", "boat"], "unknown system 'boat'"),
-])
+@pytest.mark.parametrize(
+    "args, fragment",
+    [
+        (["audit", "boat"], "unknown law 'boat'"),
+        (["audit", "di_g1", "-p", "kk=1"], "unknown parameter(s) ['kk']"),
+        (["audit", "di_g1", "-p", "k1"], "expected name=value"),
+        (["audit", "di_g1", "-p", "k1=abc"], "--param k1: 'abc' is not a number"),
+        (["audit", "di_g1", "-p", "kappa=-0.7"], "kappa = -0.7 violates 1+2κ > 0"),
+        (["audit", "di_g1", "boat"], "unknown system 'boat'"),
+    ],
+)
 def test_cli_usage_errors(args, fragment):
     result = CliRunner().invoke(main, args)
     assert result.exit_code == 2, result.output
@@ -296,9 +335,13 @@ def _stated(name, p):
 
 
 OTHER_PARAMETERS = dict(
-    integrator_power=dict(kappa=-0.3), di_g1=dict(kappa=-0.4), di_g2=dict(kappa=-0.1),
-    di_desingularized=dict(kappa=-0.35), di_modified=dict(nu=0.6, kappa=-0.15),
-    unicycle=dict(nu=0.2, kappa1=-0.3, kappa2=-0.3), slider=dict(kappa1=-0.4, kappa2=-0.05, mu=0.3),
+    integrator_power=dict(kappa=-0.3),
+    di_g1=dict(kappa=-0.4),
+    di_g2=dict(kappa=-0.1),
+    di_desingularized=dict(kappa=-0.35),
+    di_modified=dict(nu=0.6, kappa=-0.15),
+    unicycle=dict(nu=0.2, kappa1=-0.3, kappa2=-0.3),
+    slider=dict(kappa1=-0.4, kappa2=-0.05, mu=0.3),
     slider_homogeneous=dict(kappa1=-0.1, kappa2=-0.15, mu=0.2),
 )
 
@@ -311,7 +354,7 @@ def test_stated_weights_and_degrees_are_the_papers(name, which):
     stated = _stated(name, parameters)
     phases = law.homogeneity()
     assert len(phases) == len(stated)
-    for phase, (weights, degree) in zip(phases, stated):
+    for phase, (weights, degree) in zip(phases, stated, strict=False):
         assert float(phase.degree) == pytest.approx(degree, abs=1e-12)
         for index, weight in weights.items():
             assert float(phase.weights[index]) == pytest.approx(weight, abs=1e-12), (name, index)

@@ -111,8 +111,16 @@ def test_periodic_law_selects_the_phase_by_time(name, rng):
     phase_1 = np.stack(hand(name, x, 0, params), -1)
     phase_2 = np.stack(hand(name, x, 1, params), -1)
     # [kT, kT + T/2] is phase 1, (kT + T/2, (k+1)T) phase 2 (u1u2_unicycle_en0_fast4)
-    for t, expected in [(0.0, phase_1), (0.3 * T, phase_1), (0.5 * T, phase_1), (0.51 * T, phase_2),
-                        (0.99 * T, phase_2), (T, phase_1), (2.2 * T, phase_1), (3.7 * T, phase_2)]:
+    for t, expected in [
+        (0.0, phase_1),
+        (0.3 * T, phase_1),
+        (0.5 * T, phase_1),
+        (0.51 * T, phase_2),
+        (0.99 * T, phase_2),
+        (T, phase_1),
+        (2.2 * T, phase_1),
+        (3.7 * T, phase_2),
+    ]:
         np.testing.assert_allclose(law(t, x), expected, rtol=1e-11, err_msg=f"t = {t}")
     assert law.period == T and law.phase_fractions() == (0.5, 0.5)
 

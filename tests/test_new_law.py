@@ -107,5 +107,6 @@ def test_a_law_in_a_new_module_is_found_everywhere(new_law, tmp_path):
 
 def test_a_taken_law_name_is_refused():
     with pytest.raises(ValueError, match="law name 'unicycle' is taken"):
+
         class Other(stabjax.laws.UnicycleLaw):  # noqa: F841
             law_name = "unicycle"

@@ -39,8 +39,9 @@ def test_unicycle_small_states_settle_by_T(rng):
     x0 = rng.uniform(-0.1, 0.1, size=(16, 3))
     for system in (systems.unicycle_approx(), systems.unicycle()):
         # semi-implicit Euler: RK4 would need h*k3 << 1 to stay off its 2-cycle (tests/test_stiff.py)
-        result = simulate(system, law, x0, periods=1, steps_per_half_period=1000,
-                          method="semi_implicit_euler", tol=1e-4)
+        result = simulate(
+            system, law, x0, periods=1, steps_per_half_period=1000, method="semi_implicit_euler", tol=1e-4
+        )
         assert np.all(result.converged), result.status
         assert np.all(result.settling_time_at_tol <= law.T)
         # x1 reaches 0 only in phase 2: most of the estimates to the origin say so (the ones
@@ -62,8 +63,9 @@ def test_slider_homogeneous_small_states_settle_by_2T(rng):
     x0 = rng.uniform(-1e-4, 1e-4, size=(3, 6))
     for system in (systems.slider_approx(), systems.slider()):
         # every coordinate below 1e-5 (max-norm): x6 sits on a numerical floor ~2e6 h^3, 8e-7 here
-        result = simulate(system, law, x0, periods=2, steps_per_half_period=8000,
-                          method="semi_implicit_euler", norm="max", tol=1e-5)
+        result = simulate(
+            system, law, x0, periods=2, steps_per_half_period=8000, method="semi_implicit_euler", norm="max", tol=1e-5
+        )
         assert np.all(result.converged), result.status
         assert np.all(result.settling_time_at_tol <= 2 * law.T)
 

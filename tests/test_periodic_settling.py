@@ -5,11 +5,10 @@ import warnings
 
 import numpy as np
 import pytest
+from _unicycle_reference import reference_settling_times, sliding_settling_times
 
 from stabjax import laws, simulate, systems
 from stabjax.integrators import SemiImplicitEuler
-
-from _unicycle_reference import reference_settling_times, sliding_settling_times
 
 # the paper's planned figure (fig:simu1): T = 2, ν = 0.5, κ1 = -0.5, κ2 = -0.1, l = 3, k1 = 10, k2 = k3 = 5
 PAPER = dict(T=2.0, nu=0.5, kappa1=-0.5, kappa2=-0.1, l=3.0, k1=10.0, k2=5.0, k3=5.0)
@@ -23,8 +22,16 @@ def paper_point():
     x0 = np.random.default_rng(1).uniform(-0.2, 0.2, size=(24, 3))
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        result = simulate(systems.unicycle(), laws.unicycle(**PAPER), x0, periods=5, steps_per_half_period=500,
-                          method="semi_implicit_euler", tol=TOL, certify=True)
+        result = simulate(
+            systems.unicycle(),
+            laws.unicycle(**PAPER),
+            x0,
+            periods=5,
+            steps_per_half_period=500,
+            method="semi_implicit_euler",
+            tol=TOL,
+            certify=True,
+        )
     # numpy RK4 at a step 8x finer, the exact phase-2 tail of x1 (tests/_unicycle_reference.py)
     reference = reference_settling_times(PAPER, x0, periods=5, steps_per_half_period=8 * 500, depth=DEPTH)
     return x0, result, reference
@@ -67,10 +74,19 @@ def stiff_point():
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         # two periods: the settling (by T) must not move when the horizon is longer
-        runs = {components: simulate(systems.unicycle_approx(), laws.unicycle(**STIFF), x0, periods=2,
-                                     steps_per_half_period=1000, method=SemiImplicitEuler(components=components),
-                                     tol=TOL, certify=True)
-                for components in ("declared", "actuated")}
+        runs = {
+            components: simulate(
+                systems.unicycle_approx(),
+                laws.unicycle(**STIFF),
+                x0,
+                periods=2,
+                steps_per_half_period=1000,
+                method=SemiImplicitEuler(components=components),
+                tol=TOL,
+                certify=True,
+            )
+            for components in ("declared", "actuated")
+        }
     return x0, runs["declared"], sliding_settling_times(STIFF, x0), runs["actuated"]
 
 
@@ -115,14 +131,20 @@ def test_a_longer_horizon_does_not_move_the_settling_time():
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         for periods in (3, 6):
-            runs[periods] = simulate(systems.unicycle(), laws.unicycle(**PAPER), x0, periods=periods,
-                                     steps_per_half_period=200, method="rk4", tol=1e-6)
+            runs[periods] = simulate(
+                systems.unicycle(),
+                laws.unicycle(**PAPER),
+                x0,
+                periods=periods,
+                steps_per_half_period=200,
+                method="rk4",
+                tol=1e-6,
+            )
     short, long = runs[3], runs[6]
     settled_early = short.converged & (short.settling_time < 5.5)
     assert settled_early.sum() >= 10
     assert np.all(long.converged[settled_early])
-    np.testing.assert_allclose(long.settling_time[settled_early], short.settling_time[settled_early],
-                               atol=1e-9, rtol=0)
+    np.testing.assert_allclose(long.settling_time[settled_early], short.settling_time[settled_early], atol=1e-9, rtol=0)
     reexcited = long.reexcited == 1
     assert reexcited.any()  # measured: 8 of 60
     # re-excited: the ball is left again after the arrival, so "stays settled from" comes later
@@ -136,11 +158,26 @@ def test_the_refined_floor_tells_a_held_residual_from_the_steps():
     # stiff point is the step's: it falls as h^5 in ρ̄ (ratio 1/32)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        held = simulate(systems.unicycle(), laws.unicycle(**{**STIFF, "kappa2": -0.1, "k2": 2.0, "k3": 30.0}),
-                        np.array([[0.00163202, -0.00037211, -0.06589034]]), periods=1, steps_per_half_period=2000,
-                        method="semi_implicit_euler", tol=TOL, certify=True)
-        numerical = simulate(systems.unicycle_approx(), laws.unicycle(**STIFF), np.array([[0.0, 0.0, 0.1]]),
-                             periods=1, dt=1e-4, method="rk4", tol=TOL, certify=True)
+        held = simulate(
+            systems.unicycle(),
+            laws.unicycle(**{**STIFF, "kappa2": -0.1, "k2": 2.0, "k3": 30.0}),
+            np.array([[0.00163202, -0.00037211, -0.06589034]]),
+            periods=1,
+            steps_per_half_period=2000,
+            method="semi_implicit_euler",
+            tol=TOL,
+            certify=True,
+        )
+        numerical = simulate(
+            systems.unicycle_approx(),
+            laws.unicycle(**STIFF),
+            np.array([[0.0, 0.0, 0.1]]),
+            periods=1,
+            dt=1e-4,
+            method="rk4",
+            tol=TOL,
+            certify=True,
+        )
     assert abs(held.final_state[0, 2]) > 5e-3 and held.floor[0] > TOL / 10
     assert held.floor_refined[0] / held.floor[0] > 0.9
     assert numerical.floor_refined[0] / numerical.floor[0] < 0.5

@@ -57,8 +57,12 @@ def grid_dataset(params, fixed, law, n=(11, 13), seed=0, certify=True):
             "x2": ("x2", x2, {"long_name": "initial x2", "units": "1"}),
             "x3": ("x3", x3, {"long_name": "initial x3", "units": "rad"}),
         },
-        attrs={"law": law, "ic_kind": "grid", "title": f"synthetic {law}",
-               "spec": json.dumps({"law": law, "parameters": fixed})},
+        attrs={
+            "law": law,
+            "ic_kind": "grid",
+            "title": f"synthetic {law}",
+            "spec": json.dumps({"law": law, "parameters": fixed}),
+        },
     )
     if certify:
         ds["certified"] = (dims, np.where(rng.random(shape) < 0.05, 0, 1).astype(np.int8))
@@ -83,8 +87,11 @@ def samples_dataset(k3_values, per_point=60, seed=1):
             "initial_state": (("sample", "state"), rng.uniform(-0.2, 0.2, (per_point, 3))),
         },
         coords={"k3": param_coord("k3", k3), "state": ["x1", "x2", "x3"]},
-        attrs={"law": "unicycle", "ic_kind": "samples",
-               "spec": json.dumps({"law": "unicycle", "parameters": {**UNICYCLE_FIXED, "k2": 5.0}})},
+        attrs={
+            "law": "unicycle",
+            "ic_kind": "samples",
+            "spec": json.dumps({"law": "unicycle", "parameters": {**UNICYCLE_FIXED, "k2": 5.0}}),
+        },
     )
     return ds
 
@@ -112,6 +119,7 @@ def colorbar_labels(fig):
 
 
 # --- basin map --------------------------------------------------------------------------
+
 
 def test_basin_map_shows_each_outcome_in_its_colour_and_says_what_it_selected():
     ds = grid_dataset({"k2": [2.0, 5.0], "k3": [100.0, 300.0]}, UNICYCLE_FIXED, "unicycle")
@@ -147,6 +155,7 @@ def test_selection_errors_name_the_parameter():
 
 # --- settling time against a parameter --------------------------------------------------
 
+
 def test_settling_curve_median_band_and_theorem_boundary():
     k3 = np.geomspace(20.0, 2000.0, 9)
     ds = samples_dataset(k3)
@@ -161,8 +170,14 @@ def test_settling_curve_median_band_and_theorem_boundary():
     np.testing.assert_allclose(median_line.get_xdata(), k3)
     # the boundary of k3 > h(l, κ2, ν, k2) sits at h(3, -0.1, 0.5, 5) ≈ 202.4 (fine grid of 2001 points)
     bound = h_paper(3.0, -0.1, 0.5, 5.0)
-    verticals = [line.get_xdata()[0] for line in ax.get_lines() if line.get_label() == "_child" or
-                 np.ndim(line.get_xdata()) and len(line.get_xdata()) == 2 and line.get_xdata()[0] == line.get_xdata()[1]]
+    verticals = [
+        line.get_xdata()[0]
+        for line in ax.get_lines()
+        if line.get_label() == "_child"
+        or np.ndim(line.get_xdata())
+        and len(line.get_xdata()) == 2
+        and line.get_xdata()[0] == line.get_xdata()[1]
+    ]
     assert any(abs(v / bound - 1) < 0.005 for v in verticals)
     twin = fig.axes[1]
     assert twin.get_ylabel() == "fraction converged [1]"
@@ -183,6 +198,7 @@ def test_settling_curve_falls_back_to_theory_holds_without_spec():
 
 # --- basin fraction over two parameters -------------------------------------------------
 
+
 def test_fraction_map_values_confidence_and_unicycle_boundary():
     k2 = np.array([1.0, 2.0, 4.0, 8.0])
     k3 = np.array([50.0, 100.0, 200.0, 400.0, 800.0])
@@ -198,8 +214,11 @@ def test_fraction_map_values_confidence_and_unicycle_boundary():
     expected = ds["converged"].mean(("x2", "x3")).transpose("k3", "k2").values
     np.testing.assert_allclose(np.asarray(mesh.get_array()).reshape(expected.shape), expected)
     # every vertex of the drawn boundary satisfies k3 = h(l, κ2, ν, k2)
-    contour = next(c for c in ax.collections if hasattr(c, "get_paths") and type(c).__name__ in
-                   ("QuadContourSet", "ContourSet") and not c.filled)
+    contour = next(
+        c
+        for c in ax.collections
+        if hasattr(c, "get_paths") and type(c).__name__ in ("QuadContourSet", "ContourSet") and not c.filled
+    )
     vertices = np.concatenate([p.vertices for p in contour.get_paths() if len(p.vertices)])
     assert len(vertices) > 10
     np.testing.assert_allclose(vertices[:, 1], h_paper(3.0, -0.1, 0.5, vertices[:, 0]), rtol=0.02)
@@ -252,7 +271,7 @@ def test_fraction_map_draws_slider_k4_bound():
     contour = next(c for c in ax.collections if type(c).__name__ in ("QuadContourSet", "ContourSet") and not c.filled)
     vertices = np.concatenate([p.vertices for p in contour.get_paths() if len(p.vertices)])
     # condition-k4: k4 = 2^{-2κ2} k3^{1/(1+κ2)}, κ2 = -0.1
-    np.testing.assert_allclose(vertices[:, 1], 2 ** 0.2 * vertices[:, 0] ** (1 / 0.9), rtol=0.02)
+    np.testing.assert_allclose(vertices[:, 1], 2**0.2 * vertices[:, 0] ** (1 / 0.9), rtol=0.02)
 
 
 def test_wilson_interval_known_values():
@@ -267,6 +286,7 @@ def test_wilson_interval_known_values():
 
 # --- trajectories -----------------------------------------------------------------------
 
+
 class FakeTrajectory:
     def __init__(self, t, x, u, phase):
         self.t, self.x, self.u, self.phase = t, x, u, phase
@@ -280,8 +300,13 @@ def test_trajectory_plot_from_exact_solution():
     x = (np.sign(x0)[:, None] * root**2)[..., None]
     u = -np.sign(x) * np.sqrt(np.abs(x))
     phase = ((t % 1.0) > 0.5).astype(np.int8)
-    fig = plots.trajectory_plot({"exact": FakeTrajectory(t, x, u, phase)}, weights=(1.0,), tol=1e-6,
-                                title="exact", ic_labels=["x0 = 1", "x0 = -0.5"])
+    fig = plots.trajectory_plot(
+        {"exact": FakeTrajectory(t, x, u, phase)},
+        weights=(1.0,),
+        tol=1e-6,
+        title="exact",
+        ic_labels=["x0 = 1", "x0 = -0.5"],
+    )
     assert_not_blank(fig)
     state_ax, control_ax, norm_ax = fig.axes[:3]
     assert state_ax.get_ylabel() == "x1 [1]" and control_ax.get_ylabel() == "u1 [1]"
@@ -308,8 +333,10 @@ def test_trajectory_plot_of_the_real_unicycle():
 
     law = LAWS["unicycle"](T=1.0, nu=0.5, kappa1=-0.5, kappa2=-0.1, l=3, k1=10, k2=5, k3=300)
     x0 = np.array([[0.05, 0.05, 0.0], [-0.05, 0.02, 0.05]])
-    runs = {name: stabjax.trajectory(SYSTEMS[name](), law, x0, periods=1, steps_per_half_period=100)
-            for name in ("unicycle", "unicycle_approx")}
+    runs = {
+        name: stabjax.trajectory(SYSTEMS[name](), law, x0, periods=1, steps_per_half_period=100)
+        for name in ("unicycle", "unicycle_approx")
+    }
     fig = plots.trajectory_plot(runs, law=law, system=SYSTEMS["unicycle"]())
     assert_not_blank(fig)
     labels = [t.get_text() for t in fig.legends[0].get_texts()]
@@ -318,6 +345,7 @@ def test_trajectory_plot_of_the_real_unicycle():
 
 
 # --- kind choice and the command line ----------------------------------------------------
+
 
 def test_choose_kind():
     grid2 = grid_dataset({"k2": [1.0, 2.0], "k3": [100.0, 200.0]}, UNICYCLE_FIXED, "unicycle")

@@ -28,6 +28,7 @@ def _spow(x, p):
 
 def _bisection_root(A, H, inner, target, outer, halvings=200):
     """Root of z + H{{z}^l - X}^q = A by bisection in z on [A, explicit step] (numpy, no transformation)."""
+
     def g(z):
         return z + H * _spow(_spow(z, inner) - target, outer) - A
 
@@ -123,7 +124,8 @@ def test_component_falls_back_to_explicit_where_the_input_gain_changes_sign():
     assert float(z) == pytest.approx(x + h * (-0.5) * (-2.0 * x**0.5), rel=1e-14)
     # a control independent of its component: the explicit value with the updated others
     assert float(power_gap_component(0.1, 2.0, independent_of_component(jnp.asarray(0.7)), jnp.asarray(x), h)) == (
-        pytest.approx(x + h * (0.1 + 2.0 * 0.7), rel=1e-15))
+        pytest.approx(x + h * (0.1 + 2.0 * 0.7), rel=1e-15)
+    )
 
 
 def _law_cases():
@@ -141,7 +143,7 @@ def _law_cases():
 def test_control_forms_reproduce_the_feedback_and_ignore_their_component(law, system):
     rng = np.random.default_rng(1)
     x = jnp.asarray(rng.uniform(-0.3, 0.3, (64, system.n_states)))
-    for phase, (feedback, forms) in enumerate(zip(law.phase_feedbacks(), law.phase_control_forms())):
+    for phase, (feedback, forms) in enumerate(zip(law.phase_feedbacks(), law.phase_control_forms(), strict=False)):
         u = feedback(x)
         for j, c in system.implicit_pairs:
             declared = forms(x, j)
@@ -150,27 +152,45 @@ def test_control_forms_reproduce_the_feedback_and_ignore_their_component(law, sy
             # the form is computed from the other components and the sign of x_j: moving x_j on its
             # side changes none of its fields
             moved = x.at[:, j].multiply(jnp.asarray(rng.uniform(0.2, 3.0, 64)))
-            for field, again in zip(declared[c], forms(moved, j)[c]):
+            for field, again in zip(declared[c], forms(moved, j)[c], strict=False):
                 np.testing.assert_array_equal(np.broadcast_to(field, (64,)), np.broadcast_to(again, (64,)))
     actuation = system.actuation(x)
     for phase, feedback in enumerate(law.phase_feedbacks()):
         closed_loop = phase_fields(system, law)[phase]
         for k, (j, c) in enumerate(system.implicit_pairs):
             drift, input_gain = actuation[k]
-            np.testing.assert_allclose(drift + input_gain * feedback(x)[:, c], jax.vmap(closed_loop)(x)[:, j],
-                                       rtol=1e-13, atol=1e-15)
+            np.testing.assert_allclose(
+                drift + input_gain * feedback(x)[:, c], jax.vmap(closed_loop)(x)[:, j], rtol=1e-13, atol=1e-15
+            )
 
 
 SIMULATIONS = {
-    "unicycle stiff": (laws.unicycle(T=2.0, nu=0.5, kappa1=-0.5, kappa2=-0.2, l=4.0, k1=10.0, k2=5.0, k3=1200.0),
-                       systems.unicycle_approx(), 0.1, dict(periods=1, steps_per_half_period=1000)),
-    "unicycle paper figure": (laws.unicycle(T=2.0, nu=0.5, kappa1=-0.5, kappa2=-0.1, l=3.0, k1=10.0, k2=5.0, k3=5.0),
-                              systems.unicycle(), 0.2, dict(periods=3, steps_per_half_period=500)),
-    "slider variant": (laws.slider_homogeneous(T=2.0, kappa1=-0.25, kappa2=-0.1, mu=0.5, k1=4.0, k2=4.0, k3=4.0,
-                                               k4=12.0, k5=64.0, k6=128.0),
-                       systems.slider(), 1e-4, dict(periods=2, steps_per_half_period=4000)),
-    "di_desingularized": (laws.di_desingularized(kappa=-0.25, l=3.0, k1=1.0, k2=20.0), systems.double_integrator(),
-                          1.0, dict(t1=8.0, dt=1e-3)),
+    "unicycle stiff": (
+        laws.unicycle(T=2.0, nu=0.5, kappa1=-0.5, kappa2=-0.2, l=4.0, k1=10.0, k2=5.0, k3=1200.0),
+        systems.unicycle_approx(),
+        0.1,
+        dict(periods=1, steps_per_half_period=1000),
+    ),
+    "unicycle paper figure": (
+        laws.unicycle(T=2.0, nu=0.5, kappa1=-0.5, kappa2=-0.1, l=3.0, k1=10.0, k2=5.0, k3=5.0),
+        systems.unicycle(),
+        0.2,
+        dict(periods=3, steps_per_half_period=500),
+    ),
+    "slider variant": (
+        laws.slider_homogeneous(
+            T=2.0, kappa1=-0.25, kappa2=-0.1, mu=0.5, k1=4.0, k2=4.0, k3=4.0, k4=12.0, k5=64.0, k6=128.0
+        ),
+        systems.slider(),
+        1e-4,
+        dict(periods=2, steps_per_half_period=4000),
+    ),
+    "di_desingularized": (
+        laws.di_desingularized(kappa=-0.25, l=3.0, k1=1.0, k2=20.0),
+        systems.double_integrator(),
+        1.0,
+        dict(t1=8.0, dt=1e-3),
+    ),
     "di_g1": (laws.di_g1(kappa=-0.25, k1=1.0, k2=1.5), systems.double_integrator(), 1.0, dict(t1=12.0, dt=1e-3)),
 }
 
@@ -184,8 +204,9 @@ def test_simulations_agree_with_bisection(case):
         # the same scheme (implicit in the actuated components) with the two solvers
         implicit = tuple(j for j, _ in system.actuated)
         newton = stabjax.simulate(system, law, x0, method=SemiImplicitEuler(implicit), tol=1e-4, **options)
-        bisection = stabjax.simulate(system, law, x0, method=SemiImplicitEuler(implicit, solver="bisection"),
-                                     tol=1e-4, **options)
+        bisection = stabjax.simulate(
+            system, law, x0, method=SemiImplicitEuler(implicit, solver="bisection"), tol=1e-4, **options
+        )
     np.testing.assert_array_equal(newton.status, bisection.status)
     both = np.isfinite(newton.settling_time) & np.isfinite(bisection.settling_time)
     assert np.array_equal(np.isfinite(newton.settling_time), np.isfinite(bisection.settling_time))

@@ -1,16 +1,14 @@
 """Adaptive refinement of a grid slice against the uniform map at the same effective resolution."""
 
-
 import numpy as np
 import pytest
+from _quiet import quiet
+from test_streaming import assert_same_result
+from test_sweep_spec import write
 
 import stabjax
 from stabjax.sweep import sweep_to_file
 from stabjax.sweep.refine import differs
-
-from test_streaming import assert_same_result
-from _quiet import quiet
-from test_sweep_spec import write
 
 SLICE = """
 system = "unicycle"
@@ -41,7 +39,6 @@ quantiles = [0.5]
 """
 
 
-
 @pytest.fixture(scope="module")
 def refined(tmp_path_factory):
     folder = tmp_path_factory.mktemp("refine")
@@ -56,8 +53,16 @@ def test_refined_map_against_the_uniform_map(refined):
     np.testing.assert_allclose(ds["x2"].values, -0.3 + (np.arange(48) + 0.5) * 0.6 / 48, rtol=0, atol=1e-15)
     law = stabjax.laws.unicycle(T=2.0, nu=0.5, kappa1=-0.5, kappa2=-0.1, l=3.0, k1=10.0, k2=5.0, k3=5.0)
     x0 = ds["initial_state"].values.reshape(-1, 3)
-    uniform = quiet(stabjax.simulate, stabjax.systems.unicycle(), law, x0, periods=4, steps_per_half_period=100,
-                     method="semi_implicit_euler", tol=1e-4)
+    uniform = quiet(
+        stabjax.simulate,
+        stabjax.systems.unicycle(),
+        law,
+        x0,
+        periods=4,
+        steps_per_half_period=100,
+        method="semi_implicit_euler",
+        tol=1e-4,
+    )
     status, times = uniform.status.reshape(48, 48), uniform.settling_time.reshape(48, 48)
     level = ds["refinement_level"].values
     finest = level == 2
@@ -69,7 +74,11 @@ def test_refined_map_against_the_uniform_map(refined):
     n_simulated = int(ds.attrs["n_simulated"])
     assert n_simulated == int(ds["n_simulated"].values)
     # 144 coarse cells, the level-1 children (each 4 fine cells, some split again) and the level-2 cells
-    assert 144 + np.sum(level == 1) // 4 + np.sum(level == 2) <= n_simulated <= 144 + np.sum(level >= 1) // 4 + np.sum(level == 2)
+    assert (
+        144 + np.sum(level == 1) // 4 + np.sum(level == 2)
+        <= n_simulated
+        <= 144 + np.sum(level >= 1) // 4 + np.sum(level == 2)
+    )
     # measured: 57 % of the uniform map's trajectories, no status and 0.09 % of settling periods differ
     # (from 8 x 8 coarse cells instead, a region of 8.6 % whose period differs hides inside the cells)
     assert n_simulated < 0.7 * 48 * 48
@@ -94,6 +103,7 @@ def test_refined_zarr_equals_refined_netcdf_and_resumes(refined, tmp_path):
     ds, spec, _ = refined
     out = tmp_path / "refined.zarr"
     assert_same_result(ds, quiet(sweep_to_file, spec, out).load())
+
     # interrupted after its (only) point, the partial directory holds each level; a rerun loads them
     def stop(point):
         raise KeyboardInterrupt

@@ -1,23 +1,22 @@
 """Sequential sampling: states drawn in batches until the basin fraction's Wilson interval is narrow."""
 
-
 import numpy as np
 import pytest
+from _quiet import quiet
+from test_streaming import assert_same_result
+from test_sweep_cli import TINY
+from test_sweep_spec import write
 
 from stabjax.sweep import open_result, sweep_to_file
 from stabjax.sweep.sequential import halfwidth
 
-from test_streaming import assert_same_result
-from test_sweep_cli import TINY
-from _quiet import quiet
-from test_sweep_spec import write
-
 # ẋ = -k{x}^{1/2} enters the tolerance ball |x| <= tol = 1e-3 at 2(|x0|^{1/2} - tol^{1/2})/k, within
 # t1 = 3 iff |x0| <= (3k/2 + tol^{1/2})^2: the exact basin fraction of x0 uniform in [-1, 1] is
 # min(1, (3k/2 + tol^{1/2})^2) = 0.611, 0.868, 1 for k = 0.5, 0.6, 1
-SEQUENTIAL = TINY.replace("count = 40", "count = 4000").replace("k = [0.5, 1.0, 2.0]", "k = [0.5, 0.6, 1.0]") + \
-    "[measures]\nquantiles = [0.5]\nbasin_halfwidth = 0.03\nsampling_batch = 128\n"
-
+SEQUENTIAL = (
+    TINY.replace("count = 40", "count = 4000").replace("k = [0.5, 1.0, 2.0]", "k = [0.5, 0.6, 1.0]")
+    + "[measures]\nquantiles = [0.5]\nbasin_halfwidth = 0.03\nsampling_batch = 128\n"
+)
 
 
 @pytest.fixture(scope="module")
@@ -47,11 +46,14 @@ def test_each_point_samples_until_its_interval_is_narrow(sequential):
 
 def test_the_sampled_states_are_the_full_sample_s_first_rows(sequential, tmp_path):
     ds, _, _ = sequential
-    full = quiet(sweep_to_file, write(tmp_path, SEQUENTIAL.replace("basin_halfwidth = 0.03\n", "")), tmp_path / "full.nc")
+    full = quiet(
+        sweep_to_file, write(tmp_path, SEQUENTIAL.replace("basin_halfwidth = 0.03\n", "")), tmp_path / "full.nc"
+    )
     for index, count in enumerate(ds["n_sampled"].values):
         np.testing.assert_array_equal(ds["status"].values[index, :count], full["status"].values[index, :count])
-        np.testing.assert_allclose(ds["settling_time"].values[index, :count],
-                                   full["settling_time"].values[index, :count], rtol=1e-12)
+        np.testing.assert_allclose(
+            ds["settling_time"].values[index, :count], full["settling_time"].values[index, :count], rtol=1e-12
+        )
 
 
 def test_sequential_zarr_equals_netcdf_and_resumes(sequential, tmp_path):
@@ -81,7 +83,9 @@ def test_sequential_zarr_equals_netcdf_and_resumes(sequential, tmp_path):
 def test_the_basin_map_draws_only_the_sampled_states(tmp_path):
     from stabjax import plots
 
-    spec = write(tmp_path, """
+    spec = write(
+        tmp_path,
+        """
 system = "double_integrator"
 law = "di_g2"
 [parameters]
@@ -101,7 +105,8 @@ tol = 1e-3
 [measures]
 basin_halfwidth = 0.05
 sampling_batch = 128
-""")
+""",
+    )
     ds = quiet(sweep_to_file, spec, tmp_path / "di.nc")
     n = int(ds["n_sampled"])
     assert 128 <= n < 2048

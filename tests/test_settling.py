@@ -63,13 +63,33 @@ def _di_fields():
     """Independent numpy transcriptions of FLDIBP, FLDIH, FLDI/FLDI1: field, weights, degree."""
 
     def g1(kappa, k1, k2):
-        return lambda x: np.array([x[1], -k1 * np_spow(x[0], 1 + 2 * kappa) - k2 * np_spow(x[1], (1 + 2 * kappa) / (1 + kappa))])
+        return lambda x: np.array(
+            [x[1], -k1 * np_spow(x[0], 1 + 2 * kappa) - k2 * np_spow(x[1], (1 + 2 * kappa) / (1 + kappa))]
+        )
 
     def g2(kappa, k1, k2):
-        return lambda x: np.array([x[1], -k2 * np_spow(np_spow(x[1], (1 - kappa) / (1 + kappa)) + k1 ** ((1 - kappa) / (1 + kappa)) * np_spow(x[0], 1 - kappa), (1 + 2 * kappa) / (1 - kappa))])
+        return lambda x: np.array(
+            [
+                x[1],
+                -k2
+                * np_spow(
+                    np_spow(x[1], (1 - kappa) / (1 + kappa))
+                    + k1 ** ((1 - kappa) / (1 + kappa)) * np_spow(x[0], 1 - kappa),
+                    (1 + 2 * kappa) / (1 - kappa),
+                ),
+            ]
+        )
 
     def desing(kappa, l, k1, k2):
-        return lambda x: np.array([x[1], -k2 * np_spow(np_spow(x[1], l) - np_spow(-k1 * np_spow(x[0], 1 + kappa), l), (1 + 2 * kappa) / (l * (1 + kappa)))])
+        return lambda x: np.array(
+            [
+                x[1],
+                -k2
+                * np_spow(
+                    np_spow(x[1], l) - np_spow(-k1 * np_spow(x[0], 1 + kappa), l), (1 + 2 * kappa) / (l * (1 + kappa))
+                ),
+            ]
+        )
 
     return {"di_g1": g1, "di_g2": g2, "di_desingularized": desing}
 
@@ -85,7 +105,9 @@ def reference_settling_time(field, weights, kappa, x0, shrink=1e-3):
         target = shrink * rho(x)
         event = lambda t, y: rho(y) - target
         event.terminal, event.direction = True, -1
-        sol = solve_ivp(lambda t, y: field(y), (0, 1e4), x, method="DOP853", rtol=1e-11, atol=1e-13 * rho(x), events=event)
+        sol = solve_ivp(
+            lambda t, y: field(y), (0, 1e4), x, method="DOP853", rtol=1e-11, atol=1e-13 * rho(x), events=event
+        )
         tau = sol.t_events[0][0]
         total += scale * tau
         x, scale = shrink ** (-r) * sol.y_events[0][0], scale * shrink ** (-kappa)
@@ -99,8 +121,9 @@ def _check_against_reference(name, x0):
     kappa = params["kappa"]
     field = _di_fields()[name](**params)
     reference = np.array([reference_settling_time(field, (1.0, 1 + kappa), kappa, x) for x in x0])
-    result = simulate(systems.double_integrator(), laws.LAWS[name](**params), x0,
-                      t1=float(np.ceil(1.5 * reference.max())), dt=1e-3)
+    result = simulate(
+        systems.double_integrator(), laws.LAWS[name](**params), x0, t1=float(np.ceil(1.5 * reference.max())), dt=1e-3
+    )
     relative = np.abs(result.settling_time - reference) / reference
     assert np.all(relative < 5e-3), relative
     assert np.all(np.abs(result.settling_time - reference) <= result.settling_time_error), relative
@@ -134,8 +157,9 @@ def test_kappa2_near_zero_on_the_slice_stays_within_the_horizon_with_an_honest_b
     # Extrapolating within the final descent's phase interval keeps the time inside it.
     law = laws.unicycle(T=2, nu=0.5, kappa1=-0.5, kappa2=-0.05, l=3, k1=10, k2=5, k3=5)
     x0 = np.array([[0.0, 0.15, -0.15], [0.0, -0.3, 0.15], [0.0, 0.3, 0.3]])
-    result = simulate(systems.unicycle(), law, x0, periods=4, steps_per_half_period=200,
-                      method="semi_implicit_euler", tol=1e-4)
+    result = simulate(
+        systems.unicycle(), law, x0, periods=4, steps_per_half_period=200, method="semi_implicit_euler", tol=1e-4
+    )
     settled = result.converged
     assert np.any(settled)
     assert np.all(result.settling_time[settled] <= 8.0)
@@ -165,6 +189,7 @@ def test_extrapolation_beyond_the_horizon_is_capped_and_flagged():
     uncapped = settling.settling_estimate(carry, levels, jnp.asarray(h))[1]
     assert float(uncapped) > horizon
 
+
 @pytest.mark.parametrize("name", ["di_g1", "di_desingularized"])
 def test_di_laws_one_state_against_dop853_reference(name):
     # the fast-suite share of the slow test above: the spiralling di_g1 and the desingularized law
@@ -193,7 +218,10 @@ def test_unicycle_fixed_step_against_reference_one_state():
     assert np.array_equal(fixed.status, reference.status) and np.all(fixed.converged)
     # semi-implicit Euler is first order: 2e-3 s at h = 2e-3 (docs/numerics.md); the bar covers it
     assert np.abs(fixed.settling_time - reference.settling_time)[0] < 5e-3
-    assert np.abs(fixed.settling_time - reference.settling_time)[0] <= fixed.settling_time_error[0] + reference.settling_time_error[0] + 5e-3
+    assert (
+        np.abs(fixed.settling_time - reference.settling_time)[0]
+        <= fixed.settling_time_error[0] + reference.settling_time_error[0] + 5e-3
+    )
 
 
 def test_the_unicycle_knows_its_tail_exponent_and_the_slider_does_not():

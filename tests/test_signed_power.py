@@ -14,8 +14,14 @@ EXTREMES = np.array([5e-324, 1e-310, 1e-300, 1e-30, 1.0, 1e30, 1e300, 1.7e308])
 def test_exact_values():
     # powers are evaluated as exp(a log|x|) (vectorized on XLA CPU): exact to a few ulp
     cases = [
-        (spow, 8.0, 1 / 3, 2.0), (spow, -8.0, 1 / 3, -2.0), (spow, -2.0, 2.0, -4.0), (spow, -3.0, 1.0, -3.0),
-        (spow, -0.25, 0.5, -0.5), (spow, 1e-6, 0.5, 1e-3), (abspow, -8.0, 2 / 3, 4.0), (abspow, -2.0, 3.0, 8.0),
+        (spow, 8.0, 1 / 3, 2.0),
+        (spow, -8.0, 1 / 3, -2.0),
+        (spow, -2.0, 2.0, -4.0),
+        (spow, -3.0, 1.0, -3.0),
+        (spow, -0.25, 0.5, -0.5),
+        (spow, 1e-6, 0.5, 1e-3),
+        (abspow, -8.0, 2 / 3, 4.0),
+        (abspow, -2.0, 3.0, 8.0),
         (abspow, 1e4, 1.5, 1e6),
     ]
     for f, x, a, expected in cases:
@@ -121,6 +127,8 @@ def test_constant_exponents_match_the_formula_and_the_traced_path(rng, a):
         traced_slope = jax.vmap(jax.grad(lambda y: f(y, traced)))(jnp.asarray(x))
         np.testing.assert_allclose(constant_slope, traced_slope, rtol=1e-13, atol=0)
     slope = np.abs(np.where(nonzero, x, 1.0)) ** (a - 1)
-    np.testing.assert_allclose(jax.vmap(jax.grad(lambda y: spow(y, a)))(jnp.asarray(x))[nonzero], (a * slope)[nonzero], rtol=1e-13)
+    np.testing.assert_allclose(
+        jax.vmap(jax.grad(lambda y: spow(y, a)))(jnp.asarray(x))[nonzero], (a * slope)[nonzero], rtol=1e-13
+    )
     assert spow(jnp.asarray(x, jnp.float32), a).dtype == jnp.float32
     assert abspow(jnp.asarray(x, jnp.float32), a).dtype == jnp.float32

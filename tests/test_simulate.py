@@ -23,8 +23,16 @@ def test_result_fields_shapes_and_metadata(rng):
     x0 = rng.uniform(-1, 1, size=(7, 2))
     law = laws.di_g2(kappa=-0.25, k1=1.0, k2=3.0)
     result = simulate(systems.double_integrator(), law, x0, t1=8.0, dt=2e-3)
-    for name in ("settling_time", "settling_time_error", "settling_time_at_tol", "converged", "status",
-                 "final_norm", "max_norm", "floor"):
+    for name in (
+        "settling_time",
+        "settling_time_error",
+        "settling_time_at_tol",
+        "converged",
+        "status",
+        "final_norm",
+        "max_norm",
+        "floor",
+    ):
         assert getattr(result, name).shape == (7,), name
     assert result.final_state.shape == (7, 2)
     assert result.status.dtype == np.int8 and result.converged.dtype == bool
@@ -53,8 +61,15 @@ def test_chunks_give_the_same_answer_as_one_call(rng):
     law = laws.integrator_power(kappa=-0.3, k=1.0)
     calls = []
     one = simulate(systems.integrator(), law, x0, t1=4.0, dt=1e-2, chunk_size=64)
-    many = simulate(systems.integrator(), law, x0, t1=4.0, dt=1e-2, chunk_size=8,
-                    progress=lambda done, total: calls.append((done, total)))
+    many = simulate(
+        systems.integrator(),
+        law,
+        x0,
+        t1=4.0,
+        dt=1e-2,
+        chunk_size=8,
+        progress=lambda done, total: calls.append((done, total)),
+    )
     assert np.array_equal(one.settling_time, many.settling_time)
     assert calls[-1] == (37, 37) and len(calls) == 5
     exact = _scalar_exact(0.7, 1.0, x0[:, 0])

@@ -38,16 +38,26 @@ def test_first_stage_of_the_variant_is_the_thmDI_double_integrator(rng):
     r4 = 1 + kappa2
     e4 = np.sign(x34[:, 1]) * np.abs(x34[:, 1]) ** (1 / r4) + TUNED["k3"] ** (1 / r4) * x34[:, 0]
     r5 = (r4 + kappa2) * (1 - TUNED["mu"])
-    np.testing.assert_allclose(as_written, -TUNED["k4"] * np.sign(e4) * np.abs(e4) ** (r5 * (1 + TUNED["mu"])),
-                               rtol=1e-10, atol=1e-300)
+    np.testing.assert_allclose(
+        as_written, -TUNED["k4"] * np.sign(e4) * np.abs(e4) ** (r5 * (1 + TUNED["mu"])), rtol=1e-10, atol=1e-300
+    )
     assert not np.allclose(as_written, expected, rtol=1e-2)
 
 
 def _settle(law, system, x0, steps_per_half_period, certify=False):
     # max-norm: the theorem's x(τ) = 0 in every coordinate (ρ̄ < 1e-6 would accept |x5| < 4e-3);
     # x5 chatters across 0 and holds x6 on a numerical floor ~2e6 h^3, hence h <= 1.25e-4
-    return simulate(system, law, x0, periods=2, steps_per_half_period=steps_per_half_period,
-                    method="semi_implicit_euler", norm="max", tol=1e-5, certify=certify)
+    return simulate(
+        system,
+        law,
+        x0,
+        periods=2,
+        steps_per_half_period=steps_per_half_period,
+        method="semi_implicit_euler",
+        norm="max",
+        tol=1e-5,
+        certify=certify,
+    )
 
 
 # the fast end-to-end claim (both systems, h = 1.25e-4) is tests/test_paper_claims.py::
@@ -69,8 +79,9 @@ def test_k6_below_K6_does_not_settle(rng):
     # the theorem's "k6 >= K6(k5)": at k5 = 64, k6 = 64 is not enough (x6 cannot follow x̄6)
     law = laws.slider_homogeneous(**dict(TUNED, k6=64.0))
     x0 = rng.uniform(-BOX, BOX, size=(6, 6))
-    result = simulate(systems.slider_approx(), law, x0, periods=2, steps_per_half_period=1000,
-                      method="semi_implicit_euler", tol=1e-6)
+    result = simulate(
+        systems.slider_approx(), law, x0, periods=2, steps_per_half_period=1000, method="semi_implicit_euler", tol=1e-6
+    )
     assert not np.any(result.converged)
     assert np.all(result.floor > 1.0)  # ρ̄ grows from ~1e-4: the loop is unstable, not slow
 
@@ -79,8 +90,9 @@ def test_k6_below_K6_does_not_settle(rng):
 def test_law_as_written_does_not_settle_at_the_tuned_gains(rng):
     law = laws.slider(**TUNED)
     x0 = rng.uniform(-BOX, BOX, size=(6, 6))
-    result = simulate(systems.slider_approx(), law, x0, periods=2, steps_per_half_period=1000,
-                      method="semi_implicit_euler", tol=1e-6)
+    result = simulate(
+        systems.slider_approx(), law, x0, periods=2, steps_per_half_period=1000, method="semi_implicit_euler", tol=1e-6
+    )
     assert not np.any(result.converged)
     assert np.all(result.floor > 1.0)
 
@@ -104,8 +116,9 @@ def test_exact_flow_settles_within_the_first_period(rng):
     # second period come from the numerical residual that phase 1 re-amplifies (x̄5 ∝ e4^{0.4})
     law = laws.slider_homogeneous(**TUNED)
     x0 = rng.uniform(-BOX, BOX, size=(3, 6))
-    traj = trajectory(systems.slider(), law, x0, periods=1, steps_per_half_period=8000,
-                      method="semi_implicit_euler", save_every=40)
+    traj = trajectory(
+        systems.slider(), law, x0, periods=1, steps_per_half_period=8000, method="semi_implicit_euler", save_every=40
+    )
     size = np.max(np.abs(traj.x), axis=-1)
     late_phase_2 = (traj.t > 0.95 * law.T) & (traj.t <= law.T)
     assert np.all(size[:, late_phase_2] < 1e-5)
@@ -119,9 +132,19 @@ def test_exact_flow_settles_within_the_first_period(rng):
 def test_default_gains_do_not_settle(rng):
     # the earlier defaults (k1, …, k6) = (1, 1.5, 1, 2, 4, 8): the (x3, x4) stage alone needs
     # ~2.3 s from the 1e-3 box, more than T/2 = 1
-    law = laws.slider_homogeneous(**{**laws.DEFAULT_PARAMETERS["slider_homogeneous"],
-                                     "k1": 1.0, "k2": 1.5, "k3": 1.0, "k4": 2.0, "k5": 4.0, "k6": 8.0})
+    law = laws.slider_homogeneous(
+        **{
+            **laws.DEFAULT_PARAMETERS["slider_homogeneous"],
+            "k1": 1.0,
+            "k2": 1.5,
+            "k3": 1.0,
+            "k4": 2.0,
+            "k5": 4.0,
+            "k6": 8.0,
+        }
+    )
     x0 = rng.uniform(-BOX, BOX, size=(6, 6))
-    result = simulate(systems.slider_approx(), law, x0, periods=2, steps_per_half_period=1000,
-                      method="semi_implicit_euler", tol=1e-6)
+    result = simulate(
+        systems.slider_approx(), law, x0, periods=2, steps_per_half_period=1000, method="semi_implicit_euler", tol=1e-6
+    )
     assert not np.any(result.converged)

@@ -2,10 +2,10 @@
 
 import warnings
 
+import _unicycle_reference as reference
 import numpy as np
 import pytest
 
-import _unicycle_reference as reference
 import stabjax
 from stabjax import laws, systems
 from stabjax.integrators import SemiImplicitEuler
@@ -37,8 +37,16 @@ def _run(t0, steps=400, **options):
         warnings.simplefilter("ignore")
         x1 = np.array([0.5, 0.04, 0.2])
         x0 = np.stack([x1, 0 * x1, 0 * x1], -1)
-        return x1, stabjax.simulate(systems.unicycle(), laws.unicycle(**LAW), x0, periods=2,
-                                    steps_per_half_period=steps, t0=t0, tol=1e-6, **{"method": "rk4", **options})
+        return x1, stabjax.simulate(
+            systems.unicycle(),
+            laws.unicycle(**LAW),
+            x0,
+            periods=2,
+            steps_per_half_period=steps,
+            t0=t0,
+            tol=1e-6,
+            **{"method": "rk4", **options},
+        )
 
 
 @pytest.mark.parametrize("t0", [0.0, 0.3, 1.0, 1.9, 2.3])
@@ -100,10 +108,10 @@ chunk_size = 7
 
 
 def test_a_t0_dimension_in_a_sweep_with_its_worst_case(tmp_path):
-    from stabjax.sweep import sweep_to_file
-
     from test_streaming import assert_same_result
     from test_sweep_spec import write
+
+    from stabjax.sweep import sweep_to_file
 
     spec = write(tmp_path, T0_SWEEP)
     with warnings.catch_warnings():
@@ -147,9 +155,17 @@ def test_a_start_inside_phase_2_measures_the_floor_after_the_last_switch():
     t0 = 1.25
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        result = stabjax.simulate(systems.unicycle_approx(), laws.unicycle(**STIFF), x0, t0=t0, periods=1,
-                                  steps_per_half_period=1000, method=SemiImplicitEuler(components="declared"),
-                                  tol=1e-4, certify=True)
+        result = stabjax.simulate(
+            systems.unicycle_approx(),
+            laws.unicycle(**STIFF),
+            x0,
+            t0=t0,
+            periods=1,
+            steps_per_half_period=1000,
+            method=SemiImplicitEuler(components="declared"),
+            tol=1e-4,
+            certify=True,
+        )
     # the rest of phase 2 by hand on the approximation: u2 = 0 holds x3, x1 reaches 0 (within
     # 2 |x1|^{1/2}/k1 <= 0.064 s < 0.75 s) and x2 moves by ∫ u1 x3 = -x1(t0) x3; then a period from 2.0
     at_period_start = np.stack([0 * x0[:, 0], x0[:, 1] - x0[:, 0] * x0[:, 2], x0[:, 2]], -1)
@@ -170,8 +186,17 @@ def test_a_start_late_in_phase_1_uses_the_laws_tail_exponent():
     x0 = np.random.default_rng(7).uniform(-0.05, 0.05, size=(24, 3))
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        result = stabjax.simulate(systems.unicycle(), laws.unicycle(**STIFF), x0, t0=0.25, periods=1,
-                                  steps_per_half_period=1000, method="semi_implicit_euler", tol=1e-4, certify=True)
+        result = stabjax.simulate(
+            systems.unicycle(),
+            laws.unicycle(**STIFF),
+            x0,
+            t0=0.25,
+            periods=1,
+            steps_per_half_period=1000,
+            method="semi_implicit_euler",
+            tol=1e-4,
+            certify=True,
+        )
     # the rest of phase 1 by numpy RK4 at h = 1e-5, then phase 2's x1 arrival exactly:
     # |x1|^{-κ1}/(-κ1 k1 cos x3) with x3 held (u2 = 0)
     x = x0.copy()

@@ -18,7 +18,9 @@ def _run(dt, method, norm="max", tol=None):
         warnings.simplefilter("always")
         result = simulate(systems.unicycle_approx(), law, x0, periods=1, dt=dt, method=method, norm=norm, tol=tol)
     # the chattering warning comes exactly when some trajectory is CHATTERING
-    assert any("stalled on a floor" in str(w.message) for w in caught) == bool(np.any(result.status == Status.CHATTERING))
+    assert any("stalled on a floor" in str(w.message) for w in caught) == bool(
+        np.any(result.status == Status.CHATTERING)
+    )
     return result
 
 

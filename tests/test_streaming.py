@@ -1,20 +1,18 @@
 """Zarr output that streams: box-shaped chunks, states made by range, exact streamed quantiles,
 and a store equal, variable for variable, to the file the in-memory path writes."""
 
-
 import numpy as np
 import pytest
 import xarray as xr
+from _quiet import quiet
+from test_sweep_real import GRID, RAYS
+from test_sweep_spec import write
 
 import stabjax.sweep.zarr_output as zarr_output
 from stabjax.sweep import load_spec, open_result, partial_path, plan_sweep, sweep_to_file
 from stabjax.sweep.initial_conditions import slice_grid, uniform_box
 from stabjax.sweep.layout import box_index, flat_boxes
 from stabjax.sweep.order_statistics import stream_quantiles
-
-from test_sweep_real import GRID, RAYS
-from _quiet import quiet
-from test_sweep_spec import write
 
 pytest.importorskip("zarr")
 
@@ -29,8 +27,9 @@ def assert_same_result(a: xr.Dataset, b: xr.Dataset):
         x, y = a[name], b[name]
         assert x.dims == y.dims and x.dtype == y.dtype, name
         np.testing.assert_array_equal(x.values, y.values, err_msg=name)
-        assert {k: np.asarray(v).tolist() for k, v in x.attrs.items()} == \
-               {k: np.asarray(v).tolist() for k, v in y.attrs.items()}, name
+        assert {k: np.asarray(v).tolist() for k, v in x.attrs.items()} == {
+            k: np.asarray(v).tolist() for k, v in y.attrs.items()
+        }, name
     for name in a.coords:
         np.testing.assert_array_equal(a[name].values, b[name].values, err_msg=name)
     strip = lambda attrs: {k: v for k, v in attrs.items() if k not in WHEN_AND_WHERE}  # noqa: E731
@@ -46,17 +45,21 @@ def test_stream_quantiles_equal_numpy_bit_for_bit(rng):
         if trial % 4 == 0:
             values = -values
         q = np.concatenate([[0.0, 1.0], rng.uniform(size=3)])
-        blocks = lambda: (values[i:i + 97] for i in range(0, n, 97))  # noqa: E731
+        blocks = lambda: (values[i : i + 97] for i in range(0, n, 97))  # noqa: E731
         np.testing.assert_array_equal(stream_quantiles(blocks, n, q), np.quantile(values, q))
     assert np.all(np.isnan(stream_quantiles(lambda: iter(()), 0, [0.5])))
 
 
-@pytest.mark.parametrize("shape, block", [((5000, 5000), 16384), ((7,), 3), ((3, 4, 5), 7), ((3, 4, 5), 25),
-                                          ((2, 3), 100), ((4, 1000), 999), ((), 5)])
+@pytest.mark.parametrize(
+    "shape, block",
+    [((5000, 5000), 16384), ((7,), 3), ((3, 4, 5), 7), ((3, 4, 5), 25), ((2, 3), 100), ((4, 1000), 999), ((), 5)],
+)
 def test_chunks_are_boxes_that_tile_the_layout(shape, block):
     ranges = flat_boxes(shape, block)
     assert ranges[0][0] == 0 and ranges[-1][1] == int(np.prod(shape))
-    assert all(a[1] == b[0] for a, b in zip(ranges, ranges[1:])) and all(b - a <= block for a, b in ranges)
+    assert all(a[1] == b[0] for a, b in zip(ranges, ranges[1:], strict=False)) and all(
+        b - a <= block for a, b in ranges
+    )
     covered = np.zeros(shape, int)
     for start, stop in ranges[:50]:
         box = box_index(shape, start, stop)
@@ -78,7 +81,6 @@ def test_states_made_by_range_equal_the_whole_sample():
     sample = np.random.default_rng(5).uniform([-1, -2, -3], [1, 2, 3], size=(1000, 3))
     np.testing.assert_array_equal(box.x0, sample)
     np.testing.assert_array_equal(box.rows(123, 456), sample[123:456])
-
 
 
 @pytest.mark.parametrize("text", [GRID, RAYS], ids=["grid-law-dimension-certify", "rays-bisection"])
@@ -110,9 +112,11 @@ def test_an_interrupted_stream_resumes_to_the_same_store(tmp_path):
 
 def test_a_streamed_plan_is_only_checked_for_a_chunk(tmp_path, monkeypatch):
     # 20 million states of a box: too much for memory as a NetCDF result on a small machine, fine streamed
-    text = GRID.replace('kind = "grid"\ncoordinates = ["x1", "x2"]\nranges = [[-0.2, 0.2], [-0.2, 0.2]]\nresolution = 5\n'
-                        'fixed = { x3 = 0.0 }', 'kind = "box"\nlow = [-0.1, -0.1, -0.1]\nhigh = [0.1, 0.1, 0.1]\n'
-                        'count = 20000000').replace("chunk_size = 7", "chunk_size = 4096")
+    text = GRID.replace(
+        'kind = "grid"\ncoordinates = ["x1", "x2"]\nranges = [[-0.2, 0.2], [-0.2, 0.2]]\nresolution = 5\n'
+        "fixed = { x3 = 0.0 }",
+        'kind = "box"\nlow = [-0.1, -0.1, -0.1]\nhigh = [0.1, 0.1, 0.1]\ncount = 20000000',
+    ).replace("chunk_size = 7", "chunk_size = 4096")
     spec = load_spec(write(tmp_path, text))
     import stabjax.sweep.runner as runner
 

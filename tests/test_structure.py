@@ -44,8 +44,9 @@ def _import_graph() -> dict:
                     source = ".".join(base + ([node.module] if node.module else []))
                 else:
                     source = node.module or ""
-                found = [f"{source}.{alias.name}" if f"{source}.{alias.name}" in modules else source
-                         for alias in node.names]
+                found = [
+                    f"{source}.{alias.name}" if f"{source}.{alias.name}" in modules else source for alias in node.names
+                ]
             for target in found:
                 if target in modules:
                     targets.add(target)
@@ -67,7 +68,7 @@ def _cycle(graph):
         stack.append(node)
         for nxt in sorted(graph[node]):
             if state.get(nxt) == "open":
-                return stack[stack.index(nxt):] + [nxt]
+                return stack[stack.index(nxt) :] + [nxt]
             if nxt not in state:
                 found = visit(nxt)
                 if found:

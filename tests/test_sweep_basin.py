@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from stabjax.sweep import basin
 from stabjax.norms import dilate, homogeneous_norm
+from stabjax.sweep import basin
 from stabjax.sweep.initial_conditions import rays, slice_grid, uniform_homogeneous_ball, unit_directions
 
 

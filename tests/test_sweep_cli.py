@@ -10,12 +10,11 @@ import numpy as np
 import pytest
 import xarray as xr
 from click.testing import CliRunner
+from test_sweep_spec import write
 
 import stabjax
 from stabjax.cli import main
 from stabjax.sweep import open_result, partial_path
-
-from test_sweep_spec import write
 
 TINY = """
 title = "tiny integrator sweep"
@@ -96,8 +95,10 @@ def test_spec_norm_reaches_the_simulator(tmp_path):
     law = stabjax.laws.di_g2(kappa=-0.25, k1=1.0, k2=ds.k2.values)
     kwargs = dict(t1=6.0, dt=0.01, tol=1e-3)
     x0 = ds["initial_state"].values
-    direct = {norm: stabjax.simulate(stabjax.systems.double_integrator(), law, x0, norm=norm, **kwargs)
-              for norm in ("max", "homogeneous")}
+    direct = {
+        norm: stabjax.simulate(stabjax.systems.double_integrator(), law, x0, norm=norm, **kwargs)
+        for norm in ("max", "homogeneous")
+    }
     np.testing.assert_array_equal(ds["settling_time"].values, direct["max"].settling_time)
     np.testing.assert_array_equal(ds["final_norm"].values, direct["max"].final_norm)
     # and the option matters: ρ̄ = |x1| + |x2|^(4/3) is not |x|_inf
@@ -143,8 +144,7 @@ def test_two_devices_match_one(tmp_path):
     for count in (1, 2):
         out = tmp_path / f"dev{count}.nc"
         env = {**os.environ, "XLA_FLAGS": f"--xla_force_host_platform_device_count={count}"}
-        subprocess.run([sys.executable, "-m", "stabjax", "sweep", str(spec), "-q", "-o", str(out)],
-                       check=True, env=env)
+        subprocess.run([sys.executable, "-m", "stabjax", "sweep", str(spec), "-q", "-o", str(out)], check=True, env=env)
         outputs.append(open_result(out))
     assert outputs[1].attrs["device"] == "cpu x2" and outputs[0].attrs["device"] == "cpu x1"
     for name in ("settling_time", "status", "max_norm", "final_norm"):
@@ -196,8 +196,10 @@ def test_a_foreign_partial_directory_is_never_removed(tmp_path):
 def test_settling_time_quantile_intervals_contain_the_exact_quantiles(tmp_path):
     # ẋ = -k{x}^{1/2} from x0 uniform in [-1, 1]: T = 2|x0|^{1/2}/k, so the q-quantile of T is 2√q/k;
     # 400 states, k = 1 and 2 (every state settles within t1 = 3)
-    text = TINY.replace("count = 40", "count = 400").replace("k = [0.5, 1.0, 2.0]", "k = [1.0, 2.0]") + \
-        "[measures]\nquantiles = [0.1, 0.5, 0.9]\n"
+    text = (
+        TINY.replace("count = 40", "count = 400").replace("k = [0.5, 1.0, 2.0]", "k = [1.0, 2.0]")
+        + "[measures]\nquantiles = [0.1, 0.5, 0.9]\n"
+    )
     spec = write(tmp_path, text)
     result = CliRunner().invoke(main, ["sweep", str(spec), "-o", str(tmp_path / "q.nc"), "-q"])
     assert result.exit_code == 0, result.output

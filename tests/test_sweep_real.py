@@ -6,12 +6,11 @@ import warnings
 
 import numpy as np
 import pytest
+from test_sweep_spec import write
 
 from stabjax import laws, simulate, systems
 from stabjax.sweep import run_sweep
 from stabjax.tolerance import default_tolerance
-
-from test_sweep_spec import write
 
 GRID = """
 system = "unicycle"
@@ -88,8 +87,9 @@ def test_real_sweep_matches_direct_simulate(grid_sweep):
     assert grid_sweep.attrs["tol"] == pytest.approx(tol)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        direct = simulate(systems.unicycle(), law, x0, periods=1, steps_per_half_period=200,
-                          method="semi_implicit_euler", tol=tol)
+        direct = simulate(
+            systems.unicycle(), law, x0, periods=1, steps_per_half_period=200, method="semi_implicit_euler", tol=tol
+        )
     swept = ds["settling_time"].values.reshape(len(k1), -1)
     # the sweep's chunks of 7 pad and cut differently from one direct call: the same numbers
     np.testing.assert_array_equal(ds["status"].values.reshape(len(k1), -1), direct.status)
@@ -102,8 +102,16 @@ def test_real_sweep_matches_direct_simulate(grid_sweep):
 def direct_certified(law, x0, tol):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        return simulate(systems.unicycle(), law, x0, periods=1, steps_per_half_period=200,
-                        method="semi_implicit_euler", tol=tol, certify=True).certified
+        return simulate(
+            systems.unicycle(),
+            law,
+            x0,
+            periods=1,
+            steps_per_half_period=200,
+            method="semi_implicit_euler",
+            tol=tol,
+            certify=True,
+        ).certified
 
 
 def test_real_sweep_gives_the_exact_phase_2_times_on_the_x1_axis(grid_sweep):
@@ -134,11 +142,18 @@ def test_real_sweep_rays_bisection_brackets_the_basin_radius(tmp_path):
     for d in range(len(directions)):
         assert 0.001 <= lower[d] <= 3.0
         probes = [lower[d]] + ([upper[d]] if np.isfinite(upper[d]) else [])
-        x0 = np.array([probe ** weights * directions[d] for probe in probes])  # dilation Λ_r(ρ, d)
+        x0 = np.array([probe**weights * directions[d] for probe in probes])  # dilation Λ_r(ρ, d)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            direct = simulate(systems.unicycle(), law, x0, periods=3, steps_per_half_period=100,
-                              method="semi_implicit_euler", tol=1e-4)
+            direct = simulate(
+                systems.unicycle(),
+                law,
+                x0,
+                periods=3,
+                steps_per_half_period=100,
+                method="semi_implicit_euler",
+                tol=1e-4,
+            )
         assert direct.converged[0]  # converges at the lower end
         if len(probes) > 1:
             assert not direct.converged[1]  # and not at the upper end

@@ -6,13 +6,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 import xarray as xr
-
-from stabjax.sweep import SpecError, load_spec, open_result, partial_path, run_sweep, sweep_to_file
-from stabjax.sweep import partial as partial_module
-from stabjax.sweep import execution, runner
-
 from _sweep_fakes import fake_simulate
 from test_sweep_spec import GOOD, write
+
+from stabjax.sweep import SpecError, execution, load_spec, open_result, partial_path, run_sweep, runner, sweep_to_file
+from stabjax.sweep import partial as partial_module
 
 SMALL_CHUNKS = GOOD.replace("periods = 1", "periods = 1\nchunk_size = 10")
 
@@ -25,6 +23,7 @@ def interrupt_after(k):
     def hook(computed):
         if computed >= k:
             raise Interrupt
+
     return hook
 
 
@@ -146,7 +145,14 @@ def test_dataset_layout_and_measures(tmp_path):
     # the sufficient condition k3 > h(l, κ2, ν, k2) (def.h), transcribed independently
     l, nu, k2 = 3.0, 0.5, 5.0
     s = 1 + ds.kappa2.values - nu
-    h = 2 * l * s**2 / ((l + 1) * s + ds.kappa2.values) * 2 ** ((l - 1) * ((l + 1) * s + ds.kappa2.values) / (l * s)) * k2 ** (1 / s)
+    h = (
+        2
+        * l
+        * s**2
+        / ((l + 1) * s + ds.kappa2.values)
+        * 2 ** ((l - 1) * ((l + 1) * s + ds.kappa2.values) / (l * s))
+        * k2 ** (1 / s)
+    )
     np.testing.assert_allclose(ds["condition_k3_bound_rhs"].values[0], h)
     np.testing.assert_array_equal(ds["condition_k3_bound"].values, ds.k3.values[:, None] > h[None, :])
 
@@ -184,7 +190,8 @@ def test_law_dimension(tmp_path):
 def test_rays_basin_radius_by_bisection(tmp_path):
     text = GOOD.replace(
         'kind = "grid"\ncoordinates = ["x2", "x3"]\nranges = [[-0.5, 0.5], [-0.5, 0.5]]\nresolution = 5',
-        'kind = "rays"\ndirections = [[0, 1, 0], [1, 0, 0]]\nradii = [0.01, 0.1, 1.0]\nbisection_steps = 20')
+        'kind = "rays"\ndirections = [[0, 1, 0], [1, 0, 0]]\nradii = [0.01, 0.1, 1.0]\nbisection_steps = 20',
+    )
     ds = run_sweep(write(tmp_path, text), simulate=fake_simulate)
     assert ds["converged"].dims == ("k3", "kappa2", "direction", "radius")
     # weights of the last phase (1, 2, 1): direction (0, 1, 0) has x = (0, ρ², 0), (1, 0, 0) has x = (ρ, 0, 0)

@@ -50,33 +50,40 @@ def test_good_spec_loads_with_ranges(tmp_path):
 
 
 def test_log_range(tmp_path):
-    spec = load_spec(write(tmp_path, GOOD.replace("k3 = [2.5, 5, 10]", 'k3 = {start = 1, stop = 100, num = 3, scale = "log"}')))
+    spec = load_spec(
+        write(tmp_path, GOOD.replace("k3 = [2.5, 5, 10]", 'k3 = {start = 1, stop = 100, num = 3, scale = "log"}'))
+    )
     np.testing.assert_allclose(dict(spec.swept)["k3"], [1.0, 10.0, 100.0])
 
 
 BAD = [
     # (replace old, by new, key that must be named, words of the expectation)
-    ("title = \"small\"", "title = \"small\"\ncolour = 3", "colour", "unknown key"),
+    ('title = "small"', 'title = "small"\ncolour = 3', "colour", "unknown key"),
     ("resolution = 5", "resolution = 5\nspacing = 1", "initial_conditions.spacing", "unknown key"),
-    ("k1 = 10", "k1 = \"ten\"", "parameters.k1", "a number"),
+    ("k1 = 10", 'k1 = "ten"', "parameters.k1", "a number"),
     ("periods = 1", "periods = [1]", "integration.periods", "a number"),
     ("k2 = 5\n", "", "parameters", "k2"),
-    ("kind = \"grid\"\n", "", "initial_conditions.kind", "missing"),
+    ('kind = "grid"\n', "", "initial_conditions.kind", "missing"),
     ("[integration]\nsteps_per_half_period = 50\nperiods = 1\n", "", "integration", "missing"),
     ("kappa1 = -0.5", "kappa1 = -1.5", "parameters.kappa1", "κ1 > -1"),
     ("k3 = [2.5, 5, 10]", "k3 = [2.5, 5, 10]\nnu = [0.5, 0.9, 1.2]", "sweep.nu", "nu"),
-    ("k3 = [2.5, 5, 10]", "k3 = {start = 0, stop = 10, num = 3, scale = \"log\"}", "sweep.k3", "positive"),
+    ("k3 = [2.5, 5, 10]", 'k3 = {start = 0, stop = 10, num = 3, scale = "log"}', "sweep.k3", "positive"),
     ("k3 = [2.5, 5, 10]", "k3 = {start = 1, stop = 10, num = 0}", "sweep.k3.num", ">= 1"),
     ("k3 = [2.5, 5, 10]", "k3 = []", "sweep.k3", "non-empty"),
-    ("ranges = [[-0.5, 0.5], [-0.5, 0.5]]", "ranges = [[0.5, -0.5], [-0.5, 0.5]]", "initial_conditions.ranges[0]", "low < high"),
-    ("coordinates = [\"x2\", \"x3\"]", "coordinates = [\"x2\", \"y\"]", "initial_conditions.coordinates[1]", "x1"),
-    ("law = \"unicycle\"", "law = \"bicycle\"", "law", "unicycle"),
-    ("system = \"unicycle_approx\"", "system = \"slider\"", "system", "unicycle_approx"),
+    (
+        "ranges = [[-0.5, 0.5], [-0.5, 0.5]]",
+        "ranges = [[0.5, -0.5], [-0.5, 0.5]]",
+        "initial_conditions.ranges[0]",
+        "low < high",
+    ),
+    ('coordinates = ["x2", "x3"]', 'coordinates = ["x2", "y"]', "initial_conditions.coordinates[1]", "x1"),
+    ('law = "unicycle"', 'law = "bicycle"', "law", "unicycle"),
+    ('system = "unicycle_approx"', 'system = "slider"', "system", "unicycle_approx"),
     ("steps_per_half_period = 50", "steps_per_half_period = 50.5", "integration.steps_per_half_period", "integer"),
     ("steps_per_half_period = 50", "steps_per_half_period = 50\ndt = 0.01", "integration", "exactly one"),
-    ("periods = 1", "periods = 1\nnorm = \"l2\"", "integration.norm", "'homogeneous', 'max'"),
+    ("periods = 1", 'periods = 1\nnorm = "l2"', "integration.norm", "'homogeneous', 'max'"),
     ("[sweep]", "[sweep]\nT = 3", "sweep.T", "also fixed"),
-    ("title = \"small\"", "title = \"small\"\n[[", "(syntax)", "TOML"),
+    ('title = "small"', 'title = "small"\n[[', "(syntax)", "TOML"),
 ]
 
 
@@ -105,7 +112,8 @@ def test_rays_need_explicit_weights_when_they_vary(tmp_path):
     # explicit weights are accepted, and bad ones are reported by key
     text = GOOD.replace(
         'kind = "grid"\ncoordinates = ["x2", "x3"]\nranges = [[-0.5, 0.5], [-0.5, 0.5]]\nresolution = 5',
-        'kind = "rays"\ndirections = 3\nradii = [0.1, 0.2]\nweights = [1, 2, -1]')
+        'kind = "rays"\ndirections = 3\nradii = [0.1, 0.2]\nweights = [1, 2, -1]',
+    )
     with pytest.raises(SpecError) as info:
         load_spec(write(tmp_path, text))
     assert info.value.key == "initial_conditions.weights[2]"

@@ -21,8 +21,10 @@ def _hand(name, x, u, nu=None):
     if name == "unicycle_approx":  # unicycle-simp1
         return np.stack([u[..., 0], u[..., 0] * x[..., 2], u[..., 1]], -1)
     if name == "slider":  # sliderxcossin
-        return np.stack([x[..., 1], u[..., 0] * np.cos(x[..., 4]), x[..., 3],
-                         u[..., 0] * np.sin(x[..., 4]), x[..., 5], u[..., 1]], -1)
+        return np.stack(
+            [x[..., 1], u[..., 0] * np.cos(x[..., 4]), x[..., 3], u[..., 0] * np.sin(x[..., 4]), x[..., 5], u[..., 1]],
+            -1,
+        )
     if name == "slider_approx":  # slider-simp1
         return np.stack([x[..., 1], u[..., 0], x[..., 3], u[..., 0] * x[..., 4], x[..., 5], u[..., 1]], -1)
     raise KeyError(name)

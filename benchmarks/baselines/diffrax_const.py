@@ -81,7 +81,12 @@ def make_chunk_solver(workload: Workload):
         # the fields are autonomous within a phase: integrate each half period on [0, T/2],
         # where rounding in diffrax's accumulated t stays far below its 100-ulp clip to t1
         solution = diffrax.diffeqsolve(
-            term, solver, 0.0, half, h, y0,
+            term,
+            solver,
+            0.0,
+            half,
+            h,
+            y0,
             stepsize_controller=diffrax.ConstantStepSize(),
             saveat=diffrax.SaveAt(steps=True),
             max_steps=steps,
@@ -116,12 +121,12 @@ def run(workload: Workload, x0: np.ndarray, chunk_size: int = 2048, solver_fn=No
     chunk = min(chunk_size, n)
     outputs = []
     for start in range(0, n, chunk):
-        block = x0[start:start + chunk]
+        block = x0[start : start + chunk]
         pad = chunk - block.shape[0]
         if pad:
             block = np.concatenate([block, np.repeat(block[-1:], pad, axis=0)])
         settling, final_state, peak = jax.block_until_ready(solver_fn(jnp.asarray(block)))
         keep = chunk - pad
         outputs.append((np.asarray(settling)[:keep], np.asarray(final_state)[:keep], np.asarray(peak)[:keep]))
-    settling, final_state, peak = (np.concatenate(parts) for parts in zip(*outputs))
+    settling, final_state, peak = (np.concatenate(parts) for parts in zip(*outputs, strict=False))
     return Metrics(settling, final_state, peak)

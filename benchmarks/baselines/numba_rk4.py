@@ -42,8 +42,24 @@ def _field(phase, x1, x2, x3, e_u1, e_bar, e_l, e_u2, e_u1b, k1, k2, k3):
 
 
 @numba.njit(parallel=True)
-def _integrate(x0, n_half_periods, steps_per_half, h, tol, e_u1, e_bar, e_l, e_u2, e_u1b, k1, k2, k3,
-               settling, final_state, max_norm):
+def _integrate(
+    x0,
+    n_half_periods,
+    steps_per_half,
+    h,
+    tol,
+    e_u1,
+    e_bar,
+    e_l,
+    e_u2,
+    e_u1b,
+    k1,
+    k2,
+    k3,
+    settling,
+    final_state,
+    max_norm,
+):
     n = x0.shape[0]
     for i in numba.prange(n):
         x1, x2, x3 = x0[i, 0], x0[i, 1], x0[i, 2]
@@ -55,12 +71,37 @@ def _integrate(x0, n_half_periods, steps_per_half, h, tol, e_u1, e_bar, e_l, e_u
             phase = half % 2
             for _ in range(steps_per_half):
                 a1, a2, a3 = _field(phase, x1, x2, x3, e_u1, e_bar, e_l, e_u2, e_u1b, k1, k2, k3)
-                b1, b2, b3 = _field(phase, x1 + 0.5 * h * a1, x2 + 0.5 * h * a2, x3 + 0.5 * h * a3,
-                                    e_u1, e_bar, e_l, e_u2, e_u1b, k1, k2, k3)
-                c1, c2, c3 = _field(phase, x1 + 0.5 * h * b1, x2 + 0.5 * h * b2, x3 + 0.5 * h * b3,
-                                    e_u1, e_bar, e_l, e_u2, e_u1b, k1, k2, k3)
-                d1, d2, d3 = _field(phase, x1 + h * c1, x2 + h * c2, x3 + h * c3,
-                                    e_u1, e_bar, e_l, e_u2, e_u1b, k1, k2, k3)
+                b1, b2, b3 = _field(
+                    phase,
+                    x1 + 0.5 * h * a1,
+                    x2 + 0.5 * h * a2,
+                    x3 + 0.5 * h * a3,
+                    e_u1,
+                    e_bar,
+                    e_l,
+                    e_u2,
+                    e_u1b,
+                    k1,
+                    k2,
+                    k3,
+                )
+                c1, c2, c3 = _field(
+                    phase,
+                    x1 + 0.5 * h * b1,
+                    x2 + 0.5 * h * b2,
+                    x3 + 0.5 * h * b3,
+                    e_u1,
+                    e_bar,
+                    e_l,
+                    e_u2,
+                    e_u1b,
+                    k1,
+                    k2,
+                    k3,
+                )
+                d1, d2, d3 = _field(
+                    phase, x1 + h * c1, x2 + h * c2, x3 + h * c3, e_u1, e_bar, e_l, e_u2, e_u1b, k1, k2, k3
+                )
                 x1 = x1 + (h / 6.0) * (a1 + 2.0 * b1 + 2.0 * c1 + d1)
                 x2 = x2 + (h / 6.0) * (a2 + 2.0 * b2 + 2.0 * c2 + d2)
                 x3 = x3 + (h / 6.0) * (a3 + 2.0 * b3 + 2.0 * c3 + d3)
@@ -83,10 +124,22 @@ def run(workload: Workload, x0: np.ndarray) -> Metrics:
     final_state = np.empty((n, 3))
     e = workload.exponents
     _integrate(
-        x0, workload.n_half_periods, workload.steps_per_half_period, workload.dt, workload.tol,
-        e["u1_phase1"], e["x3_bar"], e["l"], e["u2"], e["u1_phase2"],
-        workload.k1, workload.k2, workload.k3,
-        settling, final_state, max_norm,
+        x0,
+        workload.n_half_periods,
+        workload.steps_per_half_period,
+        workload.dt,
+        workload.tol,
+        e["u1_phase1"],
+        e["x3_bar"],
+        e["l"],
+        e["u2"],
+        e["u1_phase2"],
+        workload.k1,
+        workload.k2,
+        workload.k3,
+        settling,
+        final_state,
+        max_norm,
     )
     return Metrics(settling, final_state, max_norm)
 

@@ -40,11 +40,11 @@ def make_fields(workload: Workload):
 
 def _rk4(field, x, h):
     k1 = field(*x)
-    k2 = field(*(xi + 0.5 * h * ki for xi, ki in zip(x, k1)))
-    k3 = field(*(xi + 0.5 * h * ki for xi, ki in zip(x, k2)))
-    k4 = field(*(xi + h * ki for xi, ki in zip(x, k3)))
+    k2 = field(*(xi + 0.5 * h * ki for xi, ki in zip(x, k1, strict=False)))
+    k3 = field(*(xi + 0.5 * h * ki for xi, ki in zip(x, k2, strict=False)))
+    k4 = field(*(xi + h * ki for xi, ki in zip(x, k3, strict=False)))
     return tuple(
-        xi + (h / 6.0) * (a + 2.0 * b + 2.0 * c + d) for xi, a, b, c, d in zip(x, k1, k2, k3, k4)
+        xi + (h / 6.0) * (a + 2.0 * b + 2.0 * c + d) for xi, a, b, c, d in zip(x, k1, k2, k3, k4, strict=False)
     )
 
 

@@ -27,8 +27,14 @@ def parse_parameters(pairs) -> dict:
 @click.command()
 @click.argument("law_name", metavar="LAW")
 @click.argument("system_name", metavar="[SYSTEM]", required=False)
-@click.option("--param", "-p", "pairs", multiple=True, metavar="NAME=VALUE",
-              help="law parameter (repeatable); the others keep the law's defaults")
+@click.option(
+    "--param",
+    "-p",
+    "pairs",
+    multiple=True,
+    metavar="NAME=VALUE",
+    help="law parameter (repeatable); the others keep the law's defaults",
+)
 @click.option("--samples", "n_samples", default=1000, show_default=True, help="random (x, λ) pairs per phase")
 @click.option("--seed", default=0, show_default=True, help="seed of the random draws")
 @click.option("--rtol", default=1e-8, show_default=True, help="relative tolerance on F_i(Λx) = λ^{κ+r_i} F_i(x)")

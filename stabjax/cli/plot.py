@@ -18,14 +18,22 @@ def open_dataset(path):
 
 @click.command()
 @click.argument("result", type=click.Path(dir_okay=True))
-@click.option("--kind", type=click.Choice(["basin", "settling", "fraction"]), default=None,
-              help="Plot kind (default: chosen from the dataset's dimensions).")
-@click.option("--sel", "selection", multiple=True, metavar="NAME=VALUE",
-              help="Fix a swept parameter not on the axes (repeatable; default: its first value).")
+@click.option(
+    "--kind",
+    type=click.Choice(["basin", "settling", "fraction"]),
+    default=None,
+    help="Plot kind (default: chosen from the dataset's dimensions).",
+)
+@click.option(
+    "--sel",
+    "selection",
+    multiple=True,
+    metavar="NAME=VALUE",
+    help="Fix a swept parameter not on the axes (repeatable; default: its first value).",
+)
 @click.option("-x", "x", default=None, help="Quantity on the x axis (a state for basin, a parameter otherwise).")
 @click.option("-y", "y", default=None, help="Quantity on the y axis (basin and fraction).")
-@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False),
-              help="Output file: .png, .pdf or .svg.")
+@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False), help="Output file: .png, .pdf or .svg.")
 @click.option("--dpi", default=150, show_default=True, type=click.IntRange(30, 1200))
 @translate_errors
 def command(result, kind, selection, x, y, output, dpi):

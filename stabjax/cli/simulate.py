@@ -8,13 +8,12 @@ import click
 import numpy as np
 import xarray as xr
 
+from ..integrators.registry import METHOD_NAMES
 from ..laws import default_law
 from ..simulation import simulate as simulate_fn
 from ..simulation import trajectory as trajectory_fn
 from ..status import STATUS_NAMES
 from ..systems import resolve_system
-
-from ..integrators.registry import METHOD_NAMES
 from ._errors import translate_errors
 
 
@@ -34,16 +33,22 @@ def _parse_state(text, n):
     except ValueError:
         raise click.BadParameter(f"expected {n} comma-separated numbers, got {text!r}", param_hint="--x0") from None
     if len(values) != n:
-        raise click.BadParameter(f"expected {n} comma-separated numbers, got {len(values)} in {text!r}",
-                                 param_hint="--x0")
+        raise click.BadParameter(
+            f"expected {n} comma-separated numbers, got {len(values)} in {text!r}", param_hint="--x0"
+        )
     return values
 
 
 @click.command(context_settings={"help_option_names": ["-h", "--help"]})
 @click.argument("law")
 @click.option("--system", default=None, help="System name (default: the law's first system, e.g. unicycle).")
-@click.option("--param", "params", multiple=True, metavar="NAME=VALUE",
-              help="Law parameter (repeatable); unset ones take the law's defaults.")
+@click.option(
+    "--param",
+    "params",
+    multiple=True,
+    metavar="NAME=VALUE",
+    help="Law parameter (repeatable); unset ones take the law's defaults.",
+)
 @click.option("--x0", "x0", multiple=True, metavar="X1,X2,...", help="Initial state (repeatable).")
 @click.option("--periods", type=float, default=None, help="Horizon in periods (periodic laws).")
 @click.option("--t1", type=float, default=None, help="Horizon in seconds.")
@@ -51,15 +56,38 @@ def _parse_state(text, n):
 @click.option("--dt", type=float, default=None, help="Step size (autonomous laws).")
 @click.option("--steps", type=int, default=None, help="Total number of steps.")
 @click.option("--method", default="rk4", show_default=True, help=" | ".join(METHOD_NAMES))
-@click.option("--tol", type=float, default=None,
-              help="Settling tolerance in the settling norm rho_bar (defrhobar) (default: the simulator's).")
+@click.option(
+    "--tol",
+    type=float,
+    default=None,
+    help="Settling tolerance in the settling norm rho_bar (defrhobar) (default: the simulator's).",
+)
 @click.option("--certify", is_flag=True, help="Re-run at dt/2 and report whether results agree.")
-@click.option("--trajectory", "trajectory_path", type=click.Path(), default=None,
-              help="Also write the trajectories (states, controls) to this NetCDF file.")
+@click.option(
+    "--trajectory",
+    "trajectory_path",
+    type=click.Path(),
+    default=None,
+    help="Also write the trajectories (states, controls) to this NetCDF file.",
+)
 @click.option("--save-every", type=int, default=1, show_default=True, help="Trajectory: keep every k-th step.")
 @translate_errors
-def command(law, system, params, x0, periods, t1, steps_per_half_period, dt, steps, method, tol, certify,
-            trajectory_path, save_every):
+def command(
+    law,
+    system,
+    params,
+    x0,
+    periods,
+    t1,
+    steps_per_half_period,
+    dt,
+    steps,
+    method,
+    tol,
+    certify,
+    trajectory_path,
+    save_every,
+):
     """Simulate LAW from the initial states given with --x0 and print a table.
 
     Example: stabjax simulate unicycle --system unicycle --param T=2 --param k2=1
@@ -91,23 +119,29 @@ def command(law, system, params, x0, periods, t1, steps_per_half_period, dt, ste
         result = simulate_fn(plant, built, states, method=method, tol=tol, certify=certify, **options)
     status_names = STATUS_NAMES
     names = plant.state_names
-    header = ["#", *(f"{n}(0)" for n in names), *(f"{n}(t1)" for n in names), "|x(t1)|", "status",
-              "settling_time"]
+    header = ["#", *(f"{n}(0)" for n in names), *(f"{n}(t1)" for n in names), "|x(t1)|", "status", "settling_time"]
     if certify:
         header.append("certified")
     rows = []
     for i, state in enumerate(states):
-        row = [str(i), *(f"{v:.4g}" for v in state), *(f"{v:.3e}" for v in result.final_state[i]),
-               f"{result.final_norm[i]:.3e}", status_names[int(result.status[i])],
-               f"{result.settling_time[i]:.4f}" if np.isfinite(result.settling_time[i]) else "inf"]
+        row = [
+            str(i),
+            *(f"{v:.4g}" for v in state),
+            *(f"{v:.3e}" for v in result.final_state[i]),
+            f"{result.final_norm[i]:.3e}",
+            status_names[int(result.status[i])],
+            f"{result.settling_time[i]:.4f}" if np.isfinite(result.settling_time[i]) else "inf",
+        ]
         if certify:
             row.append({1: "yes", 0: "NO", -1: "-"}[int(result.certified[i])])
         rows.append(row)
     widths = [max(len(r[j]) for r in [header, *rows]) for j in range(len(header))]
-    click.echo(f"{built.name} on {plant.name}, {method}, dt = {float(np.max(result.dt)):.4g} s, "
-               f"horizon {float(np.max(result.t1)):.4g} s, tol = {result.tol:.3g}")
+    click.echo(
+        f"{built.name} on {plant.name}, {method}, dt = {float(np.max(result.dt)):.4g} s, "
+        f"horizon {float(np.max(result.t1)):.4g} s, tol = {result.tol:.3g}"
+    )
     for r in [header, *rows]:
-        click.echo("  ".join(v.rjust(w) for v, w in zip(r, widths)))
+        click.echo("  ".join(v.rjust(w) for v, w in zip(r, widths, strict=False)))
     for warning in caught:
         click.echo(f"warning: {warning.message}", err=True)
     if trajectory_path:
@@ -125,8 +159,9 @@ def _check_writable(path):
 
     folder = Path(path).resolve().parent
     if not folder.is_dir() or not os.access(folder, os.W_OK):
-        raise click.BadParameter(f"{path}: the folder {folder} does not exist or is not writable",
-                                 param_hint="--trajectory")
+        raise click.BadParameter(
+            f"{path}: the folder {folder} does not exist or is not writable", param_hint="--trajectory"
+        )
 
 
 def _write_trajectory(traj, plant, law, path):
@@ -141,7 +176,12 @@ def _write_trajectory(traj, plant, law, path):
             "state": ("state", np.array(plant.state_names, dtype=object)),
             "control": ("control", np.array(plant.control_names, dtype=object)),
         },
-        attrs={"law": law.name, "system": plant.name, "method": traj.method, "dt": traj.dt,
-               "parameters": str({k: float(np.asarray(v)) for k, v in law.parameters.items()})},
+        attrs={
+            "law": law.name,
+            "system": plant.name,
+            "method": traj.method,
+            "dt": traj.dt,
+            "parameters": str({k: float(np.asarray(v)) for k, v in law.parameters.items()}),
+        },
     )
     dataset.to_netcdf(path, engine="h5netcdf")

@@ -24,27 +24,52 @@ def _check_output_folder(output: Path) -> None:
         with tempfile.NamedTemporaryFile(dir=folder, prefix=".stabjax-probe-"):
             pass
     except OSError as error:
-        raise click.BadParameter(f"{output}: cannot write in {folder} ({error.strerror or error})",
-                                 param_hint="-o/--output") from None
+        raise click.BadParameter(
+            f"{output}: cannot write in {folder} ({error.strerror or error})", param_hint="-o/--output"
+        ) from None
 
 
 @click.command(context_settings={"help_option_names": ["-h", "--help"]})
 @click.argument("spec", type=click.Path(dir_okay=False))
-@click.option("-o", "--output", "output", type=click.Path(), default=None,
-              help="Output: NetCDF (default, results/<spec name>.nc; assembled in memory) or a Zarr store "
-                   "when it ends in .zarr (streamed chunk by chunk: for sweeps larger than memory).")
+@click.option(
+    "-o",
+    "--output",
+    "output",
+    type=click.Path(),
+    default=None,
+    help="Output: NetCDF (default, results/<spec name>.nc; assembled in memory) or a Zarr store "
+    "when it ends in .zarr (streamed chunk by chunk: for sweeps larger than memory).",
+)
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar and no summary.")
-@click.option("--restart", is_flag=True, help="Discard an unfinished run in OUT.partial/ instead of resuming it (needed when the "
-                   "spec or the stabjax source changed since it started).")
-@click.option("--check", is_flag=True, help="Validate the spec and print the plan and its cost (trajectories, chunks, steps, "
-                   "memory, disk, and a wall time from a short calibration run here); simulate nothing else.")
-@click.option("--overwrite", is_flag=True, help="Replace OUT if it exists and is a stabjax result (never another file).")
-@click.option("--workers", type=click.IntRange(min=1), default=None,
-              help="Run the chunks on a local Dask cluster of N worker processes (one task thread each, "
-                   "this machine's cores split between them).")
-@click.option("--scheduler", default=None, metavar="ADDRESS",
-              help="Run the chunks on a running Dask cluster (dask scheduler / dask worker, dask-jobqueue, ...), "
-                   "e.g. tcp://host:8786; its workers need stabjax installed, not a shared disk.")
+@click.option(
+    "--restart",
+    is_flag=True,
+    help="Discard an unfinished run in OUT.partial/ instead of resuming it (needed when the "
+    "spec or the stabjax source changed since it started).",
+)
+@click.option(
+    "--check",
+    is_flag=True,
+    help="Validate the spec and print the plan and its cost (trajectories, chunks, steps, "
+    "memory, disk, and a wall time from a short calibration run here); simulate nothing else.",
+)
+@click.option(
+    "--overwrite", is_flag=True, help="Replace OUT if it exists and is a stabjax result (never another file)."
+)
+@click.option(
+    "--workers",
+    type=click.IntRange(min=1),
+    default=None,
+    help="Run the chunks on a local Dask cluster of N worker processes (one task thread each, "
+    "this machine's cores split between them).",
+)
+@click.option(
+    "--scheduler",
+    default=None,
+    metavar="ADDRESS",
+    help="Run the chunks on a running Dask cluster (dask scheduler / dask worker, dask-jobqueue, ...), "
+    "e.g. tcp://host:8786; its workers need stabjax installed, not a shared disk.",
+)
 @translate_errors
 def command(spec, output, quiet, restart, check, overwrite, workers, scheduler):
     """Run every parameter point × initial condition of the sweep described in SPEC.
@@ -57,16 +82,19 @@ def command(spec, output, quiet, restart, check, overwrite, workers, scheduler):
     from .. import sweep as sweep_lib
 
     if workers is not None and scheduler is not None:
-        raise click.UsageError("--workers and --scheduler: give one (workers start a local cluster, "
-                               "scheduler connects to a running one)")
+        raise click.UsageError(
+            "--workers and --scheduler: give one (workers start a local cluster, scheduler connects to a running one)"
+        )
     output = Path(output) if output else Path("results") / (Path(spec).stem + ".nc")
     loaded = sweep_lib.load_spec(spec)
     plan = sweep_lib.plan_sweep(loaded, streaming=sweep_lib.is_zarr(output))
     if check:
         from ..sweep.preflight import estimate
 
-        click.echo(f"{spec}: valid; {sum(law.n_points for law in plan.laws)} parameter points x "
-                   f"{plan.initial_conditions.count} initial conditions")
+        click.echo(
+            f"{spec}: valid; {sum(law.n_points for law in plan.laws)} parameter points x "
+            f"{plan.initial_conditions.count} initial conditions"
+        )
         click.echo(estimate(plan, streaming=sweep_lib.is_zarr(output)).describe(workers))
         return
     sweep_lib.check_output(output, overwrite)  # before any work
@@ -79,21 +107,32 @@ def command(spec, output, quiet, restart, check, overwrite, workers, scheduler):
 
         if loaded.initial_conditions.refine or loaded.basin_halfwidth:  # before any worker starts
             key = "initial_conditions.refine" if loaded.initial_conditions.refine else "measures.basin_halfwidth"
-            raise click.UsageError(f"{spec}: {key}: runs in one process (each level or batch depends on the ones "
-                                   "before); run it without --workers/--scheduler")
+            raise click.UsageError(
+                f"{spec}: {key}: runs in one process (each level or batch depends on the ones "
+                "before); run it without --workers/--scheduler"
+            )
 
         client, cluster = connect(scheduler=scheduler, workers=workers)
         if not quiet:
             threads = client.nthreads()
-            click.echo(f"dask: {len(threads)} worker(s), {sum(threads.values())} thread(s)"
-                       + (f" at {scheduler}" if scheduler else " on this machine"), err=True)
+            click.echo(
+                f"dask: {len(threads)} worker(s), {sum(threads.values())} thread(s)"
+                + (f" at {scheduler}" if scheduler else " on this machine"),
+                err=True,
+            )
     show = not quiet and sys.stderr.isatty()
     bar = None
     if show:
         from tqdm import tqdm
 
-        bar = tqdm(total=plan.n_trajectories, unit="traj", desc=Path(spec).stem, file=sys.stderr,
-                   dynamic_ncols=True, unit_scale=True)
+        bar = tqdm(
+            total=plan.n_trajectories,
+            unit="traj",
+            desc=Path(spec).stem,
+            file=sys.stderr,
+            dynamic_ncols=True,
+            unit_scale=True,
+        )
 
     chunks_done = []
 
@@ -107,13 +146,15 @@ def command(spec, output, quiet, restart, check, overwrite, workers, scheduler):
         with warnings.catch_warnings():
             if quiet:
                 warnings.simplefilter("ignore")
-            dataset = sweep_lib.sweep_to_file(loaded, output, progress=progress, restart=restart, overwrite=overwrite,
-                                              client=client)
+            dataset = sweep_lib.sweep_to_file(
+                loaded, output, progress=progress, restart=restart, overwrite=overwrite, client=client
+            )
     except KeyboardInterrupt:
         if bar is not None:
             bar.close()
-        click.echo(f"\ninterrupted: finished chunks are kept in {partial}/; run the same command "
-                   "again to resume", err=True)
+        click.echo(
+            f"\ninterrupted: finished chunks are kept in {partial}/; run the same command again to resume", err=True
+        )
         sys.exit(130)
     finally:
         if client is not None:
@@ -125,6 +166,8 @@ def command(spec, output, quiet, restart, check, overwrite, workers, scheduler):
     if not quiet:
         fraction = dataset["basin_fraction"]
         verb = "resumed and wrote" if resuming else "wrote"
-        click.echo(f"{verb} {output}: {plan.n_trajectories} trajectories, basin fraction "
-                   f"{float(fraction.min()):.3g} .. {float(fraction.max()):.3g} over "
-                   f"{fraction.size} parameter point(s)")
+        click.echo(
+            f"{verb} {output}: {plan.n_trajectories} trajectories, basin fraction "
+            f"{float(fraction.min()):.3g} .. {float(fraction.max()):.3g} over "
+            f"{fraction.size} parameter point(s)"
+        )

@@ -66,6 +66,7 @@ def solve_power_gap(A, H, inner, target, outer, iterations: int = NEWTON_ITERATI
     w_linear = (A - z0) / safe_H
     w = jnp.clip(jnp.where(jnp.abs(w_linear) < jnp.abs(w_A), w_linear, w_A), lo, hi)
     w = jnp.where(crosses & (inner > 1), w_cut, w)
+
     def newton(state, near_zero_steps):
         w, lo, hi, best_w, best_S, _ = state
         power = spow(w, 1 / outer)

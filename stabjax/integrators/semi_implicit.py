@@ -114,8 +114,10 @@ class SemiImplicitEuler(AbstractStepper):
         which = f"implicit in {self.implicit_components}" if self.implicit_components is not None else self.components
         if self.solver == "bisection":
             return f"{which}, by bisection ({BISECTION_STEPS} halvings)"
-        return (f"{which}, by {self.newton_iterations} Newton steps in the normalized control "
-                f"where the law declares its control form, else bisection ({BISECTION_STEPS} halvings)")
+        return (
+            f"{which}, by {self.newton_iterations} Newton steps in the normalized control "
+            f"where the law declares its control form, else bisection ({BISECTION_STEPS} halvings)"
+        )
 
     def for_system(self, system) -> "SemiImplicitEuler":
         if self.implicit_components is not None:

@@ -4,11 +4,16 @@
 imported (``registry``), so a new law is one new module plus one import line below.
 """
 
+from .backstepping import (
+    BacksteppingLaw,
+    BacksteppingStep,
+    PowerVirtualControl,
+    VirtualControl,
+    backstepping_law,
+    backstepping_step,
+    chain_of_integrators_law,
+)
 from .base import AutonomousLaw, FeedbackLaw, LawParameterError, PhaseHomogeneity, TwoPhasePeriodicLaw
-from .registry import DEFAULT_PARAMETERS, LAWS, default_law, law_class
-
-# one import line per law module, in the order ``LAWS`` lists them
-from .integrator import IntegratorPowerLaw, integrator_power  # noqa: I001
 from .double_integrator import (
     DoubleIntegratorDesingularized,
     DoubleIntegratorG1,
@@ -19,17 +24,12 @@ from .double_integrator import (
     di_g2,
     di_modified,
 )
-from .unicycle import UnicycleLaw, unicycle
+
+# one import line per law module, in the order ``LAWS`` lists them
+from .integrator import IntegratorPowerLaw, integrator_power  # noqa: I001
+from .registry import DEFAULT_PARAMETERS, LAWS, default_law, law_class
 from .slider import SliderHomogeneousLaw, SliderLaw, slider, slider_homogeneous, slider_weights
-from .backstepping import (
-    BacksteppingLaw,
-    BacksteppingStep,
-    PowerVirtualControl,
-    VirtualControl,
-    backstepping_law,
-    backstepping_step,
-    chain_of_integrators_law,
-)
+from .unicycle import UnicycleLaw, unicycle
 
 __all__ = [
     "DEFAULT_PARAMETERS",

@@ -223,6 +223,6 @@ def chain_of_integrators_law(kappa, gains, ls) -> BacksteppingLaw:
             f"chain_of_integrators_law: need n >= 2 gains and n-1 exponents l, got {len(gains)} gains and {len(ls)} l"
         )
     virtual: VirtualControl = PowerVirtualControl(k=gains[0], exponent=1 + jnp.asarray(kappa))
-    for gain, l in zip(gains[1:], ls):
+    for gain, l in zip(gains[1:], ls, strict=False):
         virtual = backstepping_step(virtual, l=l, kappa=kappa, k=gain)
     return backstepping_law(virtual, kappa)

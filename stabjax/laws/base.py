@@ -163,25 +163,16 @@ class FeedbackLaw(eqx.Module):
     @property
     def parameters(self) -> dict:
         """The numeric parameters, by their paper names."""
-        return {
-            f.name: getattr(self, f.name)
-            for f in dataclasses.fields(self)
-            if not f.metadata.get("static", False)
-        }
+        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if not f.metadata.get("static", False)}
 
     def replace(self, **parameters) -> "FeedbackLaw":
         """A copy with some parameters changed (validated like a new law)."""
         unknown = set(parameters) - set(self.parameters)
         if unknown:
             raise ValueError(
-                f"{self.name}: unknown parameter(s) {sorted(unknown)}; "
-                f"parameters are {sorted(self.parameters)}"
+                f"{self.name}: unknown parameter(s) {sorted(unknown)}; parameters are {sorted(self.parameters)}"
             )
-        static = {
-            f.name: getattr(self, f.name)
-            for f in dataclasses.fields(self)
-            if f.metadata.get("static", False)
-        }
+        static = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.metadata.get("static", False)}
         return type(self)(**{**self.parameters, **static, **parameters})
 
     # -- validation helpers ------------------------------------------------------------
@@ -201,8 +192,7 @@ class FeedbackLaw(eqx.Module):
         if array is not None and not np.all(ok(array)):
             failing = ~np.broadcast_to(ok(array), np.shape(array))
             others = "".join(
-                f" with {name} = {_short(_where(concrete(getattr(self, name)), failing))}"
-                for name in also
+                f" with {name} = {_short(_where(concrete(getattr(self, name)), failing))}" for name in also
             )
             raise LawParameterError(
                 f"{self.name}: {parameter} = {_short(_where(array, failing))}{others} violates {bound}, "
@@ -221,8 +211,13 @@ class LawParameterError(ValueError):
 
 #: generic long names of the paper's parameter symbols
 PARAMETER_LONG_NAMES = {
-    "T": "period T", "nu": "exponent ν", "mu": "exponent μ", "l": "desingularizing power l",
-    "kappa": "homogeneity degree κ", "kappa1": "homogeneity degree κ1", "kappa2": "homogeneity degree κ2",
+    "T": "period T",
+    "nu": "exponent ν",
+    "mu": "exponent μ",
+    "l": "desingularizing power l",
+    "kappa": "homogeneity degree κ",
+    "kappa1": "homogeneity degree κ1",
+    "kappa2": "homogeneity degree κ2",
     "k": "gain k",
     "t0": "start time t0 (settling times are durations from it)",
 }
@@ -310,7 +305,7 @@ class TwoPhasePeriodicLaw(FeedbackLaw):
         """
         arrival = self.homogeneity()[self.arrival_phase]
         settling_weights = self.settling_weights() if norm == "homogeneous" else (1.0,) * len(arrival.weights)
-        ratios = [jnp.asarray(r) / jnp.asarray(s) for r, s in zip(arrival.weights, settling_weights)]
+        ratios = [jnp.asarray(r) / jnp.asarray(s) for r, s in zip(arrival.weights, settling_weights, strict=False)]
         return -jnp.asarray(arrival.degree) / functools.reduce(jnp.minimum, ratios)
 
     def phase_1(self, x):

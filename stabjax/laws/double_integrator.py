@@ -39,9 +39,7 @@ class DoubleIntegratorG1(AutonomousLaw):
 
     def feedback(self, x):
         kappa = self.kappa
-        u = -self.k1 * spow(x[..., 0], 1 + 2 * kappa) - self.k2 * spow(
-            x[..., 1], (1 + 2 * kappa) / (1 + kappa)
-        )
+        u = -self.k1 * spow(x[..., 0], 1 + 2 * kappa) - self.k2 * spow(x[..., 1], (1 + 2 * kappa) / (1 + kappa))
         return u[..., None]
 
     def control_forms(self, x, j):
@@ -100,7 +98,7 @@ class DoubleIntegratorG2(AutonomousLaw):
         # FLDIH: inner (1-κ)/(1+κ), target -k1^{(1-κ)/(1+κ)}{x1}^{1-κ}, outer (1+2κ)/(1-κ)
         kappa = self.kappa
         inner = (1 - kappa) / (1 + kappa)
-        target = -self.k1**inner * spow(x[..., 0], 1 - kappa)
+        target = -(self.k1**inner) * spow(x[..., 0], 1 - kappa)
         return (power_gap_form(x[..., 1], self.k2, inner, target, (1 + 2 * kappa) / (1 - kappa)),)
 
     def homogeneity(self):
@@ -163,7 +161,9 @@ class DoubleIntegratorDesingularized(AutonomousLaw):
                 *in_interval("kappa", "thmDI", "κ", self.kappa, -0.5, 0.0),
                 condition("l_bound", "thmDI", "l", self.l, ">=", "1/(1+κ)", 1 / (1 + self.kappa)),
                 condition("k1_positive", "thmDI", "k1", self.k1, ">", "0", 0.0),
-                condition("k2_bound", "eq:condition_gain", "k2", self.k2, ">", "g(l, κ, k1)", g(self.l, self.kappa, self.k1)),
+                condition(
+                    "k2_bound", "eq:condition_gain", "k2", self.k2, ">", "g(l, κ, k1)", g(self.l, self.kappa, self.k1)
+                ),
             ),
         )
 
@@ -199,8 +199,22 @@ class ModifiedDoubleIntegratorLaw(AutonomousLaw):
         nu, kappa = concrete(self.nu), concrete(self.kappa)
         if nu is None or kappa is None:
             return
-        self._require("kappa", kappa, lambda k: 1 + k - nu > 0, f"1+κ-ν > 0 (κ > ν-1 = {float((nu - 1).max()):.6g})", "eq:FLDImdif", also=("nu",))
-        self._require("kappa", kappa, lambda k: 1 + 2 * k - nu > 0, f"1+2κ-ν > 0 (κ > (ν-1)/2 = {float(((nu - 1) / 2).max()):.6g})", "FLDImodif", also=("nu",))
+        self._require(
+            "kappa",
+            kappa,
+            lambda k: 1 + k - nu > 0,
+            f"1+κ-ν > 0 (κ > ν-1 = {float((nu - 1).max()):.6g})",
+            "eq:FLDImdif",
+            also=("nu",),
+        )
+        self._require(
+            "kappa",
+            kappa,
+            lambda k: 1 + 2 * k - nu > 0,
+            f"1+2κ-ν > 0 (κ > (ν-1)/2 = {float(((nu - 1) / 2).max()):.6g})",
+            "FLDImodif",
+            also=("nu",),
+        )
 
     def feedback(self, x):
         nu, kappa, l = self.nu, self.kappa, self.l
@@ -217,11 +231,7 @@ class ModifiedDoubleIntegratorLaw(AutonomousLaw):
         return (power_gap_form(x[..., 1], self.k2, l, target, (1 + 2 * kappa - nu) / (l * (1 + kappa - nu))),)
 
     def homogeneity(self):
-        return (
-            PhaseHomogeneity(
-                (1.0, 1 + self.kappa - self.nu), self.kappa, "stated (proof of thm:DI_modif_nu)"
-            ),
-        )
+        return (PhaseHomogeneity((1.0, 1 + self.kappa - self.nu), self.kappa, "stated (proof of thm:DI_modif_nu)"),)
 
     def theory(self):
         nu, kappa = self.nu, self.kappa

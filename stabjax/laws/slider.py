@@ -99,8 +99,15 @@ class SliderLaw(TwoPhasePeriodicLaw):
         if kappa2 is None or mu is None:
             return
         names = ("r4", "r5", "r6", "r7")
-        for name, value in zip(names, slider_weights(0.0, kappa2, mu)[3:]):
-            self._require("kappa2", kappa2, lambda _k, v=value: v > 0, f"{name} > 0 (derri), here {name} = {float(value.min()):.6g}", "defbarx4-defbarx6, def_u-2-part-1", also=("mu",))
+        for name, value in zip(names, slider_weights(0.0, kappa2, mu)[3:], strict=False):
+            self._require(
+                "kappa2",
+                kappa2,
+                lambda _k, v=value: v > 0,
+                f"{name} > 0 (derri), here {name} = {float(value.min()):.6g}",
+                "defbarx4-defbarx6, def_u-2-part-1",
+                also=("mu",),
+            )
 
     def _weights(self):
         return slider_weights(self.kappa1, self.kappa2, self.mu)
@@ -190,9 +197,21 @@ class SliderLaw(TwoPhasePeriodicLaw):
                 *in_interval("mu", "thm:slider_LFTS", "μ", mu, 0.0, 1.0),
                 *in_interval("kappa2", "assumption-kappa", "κ2", kappa2, -(1 - mu) / (2 * (2 - mu)), 0.0),
                 *positive,
-                condition("k4_bound", "condition-k4", "k4", self.k4, ">", "2^{-2κ2} k3^{1/(1+κ2)}", slider_k4_bound(kappa2, self.k3)),
-                unknown_condition("k5_large", "thm:slider_LFTS", "k5", self.k5, "k5 >= K5 for some K5 the paper does not give"),
-                unknown_condition("k6_large", "thm:slider_LFTS", "k6", self.k6, "k6 >= K6(k5) for some K6 the paper does not give"),
+                condition(
+                    "k4_bound",
+                    "condition-k4",
+                    "k4",
+                    self.k4,
+                    ">",
+                    "2^{-2κ2} k3^{1/(1+κ2)}",
+                    slider_k4_bound(kappa2, self.k3),
+                ),
+                unknown_condition(
+                    "k5_large", "thm:slider_LFTS", "k5", self.k5, "k5 >= K5 for some K5 the paper does not give"
+                ),
+                unknown_condition(
+                    "k6_large", "thm:slider_LFTS", "k6", self.k6, "k6 >= K6(k5) for some K6 the paper does not give"
+                ),
             ),
         )
 

@@ -59,7 +59,14 @@ class UnicycleLaw(TwoPhasePeriodicLaw):
         nu, kappa2 = concrete(self.nu), concrete(self.kappa2)
         if nu is not None and kappa2 is not None:
             self._require("kappa2", kappa2, lambda k: 1 + k - nu > 0, "1+κ2-ν > 0", "unicycle-u-2-0-T/2", also=("nu",))
-            self._require("kappa2", kappa2, lambda k: 1 + 2 * k - nu > 0, "1+2κ2-ν > 0 (κ2 > (ν-1)/2)", "unicycle-u-2-0-T/2", also=("nu",))
+            self._require(
+                "kappa2",
+                kappa2,
+                lambda k: 1 + 2 * k - nu > 0,
+                "1+2κ2-ν > 0 (κ2 > (ν-1)/2)",
+                "unicycle-u-2-0-T/2",
+                also=("nu",),
+            )
 
     def x3_bar(self, x):
         """The virtual control x̄3 = -k2{x2}^{1+κ2-ν}."""

@@ -21,7 +21,11 @@ from ..sweep.basin import wilson_interval
 SETTLED, NOT_SETTLED, CHATTERING, DIVERGED = (int(status) for status in Status)
 
 PARAMETER_SYMBOLS = {
-    "kappa": "κ", "kappa1": "κ1", "kappa2": "κ2", "nu": "ν", "mu": "μ",
+    "kappa": "κ",
+    "kappa1": "κ1",
+    "kappa2": "κ2",
+    "nu": "ν",
+    "mu": "μ",
 }
 
 
@@ -188,6 +192,7 @@ FRACTION_MEASURES = {
 
 # --- the law and its theorem -----------------------------------------------------------
 
+
 def _spec(ds: xr.Dataset) -> dict:
     text = ds.attrs.get("spec")
     if not text:
@@ -265,7 +270,7 @@ def theory_on_grid(ds: xr.Dataset, axes: dict, fixed: dict | None = None):
     names = set(factory.parameter_names())  # an axis such as the start time t0 is not a law parameter
     parameters = {**parameters, **{k: v for k, v in (fixed or {}).items() if k in names}}
     grids = np.meshgrid(*[np.asarray(v, dtype=float) for v in axes.values()], indexing="ij")
-    parameters.update({axis: grid for axis, grid in zip(axes, grids) if axis in names})
+    parameters.update({axis: grid for axis, grid in zip(axes, grids, strict=False) if axis in names})
     try:
         return factory(**parameters).theory()
     except ValueError:

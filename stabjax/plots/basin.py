@@ -32,8 +32,10 @@ def _states(ds, x, y):
     _data.require(ds, "initial_state")
     names = [str(s) for s in ds["state"].values]
     if len(names) < 2:
-        raise ValueError(f"basin map needs two state components; this system has {len(names)} ({names[0]}): "
-                         "plot kind 'fraction' or 'settling' instead")
+        raise ValueError(
+            f"basin map needs two state components; this system has {len(names)} ({names[0]}): "
+            "plot kind 'fraction' or 'settling' instead"
+        )
     if x is None or y is None:
         # the two states that vary most across the samples
         spread = ds["initial_state"].std([d for d in ds["initial_state"].dims if d != "state"]).values
@@ -78,12 +80,14 @@ def basin_map(ds, *, x=None, y=None, sel=None, fig=None):
     handles = []
     if mode == "grid":
         xs, ys = ds[x].values, ds[y].values
-        image = ax.pcolormesh(xs, ys, settling.transpose(y, x).values, cmap=SETTLING_CMAP,
-                              vmin=vmin, vmax=vmax, shading="nearest")
+        image = ax.pcolormesh(
+            xs, ys, settling.transpose(y, x).values, cmap=SETTLING_CMAP, vmin=vmin, vmax=vmax, shading="nearest"
+        )
         codes = category.transpose(y, x).values.astype(float)
         codes[codes == 0] = np.nan
-        ax.pcolormesh(xs, ys, codes, cmap=ListedColormap(list(CATEGORY_COLOURS.values())),
-                      vmin=0.5, vmax=3.5, shading="nearest")
+        ax.pcolormesh(
+            xs, ys, codes, cmap=ListedColormap(list(CATEGORY_COLOURS.values())), vmin=0.5, vmax=3.5, shading="nearest"
+        )
         if uncertain is not None:
             gx, gy = np.meshgrid(xs, ys)
             mask = uncertain.transpose(y, x).values
@@ -93,16 +97,30 @@ def basin_map(ds, *, x=None, y=None, sel=None, fig=None):
             top = int(level.max())
             if top > 0:
                 ax.contour(xs, ys, level, levels=np.arange(top) + 0.5, colors="0.35", linewidths=0.4)
-                handles.append(Line2D([], [], color="0.35", lw=0.6,
-                                      label=f"refinement levels 0-{top} ({int(ds.attrs.get('n_simulated', 0))} simulated)"))
+                handles.append(
+                    Line2D(
+                        [],
+                        [],
+                        color="0.35",
+                        lw=0.6,
+                        label=f"refinement levels 0-{top} ({int(ds.attrs.get('n_simulated', 0))} simulated)",
+                    )
+                )
         ax.set_xlim(_edges(xs)), ax.set_ylim(_edges(ys))
     else:
         px = ds["initial_state"].sel(state=x).values.ravel()
         py = ds["initial_state"].sel(state=y).values.ravel()
         codes = category.values.ravel()
 
-        image = ax.scatter(px[codes == 0], py[codes == 0], c=settling.values.ravel()[codes == 0],
-                           cmap=SETTLING_CMAP, vmin=vmin, vmax=vmax, s=9)
+        image = ax.scatter(
+            px[codes == 0],
+            py[codes == 0],
+            c=settling.values.ravel()[codes == 0],
+            cmap=SETTLING_CMAP,
+            vmin=vmin,
+            vmax=vmax,
+            s=9,
+        )
         for index, (name, _) in enumerate(_CATEGORIES, start=1):
             ax.scatter(px[codes == index], py[codes == index], color=CATEGORY_COLOURS[name], s=9)
         if uncertain is not None:
@@ -114,8 +132,16 @@ def basin_map(ds, *, x=None, y=None, sel=None, fig=None):
         if count:
             handles.append(Patch(color=CATEGORY_COLOURS[name], label=f"{name} ({count})"))
     if uncertain is not None and int(uncertain.sum()):
-        handles.append(Line2D([], [], marker="x", color=UNCERTAIN_COLOUR, ls="none",
-                              label=f"uncertain: fails dt/2 check ({int(uncertain.sum())})"))
+        handles.append(
+            Line2D(
+                [],
+                [],
+                marker="x",
+                color=UNCERTAIN_COLOUR,
+                ls="none",
+                label=f"uncertain: fails dt/2 check ({int(uncertain.sum())})",
+            )
+        )
     colorbar = fig.colorbar(image, ax=ax)
     colorbar.set_label(_settling_label(ds))
     ax.set_xlabel(_state_label(ds, x, mode))

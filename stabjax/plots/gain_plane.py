@@ -8,8 +8,8 @@ import numpy as np
 from matplotlib.lines import Line2D
 
 from . import _data
-from .settling import _is_log_spaced
 from ._style import THEORY_COLOUR, new_figure
+from .settling import _is_log_spaced
 
 #: top of the interval-width colour scale unless a width exceeds it: about the widest 95% Wilson
 #: interval of 64 samples (0.24 at p = 1/2), so that a uniform small width is not drawn black
@@ -62,8 +62,9 @@ def basin_fraction_map(ds, *, x=None, y=None, sel=None, annotate=None, measure="
     image = ax_fraction.pcolormesh(x_edges, y_edges, fraction.values, cmap="magma", vmin=0, vmax=1)
     fig.colorbar(image, ax=ax_fraction).set_label(f"{measure_label} [1]")
     width = upper.values - lower.values
-    image = ax_width.pcolormesh(x_edges, y_edges, width, cmap="Greys", vmin=0,
-                                vmax=max(float(np.nanmax(width)), WIDTH_SCALE))
+    image = ax_width.pcolormesh(
+        x_edges, y_edges, width, cmap="Greys", vmin=0, vmax=max(float(np.nanmax(width)), WIDTH_SCALE)
+    )
     fig.colorbar(image, ax=ax_width).set_label("width of 95% Wilson interval [1]")
     if annotate is None:
         annotate = xs.size * ys.size <= 100
@@ -74,9 +75,16 @@ def basin_fraction_map(ds, *, x=None, y=None, sel=None, annotate=None, measure="
         for j, yv in enumerate(ys):
             for i, xv in enumerate(xs):
                 value = fraction.values[j, i]
-                ax_fraction.text(xv, yv, f"{value:.2f}", ha="center", va="center", fontsize=6,
-                                 rotation=90 if narrow[i] else 0,
-                                 color="black" if value > 0.5 else "white")
+                ax_fraction.text(
+                    xv,
+                    yv,
+                    f"{value:.2f}",
+                    ha="center",
+                    va="center",
+                    fontsize=6,
+                    rotation=90 if narrow[i] else 0,
+                    color="black" if value > 0.5 else "white",
+                )
     handles = _draw_boundary((ax_fraction, ax_width), ds, x, y, xs, ys, log_x, log_y)
     for ax in (ax_fraction, ax_width):
         ax.set_xlabel(_data.axis_label(ds, x))
@@ -90,11 +98,17 @@ def basin_fraction_map(ds, *, x=None, y=None, sel=None, annotate=None, measure="
     if handles:
         ax_fraction.legend(handles=handles, fontsize="small", loc="upper left", framealpha=0.85)
     counts = np.asarray(_data.sampled_count(ds))
-    n_ic = (f"{int(counts.min())}-{int(counts.max())} initial states per cell (sampled to a 95% half-width of "
-            f"{ds.attrs['basin_halfwidth']:g})" if "n_sampled" in ds else f"{int(counts)} initial states per cell")
+    n_ic = (
+        f"{int(counts.min())}-{int(counts.max())} initial states per cell (sampled to a 95% half-width of "
+        f"{ds.attrs['basin_halfwidth']:g})"
+        if "n_sampled" in ds
+        else f"{int(counts)} initial states per cell"
+    )
     title = ds.attrs.get("title") or f"{ds.attrs.get('law', '')} basin fraction"
-    fig.suptitle(textwrap.fill(f"{title}: {measure_label} over {n_ic}", 110)
-                 + (f"\nat {chosen}" if chosen else ""), fontsize="medium")
+    fig.suptitle(
+        textwrap.fill(f"{title}: {measure_label} over {n_ic}", 110) + (f"\nat {chosen}" if chosen else ""),
+        fontsize="medium",
+    )
     ax_fraction.set_title(measure_label, fontsize="small")
     ax_width.set_title("confidence: 95% interval width", fontsize="small")
     return fig
@@ -128,15 +142,25 @@ def _draw_boundary(axes, ds, x, y, xs, ys, log_x, log_y):
         for index, (condition, margin) in enumerate(_data.varying_conditions(report, shape)):
             style = styles[index % len(styles)]
             for ax in axes:
-                ax.contour(fine_x, fine_y, margin.T, levels=[0.0], colors=[THEORY_COLOUR],
-                           linewidths=1.8, linestyles=[style])
-            handles.append(Line2D([], [], color=THEORY_COLOUR, ls=style, lw=1.8,
-                                  label=f"{condition.lhs_name} = {condition.rhs_name} ({condition.label})"))
+                ax.contour(
+                    fine_x, fine_y, margin.T, levels=[0.0], colors=[THEORY_COLOUR], linewidths=1.8, linestyles=[style]
+                )
+            handles.append(
+                Line2D(
+                    [],
+                    [],
+                    color=THEORY_COLOUR,
+                    ls=style,
+                    lw=1.8,
+                    label=f"{condition.lhs_name} = {condition.rhs_name} ({condition.label})",
+                )
+            )
         holds = _data.holds_on_grid(report, shape)
         if holds.any() and not holds.all():
             for ax in axes:
-                region = ax.contourf(fine_x, fine_y, holds.T.astype(float), levels=[0.5, 1.5], colors="none",
-                                     hatches=["//"])
+                region = ax.contourf(
+                    fine_x, fine_y, holds.T.astype(float), levels=[0.5, 1.5], colors="none", hatches=["//"]
+                )
                 if hasattr(region, "set_hatchcolor"):
                     region.set_hatchcolor("0.55")  # visible on black and on pale cells
             handles.append(_hatch_handle())
@@ -146,8 +170,9 @@ def _draw_boundary(axes, ds, x, y, xs, ys, log_x, log_y):
         if holds.any() and not holds.all():
             for ax in axes:
                 ax.contour(xs, ys, holds.astype(float), levels=[0.5], colors=[THEORY_COLOUR], linewidths=1.8)
-            handles.append(Line2D([], [], color=THEORY_COLOUR, lw=1.8,
-                                  label="sufficient condition boundary (grid points)"))
+            handles.append(
+                Line2D([], [], color=THEORY_COLOUR, lw=1.8, label="sufficient condition boundary (grid points)")
+            )
     return handles
 
 

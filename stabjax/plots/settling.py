@@ -60,8 +60,7 @@ def settling_curve(ds, *, parameter=None, sel=None, band=(0.1, 0.9), fig=None):
         return _compare_laws(fig, ax, ds, parameter, values, band, chosen)
     (low, median, high), counts = settling_quantiles(ds, parameter, (band[0], 0.5, band[1]))
     _shade_theory(ax, ds, parameter, values, chosen_fixed(ds, parameter))
-    ax.fill_between(values, low, high, color="C0", alpha=0.25, lw=0,
-                    label=f"{band[0]:.0%}–{band[1]:.0%} quantiles")
+    ax.fill_between(values, low, high, color="C0", alpha=0.25, lw=0, label=f"{band[0]:.0%}–{band[1]:.0%} quantiles")
     ax.plot(values, median, "o-", color="C0", ms=3, label="median (converged points)")
     ax.set_xlabel(_data.axis_label(ds, parameter))
     ax.set_ylabel(f"settling time [{ds['settling_time'].attrs.get('units', 's')}]")
@@ -76,8 +75,7 @@ def settling_curve(ds, *, parameter=None, sel=None, band=(0.1, 0.9), fig=None):
     handles_twin = twin.get_legend_handles_labels()
     ax.legend(handles[0] + handles_twin[0], handles[1] + handles_twin[1], fontsize="small", loc="best")
     title = ds.attrs.get("title") or f"{ds.attrs.get('law', '')} settling time"
-    ax.set_title(f"{title}\n{total} initial states per point" + (f"; at {chosen}" if chosen else ""),
-                 fontsize="medium")
+    ax.set_title(f"{title}\n{total} initial states per point" + (f"; at {chosen}" if chosen else ""), fontsize="medium")
     return fig
 
 
@@ -97,8 +95,14 @@ def _compare_laws(fig, ax, ds, parameter, values, band, chosen):
             holds = np.asarray(one["theory_holds"].values == 1).ravel()
             edges = _cell_edges(values)
             for start, stop in _runs(holds):
-                ax.axvspan(edges[start], edges[stop + 1], ymin=0.01 + 0.025 * index, ymax=0.03 + 0.025 * index,
-                           color=colour, lw=0)
+                ax.axvspan(
+                    edges[start],
+                    edges[stop + 1],
+                    ymin=0.01 + 0.025 * index,
+                    ymax=0.03 + 0.025 * index,
+                    color=colour,
+                    lw=0,
+                )
     ax.plot([], [], "--", color="0.35", label="fraction converged (right axis)")
     ax.fill_between([], [], [], color="0.5", alpha=0.3, label=f"{band[0]:.0%}–{band[1]:.0%} quantiles")
     ax.plot([], [], "s", color="0.3", label="bars at bottom: the law's theorem holds")
@@ -110,8 +114,7 @@ def _compare_laws(fig, ax, ds, parameter, values, band, chosen):
     twin.set_ylim(-0.02, 1.05)
     ax.legend(fontsize="small", loc="best")
     title = ds.attrs.get("title") or "laws compared"
-    ax.set_title(f"{title}\n{total} initial states per point" + (f"; at {chosen}" if chosen else ""),
-                 fontsize="medium")
+    ax.set_title(f"{title}\n{total} initial states per point" + (f"; at {chosen}" if chosen else ""), fontsize="medium")
     return fig
 
 
@@ -121,32 +124,56 @@ def chosen_fixed(ds, parameter):
 
 
 def _shade_theory(ax, ds, parameter, values, fixed):
-    fine = (np.geomspace(values.min(), values.max(), 2001) if _is_log_spaced(values)
-            else np.linspace(values.min(), values.max(), 2001))
+    fine = (
+        np.geomspace(values.min(), values.max(), 2001)
+        if _is_log_spaced(values)
+        else np.linspace(values.min(), values.max(), 2001)
+    )
     report = _data.theory_on_grid(ds, {parameter: fine}, fixed)
     label = "theorem's sufficient condition holds"
     if report is not None:
         holds = _data.holds_on_grid(report, fine.shape)
         for start, stop in _runs(holds):
-            ax.axvspan(fine[start], fine[stop], facecolor="none", edgecolor=THEORY_COLOUR, hatch="\\\\",
-                       alpha=0.5, lw=0, label=label)
+            ax.axvspan(
+                fine[start],
+                fine[stop],
+                facecolor="none",
+                edgecolor=THEORY_COLOUR,
+                hatch="\\\\",
+                alpha=0.5,
+                lw=0,
+                label=label,
+            )
             label = None
         for condition, margin in _data.varying_conditions(report, fine.shape):
             crossing = np.flatnonzero(np.diff(np.sign(margin)) != 0)
             for index in crossing:
                 ax.axvline(fine[index], color=THEORY_COLOUR, lw=1)
-                ax.annotate(f"{condition.lhs_name} {condition.relation} {condition.rhs_name}",
-                            (fine[index], 1.0), xycoords=("data", "axes fraction"),
-                            xytext=(3, -12), textcoords="offset points", fontsize="small",
-                            color=THEORY_COLOUR)
+                ax.annotate(
+                    f"{condition.lhs_name} {condition.relation} {condition.rhs_name}",
+                    (fine[index], 1.0),
+                    xycoords=("data", "axes fraction"),
+                    xytext=(3, -12),
+                    textcoords="offset points",
+                    fontsize="small",
+                    color=THEORY_COLOUR,
+                )
         return
     if "theory_holds" not in ds:
         return
     holds = np.asarray(ds["theory_holds"].values == 1).ravel()
     edges = _cell_edges(values)
     for start, stop in _runs(holds):
-        ax.axvspan(edges[start], edges[stop + 1], facecolor="none", edgecolor=THEORY_COLOUR, hatch="\\\\",
-                   alpha=0.5, lw=0, label=label)
+        ax.axvspan(
+            edges[start],
+            edges[stop + 1],
+            facecolor="none",
+            edgecolor=THEORY_COLOUR,
+            hatch="\\\\",
+            alpha=0.5,
+            lw=0,
+            label=label,
+        )
         label = None
 
 
@@ -155,7 +182,7 @@ def _runs(mask):
     mask = np.asarray(mask, dtype=bool)
     padded = np.concatenate([[False], mask, [False]]).astype(int)
     changes = np.flatnonzero(np.diff(padded))
-    return [(a, b - 1) for a, b in zip(changes[::2], changes[1::2])]
+    return [(a, b - 1) for a, b in zip(changes[::2], changes[1::2], strict=False)]
 
 
 def _cell_edges(values):

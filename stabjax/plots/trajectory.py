@@ -12,8 +12,9 @@ NORM_FLOOR = 1e-16
 _LINESTYLES = ("-", "--", ":", "-.")
 
 
-def trajectory_plot(trajectories, *, law=None, system=None, weights=None, tol=None,
-                    title=None, ic_labels=None, fig=None):
+def trajectory_plot(
+    trajectories, *, law=None, system=None, weights=None, tol=None, title=None, ic_labels=None, fig=None
+):
     """States and controls against time with the phases shaded, and ρ̄(x) on a log axis.
 
     Args:
@@ -53,7 +54,7 @@ def trajectory_plot(trajectories, *, law=None, system=None, weights=None, tol=No
     for ax in state_axes[1:] + control_axes + [norm_ax]:
         ax.sharex(state_axes[0])
     colours = [f"C{i % 10}" for i in range(n_ic)]
-    for (label, trajectory), style in zip(trajectories.items(), _LINESTYLES * 4):
+    for (label, trajectory), style in zip(trajectories.items(), _LINESTYLES * 4, strict=False):
         t = np.asarray(trajectory.t)
         x, u = np.asarray(trajectory.x), np.asarray(trajectory.u)
         rho = np.maximum(homogeneous_norm(weights, x), NORM_FLOOR)
@@ -69,17 +70,18 @@ def trajectory_plot(trajectories, *, law=None, system=None, weights=None, tol=No
     for ax in state_axes + control_axes + [norm_ax]:
         _shade_phases(ax, t, phase)
         ax.grid(alpha=0.3)
-    for name, ax in zip(state_names, state_axes):
+    for name, ax in zip(state_names, state_axes, strict=False):
         ax.set_ylabel(f"{name} [1]")
-    for name, ax in zip(control_names, control_axes):
+    for name, ax in zip(control_names, control_axes, strict=False):
         ax.set_ylabel(f"{name} [1]")
     r_text = ", ".join(f"{w:.3g}" for w in weights)
     norm_ax.set_ylabel(f"ρ̄(x) = Σ|xᵢ|^(1/rᵢ) [1]\nr = ({r_text})")
     norm_ax.set_ylim(bottom=NORM_FLOOR / 3)
     if tol is not None:
         norm_ax.axhline(tol, color="0.3", lw=0.8, ls="--")
-        norm_ax.annotate(f"tol = {tol:g}", (t[0], tol), xytext=(2, 2), textcoords="offset points",
-                         fontsize="x-small", color="0.3")
+        norm_ax.annotate(
+            f"tol = {tol:g}", (t[0], tol), xytext=(2, 2), textcoords="offset points", fontsize="x-small", color="0.3"
+        )
     for ax in (state_axes[-1], norm_ax):
         ax.set_xlabel("time t [s]")
     _legend(fig, trajectories, colours, ic_labels, names, phase)
@@ -101,7 +103,7 @@ def _shade_phases(ax, t, phase):
     second = phase == 1
     padded = np.concatenate([[False], second, [False]]).astype(int)
     changes = np.flatnonzero(np.diff(padded))
-    for start, stop in zip(changes[::2], changes[1::2]):
+    for start, stop in zip(changes[::2], changes[1::2], strict=False):
         left = t[start - 1] if start > 0 else t[start]
         ax.axvspan(left, t[stop - 1], color="0.85", alpha=0.6, lw=0, zorder=0)
 
@@ -112,11 +114,12 @@ def _legend(fig, trajectories, colours, ic_labels, names, phase):
 
     handles = []
     if ic_labels is not None:
-        handles += [Line2D([], [], color=c, label=str(lab)) for c, lab in zip(colours, ic_labels)]
+        handles += [Line2D([], [], color=c, label=str(lab)) for c, lab in zip(colours, ic_labels, strict=False)]
     if len(trajectories) > 1 or next(iter(trajectories)):
-        handles += [Line2D([], [], color="k", ls=s, label=lab) for lab, s in zip(trajectories, _LINESTYLES * 4)]
+        handles += [
+            Line2D([], [], color="k", ls=s, label=lab) for lab, s in zip(trajectories, _LINESTYLES * 4, strict=False)
+        ]
     if np.any(phase == 1) and len(names) == 2:
-        handles += [Patch(facecolor="white", edgecolor="0.6", label=names[0]),
-                    Patch(facecolor="0.85", label=names[1])]
+        handles += [Patch(facecolor="white", edgecolor="0.6", label=names[0]), Patch(facecolor="0.85", label=names[1])]
     if handles:
         fig.legend(handles=handles, loc="outside lower center", ncol=min(len(handles), 4), fontsize="small")

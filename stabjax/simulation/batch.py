@@ -20,8 +20,8 @@ import jax.numpy as jnp
 from .. import settling
 from ..integrators.registry import resolve_method
 from ..norms import settling_norm_of_rows
-from .metrics import keep_candidate, metrics_from_ladders, no_candidates, window_bounds
 from .fields import phase_fields
+from .metrics import keep_candidate, metrics_from_ladders, no_candidates, window_bounds
 from .pairs import split_params
 from .plan import StepPlan, plan_steps
 from .schedule import fixed_steps, run_schedule
@@ -122,9 +122,7 @@ def simulate_batch(params, constants, x0, horizon, tol, blowup, plan: StepPlan, 
     # phase intervals [mT/2, (m+1)T/2) of the settling estimate stay where the law switches
     start = jnp.int32(plan.start_step)
     state = (x0_rows, start, carry0, jnp.zeros(size0.shape, bool), size0, no_candidates(carry0, size0))
-    (x_final_rows, _, carry, diverged, final_size, (candidates, sizes, count)), _ = run_schedule(
-        advance, state, plan
-    )
+    (x_final_rows, _, carry, diverged, final_size, (candidates, sizes, count)), _ = run_schedule(advance, state, plan)
     diverged = diverged | ~jnp.isfinite(size0)
 
     def by_trajectory(tree):  # trajectories last -> first: (LEVELS, B) -> (B, LEVELS), (K, LEVELS, B) -> (B, K, LEVELS)
@@ -139,16 +137,42 @@ def simulate_batch(params, constants, x0, horizon, tol, blowup, plan: StepPlan, 
     def metrics(*args):
         return metrics_from_ladders(*args, arrival_phase=arrival_phase)
 
-    found = jax.vmap(metrics, in_axes=(0, 0, 0, 0, 0, 0, 0, None, 0, 0, 0 if plan.periodic else None,
-                                       0 if tail_exponent is not None else None))(
-        by_trajectory(carry), by_trajectory(candidates), sizes.T, count, diverged, x_final_rows.T, final_size,
-        levels, steps, steps * (plan.start_step + plan.total_steps), interval, tail_exponent,
+    found = jax.vmap(
+        metrics,
+        in_axes=(
+            0,
+            0,
+            0,
+            0,
+            0,
+            0,
+            0,
+            None,
+            0,
+            0,
+            0 if plan.periodic else None,
+            0 if tail_exponent is not None else None,
+        ),
+    )(
+        by_trajectory(carry),
+        by_trajectory(candidates),
+        sizes.T,
+        count,
+        diverged,
+        x_final_rows.T,
+        final_size,
+        levels,
+        steps,
+        steps * (plan.start_step + plan.total_steps),
+        interval,
+        tail_exponent,
     )
     if not plan.start_step:
         return found
     origin = steps * plan.start_step  # times from t0
-    return found._replace(settling_time=found.settling_time - origin,
-                          settling_time_at_tol=found.settling_time_at_tol - origin)
+    return found._replace(
+        settling_time=found.settling_time - origin, settling_time_at_tol=found.settling_time_at_tol - origin
+    )
 
 
 def lowered_batch(system, law, x0, *, method="rk4", tol=1e-6, norm="homogeneous", blowup=1e6, **horizon):
@@ -164,6 +188,7 @@ def lowered_batch(system, law, x0, *, method="rk4", tol=1e-6, norm="homogeneous"
     x0 = jnp.asarray(x0)
     params, constants, _ = split_params((system, law), (), x0.dtype)
     params = jax.tree.map(lambda leaf: jnp.broadcast_to(leaf, (x0.shape[0],)), params)
-    scalars = dict(horizon=jnp.asarray(float(t1), x0.dtype), tol=jnp.asarray(tol, x0.dtype),
-                   blowup=jnp.asarray(blowup, x0.dtype))
+    scalars = dict(
+        horizon=jnp.asarray(float(t1), x0.dtype), tol=jnp.asarray(tol, x0.dtype), blowup=jnp.asarray(blowup, x0.dtype)
+    )
     return simulate_batch.lower(params, constants, x0, plan=plan, stepper=stepper, norm=norm, **scalars).lowered

@@ -74,8 +74,11 @@ def warn_unmet_hypotheses(law) -> None:
     failing = [c for c in report.conditions if c.holds is not None and not np.all(np.asarray(c.holds))]
     if failing:
         names = ", ".join(f"{c.name} ({c.label})" for c in failing)
-        warnings.warn(f"{law.name}: outside the hypotheses of {report.theorem}: {names}; the run goes on, "
-                      "the theorem's claims need not hold here (law.theory() has both sides)", stacklevel=3)
+        warnings.warn(
+            f"{law.name}: outside the hypotheses of {report.theorem}: {names}; the run goes on, "
+            "the theorem's claims need not hold here (law.theory() has both sides)",
+            stacklevel=3,
+        )
 
 
 def simulate(
@@ -149,8 +152,10 @@ def simulate(
         law, t1=t1, periods=periods, dt=dt, steps_per_half_period=steps_per_half_period, steps=steps, t0=t0
     )
     if plan.start_step and not stepper.fixed_step:
-        raise ValueError(f"t0 = {t0}: the reference solver starts at t = 0 (mod T) only; "
-                         "use a fixed-step method for other start times")
+        raise ValueError(
+            f"t0 = {t0}: the reference solver starts at t = 0 (mod T) only; "
+            "use a fixed-step method for other start times"
+        )
     residual = residual_estimate(law, dt_values, norm)
     tol = default_tolerance(law, dt_values, dtype, norm) if tol is None else float(tol)
     if not (tol > 0 and math.isfinite(tol)):
@@ -182,11 +187,14 @@ def simulate(
 
     def run(plan_, pairs=(pair_param, pair_state), report=progress):
         if stepper.fixed_step:
+
             def chunk_fn(p, x):
                 return simulate_batch(p, constants, x, plan=plan_, stepper=stepper, norm=norm, **scalars)
         else:
+
             def chunk_fn(p, x):
                 return reference_batch(p, x, plan=plan_, reference=stepper, norm=norm, **scalars)
+
         return run_pairs(chunk_fn, params_flat, x0_device, pairs[0], pairs[1], chunk_size, report)
 
     metrics = run(plan)
@@ -198,12 +206,14 @@ def simulate(
     certified = refined_time = refined_status = refined_floor = None
     settling_time_error = shaped(metrics.settling_time_error)
     if certify:
-        certified, refined_time, refined_status, refined_floor, step_error = map(shaped, certify_pairs(
-            run, plan, metrics, certify, certify_rtol, seed, pair_param, pair_state, dt_values, n_states
-        ))
+        certified, refined_time, refined_status, refined_floor, step_error = map(
+            shaped,
+            certify_pairs(run, plan, metrics, certify, certify_rtol, seed, pair_param, pair_state, dt_values, n_states),
+        )
         # where the step was halved, the error bar covers the step as well as the ladder
-        settling_time_error = np.where(np.isfinite(step_error), np.fmax(settling_time_error, step_error),
-                                       settling_time_error)
+        settling_time_error = np.where(
+            np.isfinite(step_error), np.fmax(settling_time_error, step_error), settling_time_error
+        )
 
     status = shaped(metrics.status)
     counts = np.bincount(status.ravel(), minlength=len(Status))
@@ -233,9 +243,7 @@ def simulate(
         floor_refined=refined_floor,
         tol=tol,
         norm=norm,
-        norm_weights=np.stack(
-            [np.broadcast_to(np.asarray(w, dtype=float), shape) for w in law.settling_weights()], -1
-        ),
+        norm_weights=np.stack([np.broadcast_to(np.asarray(w, dtype=float), shape) for w in law.settling_weights()], -1),
         dt=np.asarray(dt_values, dtype=float).reshape(np.shape(dt_values)),
         method=method_name,
         t1=np.asarray(horizon, dtype=float),

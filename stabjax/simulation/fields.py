@@ -38,5 +38,7 @@ class PhaseField:
 
 def phase_fields(system, law):
     """The closed-loop field of each phase of ``law``, in time order (:class:`PhaseField`)."""
-    return tuple(PhaseField(system, feedback, forms)
-                 for feedback, forms in zip(law.phase_feedbacks(), law.phase_control_forms()))
+    return tuple(
+        PhaseField(system, feedback, forms)
+        for feedback, forms in zip(law.phase_feedbacks(), law.phase_control_forms(), strict=False)
+    )

@@ -24,7 +24,6 @@ import jax.numpy as jnp
 from .. import settling
 from ..status import Status
 
-
 #: period ends within tol whose carries are kept as candidates for the first settling
 SETTLING_CANDIDATES = 4
 
@@ -32,7 +31,11 @@ SETTLING_CANDIDATES = 4
 def no_candidates(carry, size):
     """``(slots, norms, count)`` with nothing kept; slots have a leading axis of ``SETTLING_CANDIDATES``."""
     slots = jax.tree.map(lambda a: jnp.zeros((SETTLING_CANDIDATES,) + jnp.shape(a), jnp.result_type(a)), carry)
-    return slots, jnp.zeros((SETTLING_CANDIDATES,) + jnp.shape(size), jnp.result_type(size)), jnp.zeros(jnp.shape(size), jnp.int32)
+    return (
+        slots,
+        jnp.zeros((SETTLING_CANDIDATES,) + jnp.shape(size), jnp.result_type(size)),
+        jnp.zeros(jnp.shape(size), jnp.int32),
+    )
 
 
 def keep_candidate(kept, carry, size, tol, eligible=True):
@@ -43,7 +46,9 @@ def keep_candidate(kept, carry, size, tol, eligible=True):
     """
     slots, sizes, count = kept
     newly = (size <= tol) & (count < SETTLING_CANDIDATES) & eligible
-    slot = (jnp.arange(SETTLING_CANDIDATES).reshape((-1,) + (1,) * jnp.ndim(size)) == count) & newly  # (K,) + size.shape
+    slot = (
+        jnp.arange(SETTLING_CANDIDATES).reshape((-1,) + (1,) * jnp.ndim(size)) == count
+    ) & newly  # (K,) + size.shape
 
     def put(stored, now):
         mask = slot.reshape(slot.shape[:1] + (1,) * (jnp.ndim(now) - jnp.ndim(size)) + slot.shape[1:])
@@ -77,8 +82,20 @@ class Metrics(NamedTuple):
     tail_spans_switch: jnp.ndarray
 
 
-def metrics_from_carry(full, x_final, final_size, levels, step, horizon, solver_ok=True, first=None,
-                       settled_once=False, interval=None, arrival_phase=None, tail_exponent=None) -> Metrics:
+def metrics_from_carry(
+    full,
+    x_final,
+    final_size,
+    levels,
+    step,
+    horizon,
+    solver_ok=True,
+    first=None,
+    settled_once=False,
+    interval=None,
+    arrival_phase=None,
+    tail_exponent=None,
+) -> Metrics:
     """Settling estimate, status, flags and the metrics of one trajectory (fixed-step and reference paths).
 
     ``first``: the first-settling :class:`~stabjax.settling.SettlingCarry` (``None``: the full
@@ -95,7 +112,12 @@ def metrics_from_carry(full, x_final, final_size, levels, step, horizon, solver_
     settled_once = jnp.asarray(settled_once) & ~full.diverged
     carry = jax.tree.map(lambda a, b: jnp.where(settled_once, a, b), first, full)
     first_at_tol, settling_time, error, spans_switch = settling.settling_estimate(
-        carry, levels, step, horizon=horizon, interval=interval, arrival_phase=arrival_phase,
+        carry,
+        levels,
+        step,
+        horizon=horizon,
+        interval=interval,
+        arrival_phase=arrival_phase,
         tail_exponent=tail_exponent,
     )
     last_at_tol = settling.exit_times(full, levels, step)[settling.TOL_INDEX]
@@ -118,8 +140,21 @@ def metrics_from_carry(full, x_final, final_size, levels, step, horizon, solver_
     )
 
 
-def metrics_from_ladders(ladder, candidates, sizes, count, diverged, x_final, final_size,
-                         levels, step, horizon, interval, tail_exponent=None, arrival_phase=None) -> Metrics:
+def metrics_from_ladders(
+    ladder,
+    candidates,
+    sizes,
+    count,
+    diverged,
+    x_final,
+    final_size,
+    levels,
+    step,
+    horizon,
+    interval,
+    tail_exponent=None,
+    arrival_phase=None,
+) -> Metrics:
     """The metrics of one trajectory from the lean ladders a batched scan carries.
 
     ``candidates``: :class:`~stabjax.settling.LadderCarry` with a leading axis of
@@ -128,9 +163,19 @@ def metrics_from_ladders(ladder, candidates, sizes, count, diverged, x_final, fi
     full = settling.settling_carry(ladder, final_size, levels, step, diverged)
     chosen, chosen_size, settled_once = choose_first_settling(candidates, sizes, count, levels, full.window_second)
     first = settling.settling_carry(chosen, chosen_size, levels, step, diverged)
-    return metrics_from_carry(full, x_final, final_size, levels, step, horizon, first=first,
-                              settled_once=settled_once, interval=interval, arrival_phase=arrival_phase,
-                              tail_exponent=tail_exponent)
+    return metrics_from_carry(
+        full,
+        x_final,
+        final_size,
+        levels,
+        step,
+        horizon,
+        first=first,
+        settled_once=settled_once,
+        interval=interval,
+        arrival_phase=arrival_phase,
+        tail_exponent=tail_exponent,
+    )
 
 
 def window_bounds(plan):

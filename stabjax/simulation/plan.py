@@ -12,7 +12,6 @@ import math
 
 import numpy as np
 
-
 #: fewest steps a final window may have (two per half, for a 2-cycle)
 MIN_WINDOW = 4
 
@@ -72,20 +71,24 @@ def plan_steps(law, *, t1=None, periods=None, dt=None, steps_per_half_period=Non
         if not float(t1) > t0:
             raise ValueError(f"t1 = {t1} must be later than t0 = {t0}")
         t1 = float(t1) - t0  # the duration from t0
-    plan, dt_values, horizon = _plan_from_zero(law, t1=t1, periods=periods, dt=dt,
-                                               steps_per_half_period=steps_per_half_period, steps=steps)
+    plan, dt_values, horizon = _plan_from_zero(
+        law, t1=t1, periods=periods, dt=dt, steps_per_half_period=steps_per_half_period, steps=steps
+    )
     if not t0 or not plan.periodic:
         return plan, dt_values, horizon
     T_values = np.unique(np.asarray(law.period, dtype=float))
     if T_values.size != 1:
-        raise ValueError("t0 with a batch of periods T would put t0 at a different step of each T: "
-                         "give one T per call (or t0 = 0)")
+        raise ValueError(
+            "t0 with a batch of periods T would put t0 at a different step of each T: give one T per call (or t0 = 0)"
+        )
     h = float(np.asarray(dt_values).reshape(-1)[0])
     start = round(t0 / h)
     if abs(t0 / h - start) > 1e-9 * max(1.0, t0 / h):
-        raise ValueError(f"t0 = {t0} is not on the step grid (t0/dt = {t0 / h:.12g}, dt = {h:.6g}): steps must stay "
-                         f"aligned with kT and kT + T/2; the nearest start times are {start * h:.12g} and "
-                         f"{(start + 1) * h:.12g}")
+        raise ValueError(
+            f"t0 = {t0} is not on the step grid (t0/dt = {t0 / h:.12g}, dt = {h:.6g}): steps must stay "
+            f"aligned with kT and kT + T/2; the nearest start times are {start * h:.12g} and "
+            f"{(start + 1) * h:.12g}"
+        )
     start %= 2 * plan.steps_per_phase  # the law is T-periodic: only t0 mod T matters
     return dataclasses.replace(plan, start_step=start), dt_values, horizon
 
@@ -140,9 +143,7 @@ def _plan_from_zero(law, *, t1=None, periods=None, dt=None, steps_per_half_perio
                     "dt with a batch of periods T would need a different step count per T: "
                     "give steps_per_half_period instead (dt = T/(2·steps_per_half_period) then follows T)"
                 )
-            steps_per_half_period = _whole(
-                T_values[0] / 2 / float(dt), "(T/2)/dt", f"T = {T_values[0]}, dt = {dt}"
-            )
+            steps_per_half_period = _whole(T_values[0] / 2 / float(dt), "(T/2)/dt", f"T = {T_values[0]}, dt = {dt}")
     if int(steps_per_half_period) < 2:
         raise ValueError(f"steps_per_half_period must be >= 2, got {steps_per_half_period}")
     plan = StepPlan(True, int(steps_per_half_period), n_half)

@@ -9,8 +9,8 @@ import numpy as np
 
 from ..integrators import registry
 from .batch import step_size
-from .fields import phase_fields
 from .driver import check_inputs
+from .fields import phase_fields
 from .pairs import batch_shape
 from .plan import StepPlan, plan_steps
 from .result import Trajectory

@@ -67,9 +67,20 @@ def _reference_one(params, x0, horizon, tol, blowup, plan: StepPlan, norm, refer
     first = first._replace(diverged=diverged)
     interval = S * step if plan.periodic else None
     arrival_phase = getattr(law, "arrival_phase", None) if plan.periodic else None
-    return metrics_from_carry(carry, xs[-1], norms[-1], levels, step, total * step, solver_ok, first=first,
-                              settled_once=settled_once, interval=interval, arrival_phase=arrival_phase,
-                              tail_exponent=law.tail_exponent(norm) if arrival_phase is not None else None)  # None: not known
+    return metrics_from_carry(
+        carry,
+        xs[-1],
+        norms[-1],
+        levels,
+        step,
+        total * step,
+        solver_ok,
+        first=first,
+        settled_once=settled_once,
+        interval=interval,
+        arrival_phase=arrival_phase,
+        tail_exponent=law.tail_exponent(norm) if arrival_phase is not None else None,
+    )  # None: not known
 
 
 @eqx.filter_jit

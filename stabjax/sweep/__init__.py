@@ -45,8 +45,9 @@ def run_sweep(spec, *, simulate=None, partial_dir=None, progress=None, after_chu
     ``client``: a ``dask.distributed.Client`` whose workers compute the chunks (default: this process).
     """
     plan = plan_sweep(_as_spec(spec))
-    result = execute(plan, simulate=simulate, partial_dir=partial_dir, progress=progress,
-                     after_chunk=after_chunk, client=client)
+    result = execute(
+        plan, simulate=simulate, partial_dir=partial_dir, progress=progress, after_chunk=after_chunk, client=client
+    )
     return build_dataset(result)
 
 
@@ -59,9 +60,11 @@ def partial_path(out) -> Path:
 def _require_ours(partial: Path) -> None:
     """``OutputExistsError`` when ``partial`` exists but holds no stabjax manifest (we never touch it)."""
     if partial.exists() and not (partial / "manifest.json").is_file():
-        raise OutputExistsError(f"{partial} exists and is not a stabjax partial-results directory "
-                                "(no manifest.json); stabjax never removes what it did not write: "
-                                "choose another output")
+        raise OutputExistsError(
+            f"{partial} exists and is not a stabjax partial-results directory "
+            "(no manifest.json); stabjax never removes what it did not write: "
+            "choose another output"
+        )
 
 
 def _remove_partial(partial: Path) -> None:
@@ -71,8 +74,9 @@ def _remove_partial(partial: Path) -> None:
         shutil.rmtree(partial)
 
 
-def sweep_to_file(spec, out, *, simulate=None, progress=None, after_chunk=None, restart=False, overwrite=False,
-                  client=None):
+def sweep_to_file(
+    spec, out, *, simulate=None, progress=None, after_chunk=None, restart=False, overwrite=False, client=None
+):
     """Run (or resume) a sweep and write it to ``out``; returns the Dataset (lazy for Zarr).
 
     Finished chunks live in ``OUT.partial/`` until the final file has been written
@@ -92,11 +96,15 @@ def sweep_to_file(spec, out, *, simulate=None, progress=None, after_chunk=None, 
     streaming = is_zarr(out)
     plan = plan_sweep(_as_spec(spec), streaming=streaming)
     # the chunks in OUT.partial/ and the final file, before the first chunk runs
-    require_disk_space(out, int(2 * plan.n_trajectories * BYTES_PER_TRAJECTORY * DISK_SLACK) + DISK_MARGIN,
-                       f"a sweep of {plan.n_trajectories} trajectories (its chunks and the results file)")
+    require_disk_space(
+        out,
+        int(2 * plan.n_trajectories * BYTES_PER_TRAJECTORY * DISK_SLACK) + DISK_MARGIN,
+        f"a sweep of {plan.n_trajectories} trajectories (its chunks and the results file)",
+    )
     if not streaming:
-        result = execute(plan, simulate=simulate, partial_dir=partial, progress=progress, after_chunk=after_chunk,
-                         client=client)
+        result = execute(
+            plan, simulate=simulate, partial_dir=partial, progress=progress, after_chunk=after_chunk, client=client
+        )
         dataset = build_dataset(result)
         write_dataset(dataset, out, overwrite=overwrite)
     else:
@@ -105,8 +113,15 @@ def sweep_to_file(spec, out, *, simulate=None, progress=None, after_chunk=None, 
         Path(out).parent.mkdir(parents=True, exist_ok=True)
         writing = Path(out).with_name(f".{Path(out).name.rstrip('/')}.writing")
         sink = ZarrSink(plan, writing)
-        result = execute(plan, simulate=simulate, partial_dir=partial, progress=progress, after_chunk=after_chunk,
-                         client=client, sink=sink)
+        result = execute(
+            plan,
+            simulate=simulate,
+            partial_dir=partial,
+            progress=progress,
+            after_chunk=after_chunk,
+            client=client,
+            sink=sink,
+        )
         sink.finish(result.bisection)
         replace_output(writing, out, overwrite)
         dataset = open_result(out, load=False)

@@ -18,28 +18,46 @@ from .execution import SweepResult
 from .spec import build_system
 
 _VARIABLES = {
-    "settling_time": ("s", "settling time: first arrival at the origin, extrapolated to tolerance 0 within the "
-                           "phase interval of the final descent (inf when not settled)"),
+    "settling_time": (
+        "s",
+        "settling time: first arrival at the origin, extrapolated to tolerance 0 within the "
+        "phase interval of the final descent (inf when not settled)",
+    ),
     "settling_time_error": ("s", "error estimate of the settling time"),
     "settling_time_at_tol": ("s", "last exit time from the tolerance ball: settled from then until the horizon"),
     "reexcited": ("1", "left the tolerance ball again after the first settling (1) or not (0)"),
-    "tail_spans_switch": ("1", "the final descent could not be extrapolated within one phase interval (1): "
-                               "time placed at the arrival phase or the latest exit, error bar to match"),
+    "tail_spans_switch": (
+        "1",
+        "the final descent could not be extrapolated within one phase interval (1): "
+        "time placed at the arrival phase or the latest exit, error bar to match",
+    ),
     "converged": ("1", "settled within tolerance by the horizon"),
     "status": ("1", "trajectory status"),
     "max_norm": ("1", "peak settling norm (attribute norm) along the trajectory"),
     "final_norm": ("1", "settling norm (attribute norm) of x(t1) at the horizon"),
-    "floor": ("1", "chattering floor: peak settling norm over the second half of the last phase interval, or of its "
-                   "part after the last switch when t0 is inside one (last 10% of the horizon: autonomous laws)"),
+    "floor": (
+        "1",
+        "chattering floor: peak settling norm over the second half of the last phase interval, or of its "
+        "part after the last switch when t0 is inside one (last 10% of the horizon: autonomous laws)",
+    ),
     "certified": ("1", "classification and settling time survive halving the step (-1: not checked)"),
     "settling_time_refined": ("s", "settling time at half the step (NaN: not checked)"),
     "status_refined": ("1", "trajectory status at half the step (-1: not checked)"),
-    "floor_refined": ("1", "chattering floor at half the step (NaN: not checked): a floor that does not shrink "
-                           "at dt/2 is the law's residual, not the step's"),
-    "sampled": ("1", "this parameter point ran this state (1) or stopped sampling before it (0; its other "
-                     "fields then hold status -1, NaN times)"),
-    "refinement_level": ("1", "refinement level whose simulated cell centre this cell's values come from "
-                              "(0: the coarse grid; refine: the effective resolution)"),
+    "floor_refined": (
+        "1",
+        "chattering floor at half the step (NaN: not checked): a floor that does not shrink "
+        "at dt/2 is the law's residual, not the step's",
+    ),
+    "sampled": (
+        "1",
+        "this parameter point ran this state (1) or stopped sampling before it (0; its other "
+        "fields then hold status -1, NaN times)",
+    ),
+    "refinement_level": (
+        "1",
+        "refinement level whose simulated cell centre this cell's values come from "
+        "(0: the coarse grid; refine: the effective resolution)",
+    ),
 }
 
 N_SIMULATED_ATTRS = {"units": "1", "long_name": "trajectories simulated at this parameter point (adaptive refinement)"}
@@ -82,7 +100,7 @@ def parameter_layout(plan):
 
     def full(per_law_arrays, trailing_shape=()):
         stacked = []
-        for law_plan, array in zip(plan.laws, per_law_arrays):
+        for law_plan, array in zip(plan.laws, per_law_arrays, strict=False):
             shape = tuple(len(swept[p]) if p in law_plan.swept else 1 for p in spec.swept_names)
             array = np.asarray(array).reshape(shape + tuple(trailing_shape))
             target = tuple(len(swept[p]) for p in spec.swept_names) + tuple(trailing_shape)
@@ -119,8 +137,9 @@ def build_dataset(result: SweepResult) -> xr.Dataset:
     horizon = data_vars["settled_by_horizon"][1]
     certified = data_vars["certified"][1] if "certified" in data_vars else None
     sampled = data_vars["sampled"][1] if "sampled" in data_vars else None
-    data_vars.update(measure_variables(plan, data_vars["converged"][1], data_vars["settling_time"][1],
-                                       certified, horizon, sampled))
+    data_vars.update(
+        measure_variables(plan, data_vars["converged"][1], data_vars["settling_time"][1], certified, horizon, sampled)
+    )
     data_vars.update(worst_over_start_times(plan, data_vars))
     attrs = _global_attrs(plan, result.created, result.device)
     if result.n_simulated is not None:
@@ -130,11 +149,17 @@ def build_dataset(result: SweepResult) -> xr.Dataset:
 
 #: the worst case over swept start times t0: (source variable, reduction, long name)
 WORST_OVER_T0 = {
-    "settling_time_worst_t0": ("settling_time", "max", "largest settling time over the start times t0 (inf: "
-                               "not settled from some t0)"),
+    "settling_time_worst_t0": (
+        "settling_time",
+        "max",
+        "largest settling time over the start times t0 (inf: not settled from some t0)",
+    ),
     "basin_fraction_worst_t0": ("basin_fraction", "min", "smallest basin fraction over the start times t0"),
-    "settled_by_horizon_fraction_worst_t0": ("settled_by_horizon_fraction", "min",
-                                             "smallest share settled by the horizon over the start times t0"),
+    "settled_by_horizon_fraction_worst_t0": (
+        "settled_by_horizon_fraction",
+        "min",
+        "smallest share settled by the horizon over the start times t0",
+    ),
 }
 
 
@@ -148,8 +173,11 @@ def worst_over_start_times(plan, data_vars) -> dict:
         dims, values, attrs = data_vars[source]
         axis = dims.index("t0")
         reduce = np.max if reduction == "max" else np.min
-        out[name] = (dims[:axis] + dims[axis + 1:], reduce(values, axis=axis),
-                     {"units": attrs["units"], "long_name": long_name})
+        out[name] = (
+            dims[:axis] + dims[axis + 1 :],
+            reduce(values, axis=axis),
+            {"units": attrs["units"], "long_name": long_name},
+        )
     return out
 
 
@@ -162,18 +190,34 @@ def parameter_variables(plan, bisection) -> dict:
     data_vars = dict(_conditions(plan, full, param_dims))
     horizons = [_settled_horizon(law.name, law.values, spec)[0] for law in plan.laws]
     data_vars["settled_by_horizon"] = (
-        param_dims, full(horizons), {"units": "s", "long_name": "horizon of settled_by_horizon_fraction"})
+        param_dims,
+        full(horizons),
+        {"units": "s", "long_name": "horizon of settled_by_horizon_fraction"},
+    )
     if ics.kind == "rays" and bisection is not None and bisection[0] is not None:
         directions = (len(ics.directions),)
         data_vars["basin_radius"] = (
-            param_dims + ("direction",), full([b[0] for b in bisection], directions),
-            {"units": "1", "long_name": "basin radius along the ray: largest homogeneous radius below which every sampled point converges",
-             "bisection_steps": spec.initial_conditions.bisection_steps})
+            param_dims + ("direction",),
+            full([b[0] for b in bisection], directions),
+            {
+                "units": "1",
+                "long_name": "basin radius along the ray: largest homogeneous radius below which every sampled point converges",
+                "bisection_steps": spec.initial_conditions.bisection_steps,
+            },
+        )
         data_vars["basin_radius_upper"] = (
-            param_dims + ("direction",), full([b[1] for b in bisection], directions),
-            {"units": "1", "long_name": "smallest sampled homogeneous radius that fails to converge (inf: none failed)"})
+            param_dims + ("direction",),
+            full([b[1] for b in bisection], directions),
+            {
+                "units": "1",
+                "long_name": "smallest sampled homogeneous radius that fails to converge (inf: none failed)",
+            },
+        )
         data_vars["direction_vector"] = (
-            ("direction", "state"), ics.directions, {"units": "1", "long_name": "unit direction d (homogeneous norm 1); x0 = dilation(radius, d)"})
+            ("direction", "state"),
+            ics.directions,
+            {"units": "1", "long_name": "unit direction d (homogeneous norm 1); x0 = dilation(radius, d)"},
+        )
     return data_vars
 
 
@@ -184,13 +228,22 @@ MEASURE_ATTRS = {
     "basin_fraction_upper": {"units": "1", "long_name": "basin fraction, upper end of the 95% Wilson interval"},
     "settled_by_horizon_fraction": {"units": "1", "long_name": "share of initial conditions settled by the horizon"},
     "certified_fraction": {"units": "1", "long_name": "share of checked trajectories certified at dt/2"},
-    "n_sampled": {"units": "1", "long_name": "initial conditions this point ran before its Wilson 95% half-width "
-                  "reached measures.basin_halfwidth (or the count ran out)"},
+    "n_sampled": {
+        "units": "1",
+        "long_name": "initial conditions this point ran before its Wilson 95% half-width "
+        "reached measures.basin_halfwidth (or the count ran out)",
+    },
     "settling_time_quantile": {"units": "s", "long_name": "settling-time quantile over converged initial conditions"},
-    "settling_time_quantile_lower": {"units": "s", "long_name": "settling-time quantile, lower end of its distribution-free "
-                                     "95% confidence interval (order statistics; NaN: too few converged points)"},
-    "settling_time_quantile_upper": {"units": "s", "long_name": "settling-time quantile, upper end of its distribution-free "
-                                     "95% confidence interval (order statistics; NaN: too few converged points)"},
+    "settling_time_quantile_lower": {
+        "units": "s",
+        "long_name": "settling-time quantile, lower end of its distribution-free "
+        "95% confidence interval (order statistics; NaN: too few converged points)",
+    },
+    "settling_time_quantile_upper": {
+        "units": "s",
+        "long_name": "settling-time quantile, upper end of its distribution-free "
+        "95% confidence interval (order statistics; NaN: too few converged points)",
+    },
 }
 
 #: the measures with a quantile axis
@@ -217,8 +270,12 @@ def measure_variables(plan, converged, settling, certified, horizon, sampled=Non
     converged = np.asarray(converged).astype(bool)
     trials = None if sampled is None else np.asarray(sampled).astype(np.int64).sum(axis=tuple(range(-n_ic, 0)))
     fraction, lower, upper = basin.basin_fraction(converged, n_ic, trials)
-    values = {"basin_fraction": fraction, "basin_fraction_lower": lower, "basin_fraction_upper": upper,
-              "settled_by_horizon_fraction": basin.settled_by_fraction(settling, converged, horizon, n_ic, trials)}
+    values = {
+        "basin_fraction": fraction,
+        "basin_fraction_lower": lower,
+        "basin_fraction_upper": upper,
+        "settled_by_horizon_fraction": basin.settled_by_fraction(settling, converged, horizon, n_ic, trials),
+    }
     if trials is not None:
         values["n_sampled"] = trials
     if certified is not None:
@@ -226,10 +283,13 @@ def measure_variables(plan, converged, settling, certified, horizon, sampled=Non
     quantiles = np.asarray(plan.spec.quantiles, float)
     if len(quantiles):
         values["settling_time_quantile"] = basin.settling_time_quantiles(settling, converged, quantiles, n_ic)
-        values["settling_time_quantile_lower"], values["settling_time_quantile_upper"] = \
+        values["settling_time_quantile_lower"], values["settling_time_quantile_upper"] = (
             basin.settling_time_quantile_intervals(settling, converged, quantiles, n_ic)
-    return {name: (param_dims + (("quantile",) if name in QUANTILE_MEASURES else ()), value,
-                   measure_attrs(plan, name)) for name, value in values.items()}
+        )
+    return {
+        name: (param_dims + (("quantile",) if name in QUANTILE_MEASURES else ()), value, measure_attrs(plan, name))
+        for name, value in values.items()
+    }
 
 
 def measure_attrs(plan, name: str) -> dict:
@@ -241,7 +301,11 @@ def measure_attrs(plan, name: str) -> dict:
 def _horizon_description(plan) -> str:
     spec = plan.spec
     descriptions = [_settled_horizon(law.name, law.values, spec)[1] for law in plan.laws]
-    return "; ".join(f"{law}: {d}" for law, d in zip(spec.laws, descriptions)) if spec.law_dimension else descriptions[0]
+    return (
+        "; ".join(f"{law}: {d}" for law, d in zip(spec.laws, descriptions, strict=False))
+        if spec.law_dimension
+        else descriptions[0]
+    )
 
 
 def coordinates(plan) -> dict:
@@ -252,7 +316,11 @@ def coordinates(plan) -> dict:
     if spec.law_dimension:
         coords["law"] = ("law", np.array(spec.laws, dtype=object), {"long_name": "feedback law"})
     for p in spec.swept_names:
-        coords[p] = (p, swept[p], {"long_name": parameter_long_name(p, spec.laws), "units": "s" if p in ("T", "t0") else "1", "swept": 1})
+        coords[p] = (
+            p,
+            swept[p],
+            {"long_name": parameter_long_name(p, spec.laws), "units": "s" if p in ("T", "t0") else "1", "swept": 1},
+        )
     for d in ics.dims:
         attrs = {"units": "1"}
         if d in ics.state_names:
@@ -264,7 +332,11 @@ def coordinates(plan) -> dict:
         coords[d] = (d, ics.coords[d], attrs)
     coords["state"] = ("state", np.array(ics.state_names, dtype=object), {"long_name": "state component"})
     if len(spec.quantiles):
-        coords["quantile"] = ("quantile", np.asarray(spec.quantiles, float), {"units": "1", "long_name": "quantile level"})
+        coords["quantile"] = (
+            "quantile",
+            np.asarray(spec.quantiles, float),
+            {"units": "1", "long_name": "quantile level"},
+        )
     return coords
 
 
@@ -281,7 +353,7 @@ def _conditions(plan, full, param_dims):
     out = {}
     for name in names:
         holds, rhs, labels, texts, has_rhs = [], [], [], [], False
-        for law_plan, report in zip(plan.laws, reports):
+        for law_plan, report in zip(plan.laws, reports, strict=False):
             shape = law_plan.shape
             found = [c for c in report.conditions if c.name == name]
             if not found:
@@ -289,21 +361,36 @@ def _conditions(plan, full, param_dims):
                 rhs.append(np.full(shape, np.nan))
                 continue
             c = found[0]
-            holds.append(np.full(shape, -1, np.int8) if c.holds is None
-                         else np.broadcast_to(np.asarray(c.holds, np.int8), shape))
+            holds.append(
+                np.full(shape, -1, np.int8) if c.holds is None else np.broadcast_to(np.asarray(c.holds, np.int8), shape)
+            )
             rhs_value = np.full(shape, np.nan) if c.rhs is None else np.broadcast_to(np.asarray(c.rhs, float), shape)
             has_rhs |= c.rhs is not None and np.ndim(c.rhs) > 0 and np.ptp(rhs_value) > 0
             rhs.append(rhs_value)
             labels.append(f"{report.law}: {c.label}" if spec.law_dimension else c.label)
             texts.append(f"{c.lhs_name} {c.relation} {c.rhs_name}" + (f" ({c.note})" if c.note else ""))
-        attrs = {"units": "1", "long_name": "; ".join(dict.fromkeys(texts)), "label": "; ".join(labels),
-                 "flag_values": np.array([-1, 0, 1], np.int8), "flag_meanings": "unknown fails holds"}
+        attrs = {
+            "units": "1",
+            "long_name": "; ".join(dict.fromkeys(texts)),
+            "label": "; ".join(labels),
+            "flag_values": np.array([-1, 0, 1], np.int8),
+            "flag_meanings": "unknown fails holds",
+        }
         out[f"condition_{name}"] = (param_dims, full(holds).astype(np.int8), attrs)
         if has_rhs:
-            out[f"condition_{name}_rhs"] = (param_dims, full(rhs), {"units": "1", "long_name": f"right-hand side of {attrs['long_name']}"})
-    holds_all = [np.broadcast_to(np.asarray(r.holds, np.int8), lp.shape) for r, lp in zip(reports, plan.laws)]
-    out["theory_holds"] = (param_dims, full(holds_all).astype(np.int8),
-                           {"units": "1", "long_name": "every checkable hypothesis of the theorem holds"})
+            out[f"condition_{name}_rhs"] = (
+                param_dims,
+                full(rhs),
+                {"units": "1", "long_name": f"right-hand side of {attrs['long_name']}"},
+            )
+    holds_all = [
+        np.broadcast_to(np.asarray(r.holds, np.int8), lp.shape) for r, lp in zip(reports, plan.laws, strict=False)
+    ]
+    out["theory_holds"] = (
+        param_dims,
+        full(holds_all).astype(np.int8),
+        {"units": "1", "long_name": "every checkable hypothesis of the theorem holds"},
+    )
     return out
 
 
@@ -325,9 +412,12 @@ def _global_attrs(plan, created: str, device: str) -> dict:
         "created": created,
         "method": integration.method,
         **({"implicit_components": integration.implicit} if integration.method == "semi_implicit_euler" else {}),
-        "horizon": f"{integration.periods:g} periods" if integration.periods is not None else f"t1 = {integration.t1:g} s",
+        "horizon": f"{integration.periods:g} periods"
+        if integration.periods is not None
+        else f"t1 = {integration.t1:g} s",
         "tol": plan.tol,
-        "tol_rule": "given in the spec" if integration.tol is not None
+        "tol_rule": "given in the spec"
+        if integration.tol is not None
         else "auto: max(default, 10 x a priori residual h^(r_i/-kappa)) over the sweep",
         "norm": NORM_DESCRIPTIONS[integration.norm],
         "dtype": integration.dtype,
@@ -347,15 +437,19 @@ def _global_attrs(plan, created: str, device: str) -> dict:
         attrs["ic_sampling"] = spec.initial_conditions.kind
     if spec.basin_halfwidth:
         attrs["basin_halfwidth"] = spec.basin_halfwidth
-        attrs["sampling"] = (f"sequential: batches of {spec.sampling_batch} states per point until the Wilson 95% "
-                             f"half-width of the basin fraction is <= {spec.basin_halfwidth:g} or the count runs out "
-                             "(stabjax/sweep/sequential.py)")
+        attrs["sampling"] = (
+            f"sequential: batches of {spec.sampling_batch} states per point until the Wilson 95% "
+            f"half-width of the basin fraction is <= {spec.basin_halfwidth:g} or the count runs out "
+            "(stabjax/sweep/sequential.py)"
+        )
     if spec.initial_conditions.refine:
         ic = spec.initial_conditions
         attrs["refine"] = ic.refine
-        attrs["refine_rule"] = (f"cell centres of {ic.resolution[0]} x {ic.resolution[1]} coarse cells, {ic.refine} times "
-                                "split where an edge neighbour differs in status, settling period floor(t/T) or "
-                                f"settling time by more than {ic.refine_time_rtol:g} of the larger"
-                                + (", and the eight neighbours of a split cell" if ic.refine_buffer else "")
-                                + " (stabjax/sweep/refine.py)")
+        attrs["refine_rule"] = (
+            f"cell centres of {ic.resolution[0]} x {ic.resolution[1]} coarse cells, {ic.refine} times "
+            "split where an edge neighbour differs in status, settling period floor(t/T) or "
+            f"settling time by more than {ic.refine_time_rtol:g} of the larger"
+            + (", and the eight neighbours of a split cell" if ic.refine_buffer else "")
+            + " (stabjax/sweep/refine.py)"
+        )
     return attrs

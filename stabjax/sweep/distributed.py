@@ -53,8 +53,9 @@ def run_chunks(client, plan, chunks):
     keys = {}
 
     def submit(chunk):
-        future = client.submit(compute_chunk, spec, chunk, key=f"stabjax-{plan.spec.digest()[:12]}-{chunk.name}",
-                               pure=False, retries=2)
+        future = client.submit(
+            compute_chunk, spec, chunk, key=f"stabjax-{plan.spec.digest()[:12]}-{chunk.name}", pure=False, retries=2
+        )
         keys[future.key] = chunk
         return future
 
@@ -93,12 +94,14 @@ def connect(scheduler: str | None = None, workers: int | None = None):
     try:
         from distributed import Client
     except ModuleNotFoundError:
-        raise ModuleNotFoundError("--workers and --scheduler need Dask distributed: "
-                                  "pip install 'stabjax[distributed]'") from None
+        raise ModuleNotFoundError(
+            "--workers and --scheduler need Dask distributed: pip install 'stabjax[distributed]'"
+        ) from None
 
     if scheduler is not None and workers is not None:
-        raise ValueError("--workers and --scheduler: give one (workers start a local cluster, "
-                         "scheduler connects to a running one)")
+        raise ValueError(
+            "--workers and --scheduler: give one (workers start a local cluster, scheduler connects to a running one)"
+        )
     if scheduler is not None:
         try:
             return Client(scheduler, timeout="10s"), None

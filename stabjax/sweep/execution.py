@@ -48,8 +48,10 @@ class MemorySink:
 
     def __init__(self, plan: SweepPlan):
         count = plan.initial_conditions.count
-        self.fields = [{name: np.empty((law.n_points, count), dtype=dtype_of(name)) for name in fields_of(plan)}
-                       for law in plan.laws]
+        self.fields = [
+            {name: np.empty((law.n_points, count), dtype=dtype_of(name)) for name in fields_of(plan)}
+            for law in plan.laws
+        ]
 
     def add(self, chunk, arrays: dict) -> None:
         for name, value in arrays.items():
@@ -70,8 +72,9 @@ def device_description(client=None) -> str:
     return f"dask: {len(threads)} worker(s), {sum(threads.values())} thread(s); client {here}"
 
 
-def execute(plan: SweepPlan, simulate=None, partial_dir=None, progress=None, after_chunk=None,
-            sink=None, client=None) -> SweepResult:
+def execute(
+    plan: SweepPlan, simulate=None, partial_dir=None, progress=None, after_chunk=None, sink=None, client=None
+) -> SweepResult:
     """Run (or resume) every chunk of ``plan``.
 
     Args:
@@ -87,11 +90,15 @@ def execute(plan: SweepPlan, simulate=None, partial_dir=None, progress=None, aft
     if client is not None and simulate is not None:
         raise ValueError("simulate: a Dask cluster runs stabjax.simulate; pass simulate=None with client")
     if client is not None and plan.spec.initial_conditions.refine:
-        raise ValueError("initial_conditions.refine: adaptive refinement runs in one process (its levels depend "
-                         "on each other); run it without --workers/--scheduler")
+        raise ValueError(
+            "initial_conditions.refine: adaptive refinement runs in one process (its levels depend "
+            "on each other); run it without --workers/--scheduler"
+        )
     if client is not None and plan.spec.basin_halfwidth:
-        raise ValueError("measures.basin_halfwidth: sequential sampling runs in one process (each batch depends "
-                         "on the ones before); run it without --workers/--scheduler")
+        raise ValueError(
+            "measures.basin_halfwidth: sequential sampling runs in one process (each batch depends "
+            "on the ones before); run it without --workers/--scheduler"
+        )
     simulate = simulate or stabjax_simulate
     sink = sink if sink is not None else MemorySink(plan)
     partial = PartialDirectory(partial_dir, plan.spec) if partial_dir is not None else None
@@ -104,16 +111,23 @@ def execute(plan: SweepPlan, simulate=None, partial_dir=None, progress=None, aft
             from .sequential import sample_point
 
             _point_by_point(plan, sample_point, sink, simulate, partial, progress, after_chunk)
-            return SweepResult(plan, getattr(sink, "fields", None), [None] * len(plan.laws), created,
-                               device_description(None))
+            return SweepResult(
+                plan, getattr(sink, "fields", None), [None] * len(plan.laws), created, device_description(None)
+            )
         if plan.spec.initial_conditions.refine:
             from .refine import refine_point
 
             n_simulated = _point_by_point(plan, refine_point, sink, simulate, partial, progress, after_chunk)
             if hasattr(sink, "n_simulated"):
                 sink.n_simulated = n_simulated
-            return SweepResult(plan, getattr(sink, "fields", None), [None] * len(plan.laws), created,
-                               device_description(None), n_simulated)
+            return SweepResult(
+                plan,
+                getattr(sink, "fields", None),
+                [None] * len(plan.laws),
+                created,
+                device_description(None),
+                n_simulated,
+            )
         done, total, computed = 0, plan.n_trajectories, 0
         todo = []
         for chunk in plan.chunks:
@@ -153,8 +167,10 @@ def _point_by_point(plan, run_point, sink, simulate, partial, progress, after_ch
             simulated = arrays.pop("n_simulated", None)
             if simulated is not None:
                 per_point[point] = int(simulated)
-            sink.add(Chunk(law.index, point, slice(point, point + 1), slice(0, count)),
-                     {name: value.reshape(1, count) for name, value in arrays.items()})
+            sink.add(
+                Chunk(law.index, point, slice(point, point + 1), slice(0, count)),
+                {name: value.reshape(1, count) for name, value in arrays.items()},
+            )
             done += count
             if progress is not None:
                 progress(done, plan.n_trajectories)
@@ -196,8 +212,9 @@ def _bisect(plan, law_plan, sink, simulate, partial):
     if ic.kind != "rays":
         return None
     shape = (law_plan.n_points,) + ics.shape  # (P, D, R)
-    lower, upper = basin.basin_radius_from_grid(sink.converged(law_plan.index).reshape(shape).astype(bool),
-                                                ics.coords["radius"])
+    lower, upper = basin.basin_radius_from_grid(
+        sink.converged(law_plan.index).reshape(shape).astype(bool), ics.coords["radius"]
+    )
     for step in range(ic.bisection_steps):
         name = f"L{law_plan.index}_bisect_{step:03d}"
         arrays = partial.load(name, name, ("lower", "upper")) if partial is not None else None

@@ -42,16 +42,22 @@ def check_output(path, overwrite: bool = False) -> None:
     """Refuse an output of another format, an existing one unless ``overwrite``, and never one stabjax did not write."""
     path = Path(path)
     if Path(str(path).rstrip("/")).suffix not in OUTPUT_SUFFIXES:
-        raise OutputExistsError(f"output {path}: the name must end in .nc (NetCDF) or .zarr (Zarr), "
-                                f"got {Path(str(path).rstrip('/')).suffix or 'no suffix'!r}")
+        raise OutputExistsError(
+            f"output {path}: the name must end in .nc (NetCDF) or .zarr (Zarr), "
+            f"got {Path(str(path).rstrip('/')).suffix or 'no suffix'!r}"
+        )
     if not path.exists():
         return
     if not overwrite:
-        raise OutputExistsError(f"output {path} exists; choose another output or pass --overwrite "
-                                "(library: overwrite=True) to replace a stabjax result")
+        raise OutputExistsError(
+            f"output {path} exists; choose another output or pass --overwrite "
+            "(library: overwrite=True) to replace a stabjax result"
+        )
     if not is_stabjax_result(path):
-        raise OutputExistsError(f"output {path} exists and is not a stabjax result file; stabjax never "
-                                "replaces what it did not write: choose another output")
+        raise OutputExistsError(
+            f"output {path} exists and is not a stabjax result file; stabjax never "
+            "replaces what it did not write: choose another output"
+        )
 
 
 def require_disk_space(path, needed: int, what: str) -> None:
@@ -65,8 +71,12 @@ def require_disk_space(path, needed: int, what: str) -> None:
         folder = folder.parent
     free = shutil.disk_usage(folder).free
     if free < needed:
-        raise OSError(errno.ENOSPC, f"not enough disk space for {what}: about {needed / 2**20:.1f} MiB "
-                      f"needed, {free / 2**20:.1f} MiB free in {folder}", str(path))
+        raise OSError(
+            errno.ENOSPC,
+            f"not enough disk space for {what}: about {needed / 2**20:.1f} MiB "
+            f"needed, {free / 2**20:.1f} MiB free in {folder}",
+            str(path),
+        )
 
 
 #: slack on a size estimate before writing (HDF5/Zarr metadata, attributes, coordinates)

@@ -42,8 +42,12 @@ def parse_initial_conditions(check, table, n_states, state_names) -> InitialCond
     kind = table["kind"]
     check.choice(f"{key}.kind", kind, IC_KINDS)
     if kind == "grid":
-        check.keys(key, table, required=("kind", "coordinates", "ranges", "resolution"),
-                   optional=("fixed", "refine", "refine_time_rtol", "refine_buffer"))
+        check.keys(
+            key,
+            table,
+            required=("kind", "coordinates", "ranges", "resolution"),
+            optional=("fixed", "refine", "refine_time_rtol", "refine_buffer"),
+        )
         coords = check.list(f"{key}.coordinates", table["coordinates"], length=2)
         for i, c in enumerate(coords):
             check.choice(f"{key}.coordinates[{i}]", c, state_names)
@@ -66,8 +70,12 @@ def parse_initial_conditions(check, table, n_states, state_names) -> InitialCond
         fixed = check.table(f"{key}.fixed", table.get("fixed", {}))
         fixed_values = []
         for name, value in fixed.items():
-            check.choice(f"{key}.fixed.{name}", name, tuple(s for s in state_names if s not in coords),
-                         what="a state not on the slice")
+            check.choice(
+                f"{key}.fixed.{name}",
+                name,
+                tuple(s for s in state_names if s not in coords),
+                what="a state not on the slice",
+            )
             fixed_values.append((name, check.number(f"{key}.fixed.{name}", value)))
         refine = check.integer(f"{key}.refine", table.get("refine", 0), low=0)
         if refine > 12:
@@ -76,31 +84,44 @@ def parse_initial_conditions(check, table, n_states, state_names) -> InitialCond
         buffer = table.get("refine_buffer", False)
         if not isinstance(buffer, bool):
             check.fail(f"{key}.refine_buffer", f"true or false, got {buffer!r}")
-        return InitialConditionsSpec(kind, coordinates=tuple(coords), ranges=tuple(parsed_ranges),
-                                     resolution=resolution, fixed=tuple(fixed_values), refine=refine,
-                                     refine_time_rtol=rtol, refine_buffer=buffer)
+        return InitialConditionsSpec(
+            kind,
+            coordinates=tuple(coords),
+            ranges=tuple(parsed_ranges),
+            resolution=resolution,
+            fixed=tuple(fixed_values),
+            refine=refine,
+            refine_time_rtol=rtol,
+            refine_buffer=buffer,
+        )
     if kind == "box":
         check.keys(key, table, required=("kind", "low", "high", "count"), optional=("seed",))
         low = _vector(check, f"{key}.low", table["low"], n_states)
         high = _vector(check, f"{key}.high", table["high"], n_states)
-        for i, (lo, hi) in enumerate(zip(low, high)):
+        for i, (lo, hi) in enumerate(zip(low, high, strict=False)):
             if not lo <= hi:
                 check.fail(f"{key}.high[{i}]", f"high >= low = {lo}, got {hi}")
-        return InitialConditionsSpec(kind, low=low, high=high,
-                                     count=check.integer(f"{key}.count", table["count"], low=1),
-                                     seed=check.integer(f"{key}.seed", table.get("seed", 0), low=0))
+        return InitialConditionsSpec(
+            kind,
+            low=low,
+            high=high,
+            count=check.integer(f"{key}.count", table["count"], low=1),
+            seed=check.integer(f"{key}.seed", table.get("seed", 0), low=0),
+        )
     weights = None
     if "weights" in table:
         weights = _vector(check, f"{key}.weights", table["weights"], n_states, positive=True)
     if kind == "ball":
         check.keys(key, table, required=("kind", "radius", "count"), optional=("seed", "weights"))
         return InitialConditionsSpec(
-            kind, radius=check.number(f"{key}.radius", table["radius"], low=0.0, closed=False),
+            kind,
+            radius=check.number(f"{key}.radius", table["radius"], low=0.0, closed=False),
             count=check.integer(f"{key}.count", table["count"], low=1),
-            seed=check.integer(f"{key}.seed", table.get("seed", 0), low=0), weights=weights)
+            seed=check.integer(f"{key}.seed", table.get("seed", 0), low=0),
+            weights=weights,
+        )
     # rays
-    check.keys(key, table, required=("kind", "directions", "radii"),
-               optional=("seed", "weights", "bisection_steps"))
+    check.keys(key, table, required=("kind", "directions", "radii"), optional=("seed", "weights", "bisection_steps"))
     directions = table["directions"]
     if isinstance(directions, list):
         if not directions:
@@ -110,15 +131,20 @@ def parse_initial_conditions(check, table, n_states, state_names) -> InitialCond
             if not any(d):
                 check.fail(f"{key}.directions[{i}]", "a non-zero vector")
     else:
-        directions = check.integer(f"{key}.directions", directions, low=1,
-                                   what="a number of random directions or a list of vectors")
+        directions = check.integer(
+            f"{key}.directions", directions, low=1, what="a number of random directions or a list of vectors"
+        )
     radii = parse_values(check, f"{key}.radii", table["radii"])
     if np.any(radii <= 0):
         check.fail(f"{key}.radii", f"positive radii, got {radii.tolist()}")
     return InitialConditionsSpec(
-        kind, directions=directions, radii=tuple(np.sort(radii).tolist()), weights=weights,
+        kind,
+        directions=directions,
+        radii=tuple(np.sort(radii).tolist()),
+        weights=weights,
         seed=check.integer(f"{key}.seed", table.get("seed", 0), low=0),
-        bisection_steps=check.integer(f"{key}.bisection_steps", table.get("bisection_steps", 0), low=0))
+        bisection_steps=check.integer(f"{key}.bisection_steps", table.get("bisection_steps", 0), low=0),
+    )
 
 
 def _vector(check, key, value, n, positive=False) -> tuple:

@@ -86,15 +86,18 @@ def slice_grid(state_names, coordinates, ranges, resolution, fixed=(), refine=0)
     """
     n = len(state_names)
     if refine:
-        axes = [cell_centres(lo, hi, num * 2**refine) for (lo, hi), num in zip(ranges, resolution)]
+        axes = [cell_centres(lo, hi, num * 2**refine) for (lo, hi), num in zip(ranges, resolution, strict=False)]
     else:
-        axes = [np.linspace(lo, hi, num) for (lo, hi), num in zip(ranges, resolution)]
+        axes = [np.linspace(lo, hi, num) for (lo, hi), num in zip(ranges, resolution, strict=False)]
     base = np.zeros(n)
     fixed = dict(fixed)
     for name, value in fixed.items():
         base[state_names.index(name)] = value
     return InitialConditions(
-        "grid", int(len(axes[0]) * len(axes[1])), tuple(coordinates), dict(zip(coordinates, axes)),
+        "grid",
+        int(len(axes[0]) * len(axes[1])),
+        tuple(coordinates),
+        dict(zip(coordinates, axes, strict=False)),
         tuple(state_names),
         fixed={s: float(base[i]) for i, s in enumerate(state_names) if s not in coordinates},
         _grid=(base, state_names.index(coordinates[0]), state_names.index(coordinates[1])),
@@ -103,8 +106,14 @@ def slice_grid(state_names, coordinates, ranges, resolution, fixed=(), refine=0)
 
 def uniform_box(state_names, low, high, count, seed):
     """``count`` states uniform in the box [low, high] (seeded PCG64; made by range, see ``rows``)."""
-    return InitialConditions("samples", int(count), ("sample",), {"sample": np.arange(count)}, tuple(state_names),
-                             _box=(np.asarray(low, float), np.asarray(high, float), seed))
+    return InitialConditions(
+        "samples",
+        int(count),
+        ("sample",),
+        {"sample": np.arange(count)},
+        tuple(state_names),
+        _box=(np.asarray(low, float), np.asarray(high, float), seed),
+    )
 
 
 def uniform_homogeneous_ball(state_names, radius, weights, count, seed):
@@ -118,8 +127,15 @@ def uniform_homogeneous_ball(state_names, radius, weights, count, seed):
     y = radius * rng.dirichlet(np.append(weights, 1.0), size=count)[:, :-1]
     signs = rng.choice([-1.0, 1.0], size=y.shape)
     x0 = signs * y**weights
-    return InitialConditions("samples", int(count), ("sample",), {"sample": np.arange(count)}, tuple(state_names),
-                             weights=tuple(weights.tolist()), _x0=x0)
+    return InitialConditions(
+        "samples",
+        int(count),
+        ("sample",),
+        {"sample": np.arange(count)},
+        tuple(state_names),
+        weights=tuple(weights.tolist()),
+        _x0=x0,
+    )
 
 
 def unit_directions(weights, directions, seed):
@@ -143,9 +159,14 @@ def rays(state_names, weights, directions, radii, seed):
     radii = np.asarray(radii, float)
     x0 = dilate(weights, radii[None, :], unit[:, None, :])  # (D, R, n)
     return InitialConditions(
-        "rays", int(len(unit) * len(radii)), ("direction", "radius"),
-        {"direction": np.arange(len(unit)), "radius": radii}, tuple(state_names),
-        weights=tuple(np.asarray(weights, float).tolist()), directions=unit, _x0=x0.reshape(-1, len(state_names)),
+        "rays",
+        int(len(unit) * len(radii)),
+        ("direction", "radius"),
+        {"direction": np.arange(len(unit)), "radius": radii},
+        tuple(state_names),
+        weights=tuple(np.asarray(weights, float).tolist()),
+        directions=unit,
+        _x0=x0.reshape(-1, len(state_names)),
     )
 
 
@@ -153,8 +174,9 @@ def from_spec(ic_spec, state_names, weights=None) -> InitialConditions:
     """Build the initial conditions of a validated ``InitialConditionsSpec``."""
     kind = ic_spec.kind
     if kind == "grid":
-        return slice_grid(state_names, ic_spec.coordinates, ic_spec.ranges, ic_spec.resolution, ic_spec.fixed,
-                          ic_spec.refine)
+        return slice_grid(
+            state_names, ic_spec.coordinates, ic_spec.ranges, ic_spec.resolution, ic_spec.fixed, ic_spec.refine
+        )
     if kind == "box":
         return uniform_box(state_names, ic_spec.low, ic_spec.high, ic_spec.count, ic_spec.seed)
     weights = ic_spec.weights if ic_spec.weights is not None else weights

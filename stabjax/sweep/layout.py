@@ -54,7 +54,7 @@ def box_index(shape, start: int, stop: int) -> tuple:
         return ()
     first = np.unravel_index(start, shape)
     last = np.unravel_index(stop - 1, shape)
-    box = tuple(slice(int(lo), int(hi) + 1) for lo, hi in zip(first, last))
+    box = tuple(slice(int(lo), int(hi) + 1) for lo, hi in zip(first, last, strict=False))
     if box_size(box) != stop - start:
         raise ValueError(f"flat range [{start}, {stop}) is not a box of the layout {shape}")
     return box

@@ -92,9 +92,12 @@ class PartialDirectory:
             except FileExistsError:
                 holder = self._holder(lock)
                 if holder is not None and _alive(holder):
-                    raise SpecError(self.spec.source, "(output)",
-                                    f"a run that another process holds ({holder.get('host')}, pid {holder.get('pid')}): "
-                                    f"{self.path} is locked by it; wait for it to finish or write to another output") from None
+                    raise SpecError(
+                        self.spec.source,
+                        "(output)",
+                        f"a run that another process holds ({holder.get('host')}, pid {holder.get('pid')}): "
+                        f"{self.path} is locked by it; wait for it to finish or write to another output",
+                    ) from None
                 lock.unlink(missing_ok=True)  # the lock of a dead process: take it over
                 continue
             with os.fdopen(fd, "w") as handle:
@@ -144,24 +147,30 @@ class PartialDirectory:
     def _open_manifest(self) -> dict:
         spec, path = self.spec, self.path / MANIFEST
         source = source_digest()
-        discard = (f"run again with --restart (library: sweep_to_file(..., restart=True)) to discard "
-                   f"{self.path}, or write to another output")
+        discard = (
+            f"run again with --restart (library: sweep_to_file(..., restart=True)) to discard "
+            f"{self.path}, or write to another output"
+        )
         if path.exists():
             try:
                 manifest = json.loads(path.read_text())
                 if not isinstance(manifest, dict):
                     raise ValueError("not a JSON object")
             except (OSError, ValueError) as error:
-                raise SpecError(spec.source, "(resume)", f"a readable {path} (it is damaged: {error}); {discard}") from None
+                raise SpecError(
+                    spec.source, "(resume)", f"a readable {path} (it is damaged: {error}); {discard}"
+                ) from None
             if manifest.get("spec_digest") != spec.digest() or manifest.get("format") != FORMAT_VERSION:
                 raise SpecError(
-                    spec.source, "(resume)",
+                    spec.source,
+                    "(resume)",
                     f"a spec matching the unfinished run in {self.path} (it was started from "
                     f"{manifest.get('spec_file')!r} with a different content or format); {discard}",
                 )
             if manifest.get("source_digest") != source:
                 raise SpecError(
-                    spec.source, "(resume)",
+                    spec.source,
+                    "(resume)",
                     f"the stabjax source that wrote the unfinished run in {self.path} (started "
                     f"{manifest.get('created')} by stabjax {manifest.get('stabjax_version', '?')}, source "
                     f"{str(manifest.get('source_digest'))[:12]}; this one is {__version__}, source "
@@ -169,8 +178,15 @@ class PartialDirectory:
                 )
             manifest.setdefault("chunks", {})
             return manifest
-        manifest = {"format": FORMAT_VERSION, "spec_digest": spec.digest(), "spec_file": spec.source,
-                    "stabjax_version": __version__, "source_digest": source, "created": now(), "chunks": {}}
+        manifest = {
+            "format": FORMAT_VERSION,
+            "spec_digest": spec.digest(),
+            "spec_file": spec.source,
+            "stabjax_version": __version__,
+            "source_digest": source,
+            "created": now(),
+            "chunks": {},
+        }
         _write_json(path, manifest)
         return manifest
 

@@ -55,8 +55,11 @@ class Preflight:
             f"steps: {self.steps_per_trajectory:,} per trajectory, {self.trajectory_steps:,} trajectory-steps in all "
             "(certification's dt/2 runs included)",
             f"memory: about {_mib(self.chunk_bytes)} per worker for a chunk's arrays, plus the JAX runtime"
-            + (f"; {_mib(self.results_bytes)} of results in memory (NetCDF output)" if self.results_bytes else
-               "; results stream to the Zarr store"),
+            + (
+                f"; {_mib(self.results_bytes)} of results in memory (NetCDF output)"
+                if self.results_bytes
+                else "; results stream to the Zarr store"
+            ),
             f"output: at most {_mib(self.output_bytes)} on disk (uncompressed), as much again in OUT.partial/ while it runs",
         ]
         if self.upper_bound:
@@ -66,9 +69,11 @@ class Preflight:
         else:
             wall = self.wall_seconds(workers or 1)
             who = f"{workers} worker(s) as fast as this machine" if workers else "this process"
-            lines.append(f"wall time: about {_duration(wall)} with {who}, at {self.rate / 1e6:.3g} M trajectory-steps/s "
-                         f"and {1e3 * self.call_seconds:.1f} ms per call ({self.rate_source}), "
-                         f"{self.compile_seconds:.1f} s to compile")
+            lines.append(
+                f"wall time: about {_duration(wall)} with {who}, at {self.rate / 1e6:.3g} M trajectory-steps/s "
+                f"and {1e3 * self.call_seconds:.1f} ms per call ({self.rate_source}), "
+                f"{self.compile_seconds:.1f} s to compile"
+            )
         return "\n".join(lines)
 
 
@@ -110,20 +115,34 @@ def estimate(plan: SweepPlan, streaming: bool, calibrate: bool = True) -> Prefli
     calls = len(plan.chunks) * (2 if spec.integration.certify else 1)
     ceiling = []
     if spec.initial_conditions.refine:
-        ceiling.append("adaptive refinement runs a fraction of the effective grid (6.9 % of 512 x 512 on the paper "
-                       "slice from 16 x 16), these are the uniform map's trajectories and time")
+        ceiling.append(
+            "adaptive refinement runs a fraction of the effective grid (6.9 % of 512 x 512 on the paper "
+            "slice from 16 x 16), these are the uniform map's trajectories and time"
+        )
     if spec.basin_halfwidth:
         ceiling.append("sequential sampling stops each point at its half-width, these count every state of the sample")
     preflight = Preflight(
-        plan.n_trajectories, len(plan.chunks), steps, total, chunk_memory(spec, n_states),
-        0 if streaming else results_memory(spec, plan.laws, n_states), output, calls, upper_bound="; ".join(ceiling))
+        plan.n_trajectories,
+        len(plan.chunks),
+        steps,
+        total,
+        chunk_memory(spec, n_states),
+        0 if streaming else results_memory(spec, plan.laws, n_states),
+        output,
+        calls,
+        upper_bound="; ".join(ceiling),
+    )
     if not calibrate:
         return preflight
     rate, call_seconds, compile_seconds, sizes = calibration(plan)
     compiles = 2 if spec.integration.certify else 1  # the dt/2 re-run is compiled on its own
     return dataclasses.replace(
-        preflight, rate=rate, call_seconds=call_seconds, compile_seconds=compiles * compile_seconds,
-        rate_source=f"calibrated here on {' and '.join(map(str, sizes))} states at the first parameter point, {_device()}")
+        preflight,
+        rate=rate,
+        call_seconds=call_seconds,
+        compile_seconds=compiles * compile_seconds,
+        rate_source=f"calibrated here on {' and '.join(map(str, sizes))} states at the first parameter point, {_device()}",
+    )
 
 
 def _device() -> str:
@@ -157,7 +176,7 @@ def calibration(plan: SweepPlan) -> tuple[float, float, float, tuple]:
             runs.append((states * step_plan.total_steps, timings[1]))
             compile_seconds = max(compile_seconds, timings[0] - timings[1])
     if len(runs) == 1:
-        (work, seconds), = runs
+        ((work, seconds),) = runs
         return work / max(seconds, 1e-9), 0.0, compile_seconds, sizes
     (small_work, small_time), (large_work, large_time) = runs
     per_step = max((large_time - small_time) / (large_work - small_work), 1e-12)

@@ -65,8 +65,9 @@ def grow(marked) -> np.ndarray:
 def _children(marked) -> np.ndarray:
     """Indices (i, j) at the next level of the four children of every marked cell."""
     i, j = np.nonzero(marked)
-    return np.stack([np.concatenate([2 * i + a for a in (0, 0, 1, 1)]),
-                     np.concatenate([2 * j + b for b in (0, 1, 0, 1)])], axis=-1)
+    return np.stack(
+        [np.concatenate([2 * i + a for a in (0, 0, 1, 1)]), np.concatenate([2 * j + b for b in (0, 1, 0, 1)])], axis=-1
+    )
 
 
 def refine_point(plan, law_index: int, point: int, simulate, partial=None) -> dict:
@@ -112,8 +113,9 @@ def refine_point(plan, law_index: int, point: int, simulate, partial=None) -> di
     level_of = np.zeros(shape, np.int8)
     simulated = len(cells)
     for level in range(ic.refine):
-        marked = differs(grid["status"], grid["settling_time"], grid["converged"].astype(bool), period,
-                         ic.refine_time_rtol)
+        marked = differs(
+            grid["status"], grid["settling_time"], grid["converged"].astype(bool), period, ic.refine_time_rtol
+        )
         if ic.refine_buffer:
             marked = grow(marked)
         grid = {f: np.repeat(np.repeat(v, 2, axis=0), 2, axis=1) for f, v in grid.items()}

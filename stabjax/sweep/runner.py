@@ -22,8 +22,18 @@ from .partial import source_digest  # noqa: F401  (re-exported)
 from .spec import START_TIME, Spec, SpecError, build_system
 
 #: per-trajectory result fields copied from ``SimulationResult``
-FIELDS = ("settling_time", "settling_time_error", "settling_time_at_tol", "converged", "status",
-          "max_norm", "final_norm", "floor", "reexcited", "tail_spans_switch")
+FIELDS = (
+    "settling_time",
+    "settling_time_error",
+    "settling_time_at_tol",
+    "converged",
+    "status",
+    "max_norm",
+    "final_norm",
+    "floor",
+    "reexcited",
+    "tail_spans_switch",
+)
 #: extra fields when certification is on
 CERTIFY_FIELDS = ("certified", "settling_time_refined", "status_refined", "floor_refined")
 
@@ -72,8 +82,11 @@ class SweepPlan:
     tol: float  # settling tolerance used for every chunk
 
     def simulate_kwargs(self) -> dict:
-        return {**self.spec.integration.simulate_kwargs(), "tol": self.tol,
-                "chunk_size": self.spec.integration.chunk_size}
+        return {
+            **self.spec.integration.simulate_kwargs(),
+            "tol": self.tol,
+            "chunk_size": self.spec.integration.chunk_size,
+        }
 
     @property
     def n_trajectories(self) -> int:
@@ -99,7 +112,7 @@ def plan_sweep(spec: Spec, streaming: bool = False) -> SweepPlan:
         grids = np.meshgrid(*(swept[p] for p in relevant), indexing="ij") if relevant else []
         n_points = int(np.prod(shape, dtype=int))
         values = {p: np.full(n_points, float(spec.fixed[p])) for p in names if p in spec.fixed}
-        values.update({p: g.ravel().astype(float) for p, g in zip(relevant, grids)})
+        values.update({p: g.ravel().astype(float) for p, g in zip(relevant, grids, strict=False)})
         start_times = values.pop(START_TIME, None)
         law_plans.append(LawPlan(index, name, relevant, shape, values, start_times))
     _check_step_plan(spec, law_plans)
@@ -191,17 +204,26 @@ def _check_memory(spec, law_plans, n_states, streaming=False) -> None:
     n_points = sum(plan.n_points for plan in law_plans)
     eager = spec.initial_conditions.kind in ("ball", "rays")  # drawn whole (initial_conditions)
     if (not streaming or eager) and (needed := results_memory(spec, law_plans, n_states)) > available // 2:
-        advice = ("reduce it (balls and rays are drawn whole; a box or grid streams)" if eager else
-                  "write a Zarr output (-o NAME.zarr; library: sweep_to_file(spec, 'NAME.zarr')), which streams "
-                  "chunk by chunk, or reduce it")
-        raise SpecError(spec.source, key,
-                        f"a sweep whose results fit in memory: {n_points} parameter points x {n_ics} initial conditions "
-                        f"need about {needed / 2**30:.1f} GiB, more than half of the {available / 2**30:.1f} GiB "
-                        f"available; {advice}")
+        advice = (
+            "reduce it (balls and rays are drawn whole; a box or grid streams)"
+            if eager
+            else "write a Zarr output (-o NAME.zarr; library: sweep_to_file(spec, 'NAME.zarr')), which streams "
+            "chunk by chunk, or reduce it"
+        )
+        raise SpecError(
+            spec.source,
+            key,
+            f"a sweep whose results fit in memory: {n_points} parameter points x {n_ics} initial conditions "
+            f"need about {needed / 2**30:.1f} GiB, more than half of the {available / 2**30:.1f} GiB "
+            f"available; {advice}",
+        )
     if (needed := chunk_memory(spec, n_states)) > available // 2:
-        raise SpecError(spec.source, "integration.chunk_size",
-                        f"a chunk that fits in memory: {spec.integration.chunk_size} trajectories need about "
-                        f"{needed / 2**30:.1f} GiB, more than half of the {available / 2**30:.1f} GiB available; reduce it")
+        raise SpecError(
+            spec.source,
+            "integration.chunk_size",
+            f"a chunk that fits in memory: {spec.integration.chunk_size} trajectories need about "
+            f"{needed / 2**30:.1f} GiB, more than half of the {available / 2**30:.1f} GiB available; reduce it",
+        )
 
 
 def _check_step_plan(spec, law_plans) -> None:
@@ -215,12 +237,23 @@ def _check_step_plan(spec, law_plans) -> None:
                 try:
                     plan_steps(law, **horizon, t0=float(t0))
                 except ValueError as error:
-                    raise SpecError(spec.source, f"sweep.{START_TIME}", f"start times that fit law {plan.name}: {error}") from None
+                    raise SpecError(
+                        spec.source, f"sweep.{START_TIME}", f"start times that fit law {plan.name}: {error}"
+                    ) from None
         except ValueError as error:
-            key = next((k for k in ("dt", "steps", "steps_per_half_period", "periods", "t1")
-                        if k in horizon and k.split("_")[0] in str(error)), "integration")
-            raise SpecError(spec.source, key if key == "integration" else f"integration.{key}",
-                            f"steps that fit law {plan.name}: {error}") from None
+            key = next(
+                (
+                    k
+                    for k in ("dt", "steps", "steps_per_half_period", "periods", "t1")
+                    if k in horizon and k.split("_")[0] in str(error)
+                ),
+                "integration",
+            )
+            raise SpecError(
+                spec.source,
+                key if key == "integration" else f"integration.{key}",
+                f"steps that fit law {plan.name}: {error}",
+            ) from None
 
 
 def _dilation_weights(spec, law_plans):
@@ -234,9 +267,11 @@ def _dilation_weights(spec, law_plans):
         weights = np.stack(np.broadcast_arrays(*(np.asarray(w, float) for w in law.weights)), axis=-1)
         weights = weights.reshape(-1, weights.shape[-1])
         if np.ptp(weights, axis=0).max() > 1e-12 or (found is not None and np.abs(found - weights[0]).max() > 1e-12):
-            raise SpecError(spec.source, "initial_conditions.weights",
-                            "explicit weights: the laws' weights vary over the sweep "
-                            f"(swept: {list(spec.swept_names)})")
+            raise SpecError(
+                spec.source,
+                "initial_conditions.weights",
+                f"explicit weights: the laws' weights vary over the sweep (swept: {list(spec.swept_names)})",
+            )
         found = weights[0]
     return tuple(found.tolist())
 
@@ -309,5 +344,18 @@ def encode_fields(arrays: dict) -> dict:
 
 
 def dtype_of(name):
-    return np.int8 if name in ("converged", "status", "certified", "status_refined", "reexcited",
-                               "tail_spans_switch", "refinement_level", "sampled") else np.float64
+    return (
+        np.int8
+        if name
+        in (
+            "converged",
+            "status",
+            "certified",
+            "status_refined",
+            "reexcited",
+            "tail_spans_switch",
+            "refinement_level",
+            "sampled",
+        )
+        else np.float64
+    )

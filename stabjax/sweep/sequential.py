@@ -20,8 +20,14 @@ from .runner import CERTIFY_FIELDS, FIELDS, dtype_of, encode_fields, pad_rows, s
 from .spec import build_system
 
 #: the values of a state that a point did not sample
-NOT_SAMPLED = {"status": -1, "status_refined": -1, "certified": -1, "converged": 0, "reexcited": 0,
-               "tail_spans_switch": 0}
+NOT_SAMPLED = {
+    "status": -1,
+    "status_refined": -1,
+    "certified": -1,
+    "converged": 0,
+    "reexcited": 0,
+    "tail_spans_switch": 0,
+}
 
 
 def halfwidth(successes: int, trials: int) -> float:

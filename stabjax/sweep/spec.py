@@ -27,7 +27,6 @@ from .checker import Checker, SpecError, parse_values
 from .ic_spec import InitialConditionsSpec, parse_initial_conditions
 
 
-
 @dataclasses.dataclass(frozen=True)
 class IntegrationSpec:
     """Validated ``[integration]`` table."""
@@ -62,8 +61,15 @@ class IntegrationSpec:
             from ..integrators.semi_implicit import SemiImplicitEuler
 
             method = SemiImplicitEuler(components=self.implicit)
-        return {"method": method, "tol": self.tol, "norm": self.norm, "dtype": self.dtype,
-                "certify": self.certify, "blowup": self.blowup, **self.step_kwargs()}
+        return {
+            "method": method,
+            "tol": self.tol,
+            "norm": self.norm,
+            "dtype": self.dtype,
+            "certify": self.certify,
+            "blowup": self.blowup,
+            **self.step_kwargs(),
+        }
 
 
 @dataclasses.dataclass(frozen=True)
@@ -133,8 +139,12 @@ def load_spec(path) -> Spec:
 def parse_spec(raw: dict, source="<spec>") -> Spec:
     """Validate a spec given as a dict (the content of a TOML file)."""
     check = Checker(source)
-    check.keys("", raw, required=("law", "initial_conditions", "integration"),
-               optional=("title", "description", "system", "parameters", "sweep", "measures"))
+    check.keys(
+        "",
+        raw,
+        required=("law", "initial_conditions", "integration"),
+        optional=("title", "description", "system", "parameters", "sweep", "measures"),
+    )
     title = check.string("title", raw.get("title", ""))
     if "description" in raw:
         check.string("description", raw["description"])
@@ -175,7 +185,9 @@ def parse_spec(raw: dict, source="<spec>") -> Spec:
             swept.append((name, values))
             continue
         if name not in all_parameters:
-            check.fail(key, f"a parameter of law {' or '.join(laws)}, or t0 (start times): one of {sorted(all_parameters)}")
+            check.fail(
+                key, f"a parameter of law {' or '.join(laws)}, or t0 (start times): one of {sorted(all_parameters)}"
+            )
         if name in fixed:
             check.fail(key, f"a parameter given only once, but {name} is also fixed in [parameters]")
         swept.append((name, parse_values(check, key, value)))
@@ -188,9 +200,17 @@ def parse_spec(raw: dict, source="<spec>") -> Spec:
 
     integration = _parse_integration(check, raw["integration"])
     spec = Spec(
-        source=str(source), title=title, system=system, laws=laws, law_dimension=law_dimension,
-        fixed=fixed, swept=tuple(swept), initial_conditions=InitialConditionsSpec("grid"),
-        integration=integration, quantiles=(), raw=raw,
+        source=str(source),
+        title=title,
+        system=system,
+        laws=laws,
+        law_dimension=law_dimension,
+        fixed=fixed,
+        swept=tuple(swept),
+        initial_conditions=InitialConditionsSpec("grid"),
+        integration=integration,
+        quantiles=(),
+        raw=raw,
     )
     _check_laws(check, spec)
     n_states = _n_states(check, spec)
@@ -204,12 +224,16 @@ def parse_spec(raw: dict, source="<spec>") -> Spec:
     halfwidth = None
     if "basin_halfwidth" in measures:
         if ics.kind not in ("box", "ball"):
-            check.fail("measures.basin_halfwidth", f"random initial conditions (kind box or ball), got kind {ics.kind!r}")
-        halfwidth = check.number("measures.basin_halfwidth", measures["basin_halfwidth"], low=0.0, high=0.5,
-                                 closed=False)
+            check.fail(
+                "measures.basin_halfwidth", f"random initial conditions (kind box or ball), got kind {ics.kind!r}"
+            )
+        halfwidth = check.number(
+            "measures.basin_halfwidth", measures["basin_halfwidth"], low=0.0, high=0.5, closed=False
+        )
     batch = check.integer("measures.sampling_batch", measures.get("sampling_batch", 256), low=1)
-    return dataclasses.replace(spec, initial_conditions=ics, quantiles=quantiles, basin_halfwidth=halfwidth,
-                               sampling_batch=batch)
+    return dataclasses.replace(
+        spec, initial_conditions=ics, quantiles=quantiles, basin_halfwidth=halfwidth, sampling_batch=batch
+    )
 
 
 # -- sections --------------------------------------------------------------------------
@@ -221,9 +245,26 @@ START_TIME = "t0"
 
 def _parse_integration(check, table) -> IntegrationSpec:
     table = check.table("integration", table)
-    check.keys("integration", table, optional=(
-        "method", "steps_per_half_period", "dt", "steps", "periods", "t1", "tol", "norm", "certify",
-        "dtype", "chunk_size", "blowup", "t0", "implicit"))
+    check.keys(
+        "integration",
+        table,
+        optional=(
+            "method",
+            "steps_per_half_period",
+            "dt",
+            "steps",
+            "periods",
+            "t1",
+            "tol",
+            "norm",
+            "certify",
+            "dtype",
+            "chunk_size",
+            "blowup",
+            "t0",
+            "implicit",
+        ),
+    )
     key = "integration"
     step_keys = [k for k in ("steps_per_half_period", "dt", "steps") if k in table]
     if len(step_keys) != 1:
@@ -236,7 +277,7 @@ def _parse_integration(check, table) -> IntegrationSpec:
     implicit = table.get("implicit", "actuated")
     check.choice(f"{key}.implicit", implicit, IMPLICIT_CHOICES)
     if "implicit" in table and method != "semi_implicit_euler":
-        check.fail(f"{key}.implicit", f"applies to method = \"semi_implicit_euler\" only, not {method!r}")
+        check.fail(f"{key}.implicit", f'applies to method = "semi_implicit_euler" only, not {method!r}')
     dtype = table.get("dtype", "float64")
     check.choice(f"{key}.dtype", dtype, DTYPES)
     norm = table.get("norm", "homogeneous")
@@ -273,7 +314,7 @@ def _tolerance(check, key, value):
     if value == "auto":
         return None
     if isinstance(value, str):
-        check.fail(key, f"a positive number or \"auto\", got {value!r}")
+        check.fail(key, f'a positive number or "auto", got {value!r}')
     return check.number(key, value, low=0.0, closed=False)
 
 
@@ -288,11 +329,7 @@ def _parameter_in(message: str) -> tuple:
 
 def _keys_of(parameters, spec, swept) -> str:
     """The spec keys of the parameters a law's error names ("parameters" when it names none)."""
-    keys = [
-        f"sweep.{p}" if p in swept else f"parameters.{p}"
-        for p in parameters
-        if p in swept or p in spec.fixed
-    ]
+    keys = [f"sweep.{p}" if p in swept else f"parameters.{p}" for p in parameters if p in swept or p in spec.fixed]
     return ", ".join(keys) or "parameters"
 
 
@@ -307,7 +344,7 @@ def _check_laws(check, spec):
         names = LAWS[law].parameter_names()
         relevant = [n for n in spec.swept_names if n in names]
         grids = np.meshgrid(*(swept[n] for n in relevant), indexing="ij") if relevant else []
-        values = {**spec.fixed, **{n: g.ravel() for n, g in zip(relevant, grids)}}
+        values = {**spec.fixed, **{n: g.ravel() for n, g in zip(relevant, grids, strict=False)}}
         try:
             built = LAWS[law](**{p: values[p] for p in names})
         except ValueError as error:
@@ -319,8 +356,11 @@ def _check_laws(check, spec):
         system_parameters = SYSTEMS[spec.system_for(law)].parameter_names()
         for p in system_parameters:
             if p in swept:
-                check.fail(f"sweep.{p}", f"a fixed value: {p} is also a parameter of system "
-                           f"{spec.system_for(law)}, which a sweep cannot vary")
+                check.fail(
+                    f"sweep.{p}",
+                    f"a fixed value: {p} is also a parameter of system "
+                    f"{spec.system_for(law)}, which a sweep cannot vary",
+                )
             if p not in spec.fixed:
                 check.fail("parameters", f"a value for {p}, a parameter of system {spec.system_for(law)}")
         periodic = built.period is not None
@@ -347,5 +387,3 @@ def _n_states(check, spec) -> int:
 
 def _state_names(spec) -> tuple:
     return build_system(spec, spec.laws[0]).state_names
-
-

@@ -19,8 +19,8 @@ from . import basin
 from .dataset import (
     INITIAL_STATE_ATTRS,
     N_SIMULATED_ATTRS,
-    WORST_OVER_T0,
     QUANTILE_MEASURES,
+    WORST_OVER_T0,
     _global_attrs,
     coordinates,
     measure_attrs,
@@ -50,7 +50,8 @@ class ZarrSink:
         spec = plan.spec
         self.param_dims, _ = parameter_layout(plan)
         self.param_shape = ((len(spec.laws),) if spec.law_dimension else ()) + tuple(
-            len(dict(spec.swept)[p]) for p in spec.swept_names)
+            len(dict(spec.swept)[p]) for p in spec.swept_names
+        )
         self.ic_shape = plan.initial_conditions.shape
         self.fields = fields_of(plan)
         self.converged_rays = {}  # law -> (P, N) converged, kept for the ray bisection only
@@ -62,43 +63,54 @@ class ZarrSink:
             import dask.array as da
             import zarr
         except ModuleNotFoundError as error:
-            raise ModuleNotFoundError(f"a .zarr output needs zarr and dask ({error.name} is missing): "
-                                      "pip install 'stabjax[zarr]', or write a .nc output") from None
+            raise ModuleNotFoundError(
+                f"a .zarr output needs zarr and dask ({error.name} is missing): "
+                "pip install 'stabjax[zarr]', or write a .nc output"
+            ) from None
 
         plan = self.plan
         ics = plan.initial_conditions
         dims = self.param_dims + ics.dims
         shape = self.param_shape + self.ic_shape
         chunks = self._zarr_chunks()
-        lazy = {name: (dims, da.zeros(shape, dtype=dtype_of(name), chunks=chunks), trajectory_attrs(name))
-                for name in self.fields}
+        lazy = {
+            name: (dims, da.zeros(shape, dtype=dtype_of(name), chunks=chunks), trajectory_attrs(name))
+            for name in self.fields
+        }
         n = ics.n_states
-        lazy["initial_state"] = (ics.dims + ("state",),
-                                 da.zeros(self.ic_shape + (n,), chunks=chunks[len(self.param_shape):] + (n,)),
-                                 INITIAL_STATE_ATTRS)
+        lazy["initial_state"] = (
+            ics.dims + ("state",),
+            da.zeros(self.ic_shape + (n,), chunks=chunks[len(self.param_shape) :] + (n,)),
+            INITIAL_STATE_ATTRS,
+        )
         if "t0" in self.param_dims:  # the worst case over the start times
             t0_axis = self.param_dims.index("t0")
             for name, (source, _, long_name) in WORST_OVER_T0.items():
                 units = "s" if source == "settling_time" else "1"
                 if source == "settling_time":
-                    dims_w = dims[:t0_axis] + dims[t0_axis + 1:]
-                    shape_w = shape[:t0_axis] + shape[t0_axis + 1:]
-                    chunks_w = chunks[:t0_axis] + chunks[t0_axis + 1:]
+                    dims_w = dims[:t0_axis] + dims[t0_axis + 1 :]
+                    shape_w = shape[:t0_axis] + shape[t0_axis + 1 :]
+                    chunks_w = chunks[:t0_axis] + chunks[t0_axis + 1 :]
                     lazy[name] = (dims_w, da.zeros(shape_w, chunks=chunks_w), {"units": units, "long_name": long_name})
                 else:
-                    dims_w = self.param_dims[:t0_axis] + self.param_dims[t0_axis + 1:]
-                    shape_w = self.param_shape[:t0_axis] + self.param_shape[t0_axis + 1:]
+                    dims_w = self.param_dims[:t0_axis] + self.param_dims[t0_axis + 1 :]
+                    shape_w = self.param_shape[:t0_axis] + self.param_shape[t0_axis + 1 :]
                     lazy[name] = (dims_w, da.full(shape_w, np.nan), {"units": units, "long_name": long_name})
         if plan.spec.initial_conditions.refine:
             lazy["n_simulated"] = (self.param_dims, da.zeros(self.param_shape, dtype=np.int64), N_SIMULATED_ATTRS)
         for name in measure_names(plan):
             extra = (len(plan.spec.quantiles),) if name in QUANTILE_MEASURES else ()
-            lazy[name] = (self.param_dims + (("quantile",) if extra else ()),
-                          da.zeros(self.param_shape, dtype=np.int64) if name == "n_sampled"
-                          else da.full(self.param_shape + extra, np.nan), measure_attrs(plan, name))
+            lazy[name] = (
+                self.param_dims + (("quantile",) if extra else ()),
+                da.zeros(self.param_shape, dtype=np.int64)
+                if name == "n_sampled"
+                else da.full(self.param_shape + extra, np.nan),
+                measure_attrs(plan, name),
+            )
         attrs = _global_attrs(plan, created, device)
         xr.Dataset(lazy, coords=coordinates(plan), attrs=attrs).to_zarr(
-            self.path, mode="w", compute=False, consolidated=False)
+            self.path, mode="w", compute=False, consolidated=False
+        )
         small = parameter_variables(plan, None)
         # every to_zarr call writes the group's attributes: each one carries them
         xr.Dataset(small, coords=coordinates(plan), attrs=attrs).to_zarr(self.path, mode="a", consolidated=False)
@@ -142,11 +154,12 @@ class ZarrSink:
             self.group[name][region] = np.broadcast_to(np.asarray(arrays[name]).reshape(own_shape), target)
         if chunk.law == 0 and chunk.points.start == 0:
             states = plan.initial_conditions.rows(chunk.ics.start, chunk.ics.stop)
-            ic_region = region[len(self.param_dims):]
+            ic_region = region[len(self.param_dims) :]
             self.group["initial_state"][ic_region + (slice(None),)] = states.reshape(box_shape(ic_region) + (-1,))
         if plan.initial_conditions.kind == "rays":
             store = self.converged_rays.setdefault(
-                chunk.law, np.zeros((law_plan.n_points, plan.initial_conditions.count), np.int8))
+                chunk.law, np.zeros((law_plan.n_points, plan.initial_conditions.count), np.int8)
+            )
             store[chunk.points, chunk.ics] = arrays["converged"]
 
     def converged(self, law_index: int) -> np.ndarray:
@@ -159,9 +172,14 @@ class ZarrSink:
 
         plan = self.plan
         if plan.initial_conditions.kind == "rays":
-            rays = {k: v for k, v in parameter_variables(plan, bisection).items()
-                    if k in ("basin_radius", "basin_radius_upper", "direction_vector")}
-            xr.Dataset(rays, coords=coordinates(plan), attrs=self.attrs).to_zarr(self.path, mode="a", consolidated=False)
+            rays = {
+                k: v
+                for k, v in parameter_variables(plan, bisection).items()
+                if k in ("basin_radius", "basin_radius_upper", "direction_vector")
+            }
+            xr.Dataset(rays, coords=coordinates(plan), attrs=self.attrs).to_zarr(
+                self.path, mode="a", consolidated=False
+            )
         if self.n_simulated is not None:
             _, full = parameter_layout(plan)
             self.group["n_simulated"][...] = full(self.n_simulated)
@@ -189,7 +207,7 @@ class ZarrSink:
                 self.group[name][...] = reduce(np.asarray(self.group[source][...]), axis=axis)
                 continue
             full_params = tuple(slice(0, n) for n in self.param_shape)
-            kept = full_params[:axis] + full_params[axis + 1:]
+            kept = full_params[:axis] + full_params[axis + 1 :]
             points = max(1, int(np.prod(self.param_shape, dtype=np.int64)))
             for a, b in flat_boxes(self.ic_shape, max(1, self.measure_budget // points)):
                 box = box_index(self.ic_shape, a, b)
@@ -201,8 +219,9 @@ class ZarrSink:
     def _measures_in_memory(self, region, horizon) -> dict:
         certified = self._read("certified", region) if "certified" in self.fields else None
         sampled = self._read("sampled", region) if "sampled" in self.fields else None
-        found = measure_variables(self.plan, self._read("converged", region), self._read("settling_time", region),
-                                  certified, horizon, sampled)
+        found = measure_variables(
+            self.plan, self._read("converged", region), self._read("settling_time", region), certified, horizon, sampled
+        )
         return {name: value for name, (_, value, _) in found.items()}
 
     def _measures_streamed(self, region, horizon) -> dict:
@@ -232,9 +251,15 @@ class ZarrSink:
                 certified += int((flags == 1).sum())
         lower, upper = basin.wilson_interval(np.int64(converged), trials)
         shape = box_shape(region)
-        settled_share = np.int64(settled) / np.int64(trials) if "sampled" in self.fields else np.float64(settled) / n_ics
-        values = {"basin_fraction": np.int64(converged) / trials, "basin_fraction_lower": lower,
-                  "basin_fraction_upper": upper, "settled_by_horizon_fraction": settled_share}
+        settled_share = (
+            np.int64(settled) / np.int64(trials) if "sampled" in self.fields else np.float64(settled) / n_ics
+        )
+        values = {
+            "basin_fraction": np.int64(converged) / trials,
+            "basin_fraction_lower": lower,
+            "basin_fraction_upper": upper,
+            "settled_by_horizon_fraction": settled_share,
+        }
         if "sampled" in self.fields:
             values["n_sampled"] = np.int64(trials)
         if "certified" in self.fields:
@@ -248,6 +273,7 @@ class ZarrSink:
             ranks = [int(r) for r in np.concatenate([low, high]) if 0 <= r < converged]
             found = order_statistics(valid_times, ranks) if ranks else {}
             for name, rank in (("settling_time_quantile_lower", low), ("settling_time_quantile_upper", high)):
-                out[name] = np.array([found.get(int(r), np.nan) if 0 <= r < converged else np.nan
-                                      for r in rank]).reshape(shape + (-1,))
+                out[name] = np.array(
+                    [found.get(int(r), np.nan) if 0 <= r < converged else np.nan for r in rank]
+                ).reshape(shape + (-1,))
         return out
