@@ -24,7 +24,7 @@ import warnings
 from pathlib import Path
 
 from stabjax.sweep import load_spec, sweep_to_file
-from stabjax.sweep.distributed import local_cluster
+from stabjax.sweep.run.distributed import local_cluster
 
 from .report import emit_report
 

@@ -179,7 +179,7 @@ def test_a_full_disk_is_refused_before_the_first_chunk(tmp_path, monkeypatch):
     # HDF5 segfaulted on a real full disk in the final write: stabjax checks the space first
     from collections import namedtuple
 
-    import stabjax.sweep.files as dataset_module
+    import stabjax.sweep.store.files as dataset_module
 
     usage = namedtuple("usage", "total used free")
     monkeypatch.setattr(dataset_module.shutil, "disk_usage", lambda folder: usage(2**30, 2**30 - 4096, 4096))

@@ -13,7 +13,7 @@ from test_sweep_spec import write
 
 from stabjax.cli import main
 from stabjax.sweep import open_result, partial_path, sweep_to_file
-from stabjax.sweep.distributed import local_cluster
+from stabjax.sweep.run.distributed import local_cluster
 
 distributed = pytest.importorskip("distributed")
 

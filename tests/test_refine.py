@@ -8,7 +8,7 @@ from test_sweep_spec import write
 
 import stabjax
 from stabjax.sweep import sweep_to_file
-from stabjax.sweep.refine import differs
+from stabjax.sweep.sampling.refine import differs
 
 SLICE = """
 system = "unicycle"

@@ -8,7 +8,7 @@ from test_sweep_cli import TINY
 from test_sweep_spec import write
 
 from stabjax.sweep import open_result, sweep_to_file
-from stabjax.sweep.sequential import halfwidth
+from stabjax.sweep.sampling.sequential import halfwidth
 
 # ẋ = -k{x}^{1/2} enters the tolerance ball |x| <= tol = 1e-3 at 2(|x0|^{1/2} - tol^{1/2})/k, within
 # t1 = 3 iff |x0| <= (3k/2 + tol^{1/2})^2: the exact basin fraction of x0 uniform in [-1, 1] is

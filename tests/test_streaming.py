@@ -8,11 +8,11 @@ from _quiet import quiet
 from test_sweep_real import GRID, RAYS
 from test_sweep_spec import write
 
-import stabjax.sweep.zarr_output as zarr_output
+import stabjax.sweep.store.zarr_output as zarr_output
 from stabjax.sweep import load_spec, open_result, partial_path, plan_sweep, sweep_to_file
-from stabjax.sweep.initial_conditions import slice_grid, uniform_box
-from stabjax.sweep.layout import box_index, flat_boxes
-from stabjax.sweep.order_statistics import stream_quantiles
+from stabjax.sweep.measures.order_statistics import stream_quantiles
+from stabjax.sweep.plan.initial_conditions import slice_grid, uniform_box
+from stabjax.sweep.plan.layout import box_index, flat_boxes
 
 pytest.importorskip("zarr")
 
@@ -118,10 +118,10 @@ def test_a_streamed_plan_is_only_checked_for_a_chunk(tmp_path, monkeypatch):
         'kind = "box"\nlow = [-0.1, -0.1, -0.1]\nhigh = [0.1, 0.1, 0.1]\ncount = 20000000',
     ).replace("chunk_size = 7", "chunk_size = 4096")
     spec = load_spec(write(tmp_path, text))
-    import stabjax.sweep.runner as runner
+    import stabjax.sweep.plan.memory as memory
 
     # as if 3 GiB were free: 2 points x 2e7 states x 104 bytes = 4.2 GiB of results
-    monkeypatch.setattr(runner, "_available_memory", lambda: 3 * 2**30)
+    monkeypatch.setattr(memory, "_available_memory", lambda: 3 * 2**30)
     with pytest.raises(Exception, match=r"initial_conditions\.count.*write a Zarr output") as error:
         plan_sweep(spec)
     assert type(error.value).__name__ == "SpecError"

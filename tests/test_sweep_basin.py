@@ -5,8 +5,8 @@ import pytest
 from scipy import stats
 
 from stabjax.norms import dilate, homogeneous_norm
-from stabjax.sweep import basin
-from stabjax.sweep.initial_conditions import rays, slice_grid, uniform_homogeneous_ball, unit_directions
+from stabjax.sweep.measures import basin
+from stabjax.sweep.plan.initial_conditions import rays, slice_grid, uniform_homogeneous_ball, unit_directions
 
 
 @pytest.mark.parametrize("k, n", [(0, 10), (3, 10), (10, 10), (37, 441), (440, 441)])
@@ -87,7 +87,7 @@ def test_slice_grid_layout():
 
 def test_quantile_intervals_cover_the_true_quantile_95_percent_of_the_time():
     # exponential samples: the true q-quantile is -log(1-q); 2,000 repetitions of n = 60
-    from stabjax.sweep.basin import settling_time_quantile_intervals
+    from stabjax.sweep.measures.basin import settling_time_quantile_intervals
 
     rng = np.random.default_rng(11)
     quantiles = np.array([0.1, 0.5, 0.9])

@@ -9,8 +9,9 @@ import xarray as xr
 from _sweep_fakes import fake_simulate
 from test_sweep_spec import GOOD, write
 
-from stabjax.sweep import SpecError, execution, load_spec, open_result, partial_path, run_sweep, runner, sweep_to_file
-from stabjax.sweep import partial as partial_module
+from stabjax.sweep import SpecError, load_spec, open_result, partial_path, plan_sweep, run_sweep, sweep_to_file
+from stabjax.sweep.run import execution
+from stabjax.sweep.store import partial as partial_module
 
 SMALL_CHUNKS = GOOD.replace("periods = 1", "periods = 1\nchunk_size = 10")
 
@@ -35,7 +36,7 @@ def fixed_clock(monkeypatch):
 
 def test_resume_gives_identical_file(tmp_path, fixed_clock):
     spec = write(tmp_path, SMALL_CHUNKS)
-    plan = runner.plan_sweep(load_spec(spec))
+    plan = plan_sweep(load_spec(spec))
     assert len(plan.chunks) > 3
     whole = tmp_path / "whole.nc"
     sweep_to_file(spec, whole, simulate=fake_simulate)
@@ -96,7 +97,7 @@ def test_refuses_to_resume_chunks_of_another_stabjax_source(tmp_path, monkeypatc
         return fake_simulate(*args, **kwargs)
 
     sweep_to_file(spec, out, simulate=counting, restart=True)
-    assert len(calls) == len(runner.plan_sweep(load_spec(spec)).chunks)  # nothing reused
+    assert len(calls) == len(plan_sweep(load_spec(spec)).chunks)  # nothing reused
 
 
 def test_source_digest_follows_the_python_files_only(tmp_path):
@@ -104,23 +105,23 @@ def test_source_digest_follows_the_python_files_only(tmp_path):
     (package / "sub").mkdir(parents=True)
     (package / "a.py").write_text("x = 1\n")
     (package / "sub" / "b.py").write_text("y = 2\n")
-    first = runner.source_digest(package)
+    first = partial_module.source_digest(package)
     (package / "notes.txt").write_text("not source")
     (package / "sub" / "__pycache__").mkdir()
     (package / "sub" / "__pycache__" / "b.cpython-312.py").write_text("cache")
-    assert runner.source_digest(package) == first
+    assert partial_module.source_digest(package) == first
     (package / "sub" / "b.py").write_text("y = 3\n")
-    assert runner.source_digest(package) != first
+    assert partial_module.source_digest(package) != first
     (package / "sub" / "b.py").write_text("y = 2\n")
-    assert runner.source_digest(package) == first
+    assert partial_module.source_digest(package) == first
     (package / "sub" / "b.py").rename(package / "b.py")  # same bytes, another module
-    assert runner.source_digest(package) != first
+    assert partial_module.source_digest(package) != first
     # the default is the installed package, whose simulator is among the hashed files
     import stabjax
 
     installed = Path(stabjax.__file__).parent
-    assert runner.source_digest() == runner.source_digest(installed)
-    assert runner.source_digest(installed) != runner.source_digest(installed / "sweep")
+    assert partial_module.source_digest() == partial_module.source_digest(installed)
+    assert partial_module.source_digest(installed) != partial_module.source_digest(installed / "sweep")
 
 
 def test_chunking_does_not_change_results(tmp_path):
@@ -228,7 +229,7 @@ def test_damaged_or_foreign_chunks_are_recomputed_the_rest_kept(tmp_path, fixed_
         sweep_to_file(spec, out, simulate=counting)
     named = {str(w.message).split(":")[0] for w in caught if "recomputing chunk" in str(w.message)}
     assert named == {f"recomputing chunk {chunks[0]}", f"recomputing chunk {chunks[1]}"}
-    plan = runner.plan_sweep(load_spec(spec))
+    plan = plan_sweep(load_spec(spec))
     assert len(calls) == len(plan.chunks) - 1  # only the third chunk was kept
     assert out.read_bytes() == whole.read_bytes()
 

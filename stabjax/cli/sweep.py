@@ -89,7 +89,7 @@ def command(spec, output, quiet, restart, check, overwrite, workers, scheduler):
     loaded = sweep_lib.load_spec(spec)
     plan = sweep_lib.plan_sweep(loaded, streaming=sweep_lib.is_zarr(output))
     if check:
-        from ..sweep.preflight import estimate
+        from ..sweep.plan.preflight import estimate
 
         click.echo(
             f"{spec}: valid; {sum(law.n_points for law in plan.laws)} parameter points x "
@@ -103,7 +103,7 @@ def command(spec, output, quiet, restart, check, overwrite, workers, scheduler):
     resuming = partial.exists() and not restart
     client = cluster = None
     if workers is not None or scheduler is not None:
-        from ..sweep.distributed import connect
+        from ..sweep.run.distributed import connect
 
         if loaded.initial_conditions.refine or loaded.basin_halfwidth:  # before any worker starts
             key = "initial_conditions.refine" if loaded.initial_conditions.refine else "measures.basin_halfwidth"

@@ -18,11 +18,11 @@ from pathlib import Path
 
 import numpy as np
 
-from ..integrators.registry import METHOD_NAMES
-from ..laws import LAWS
-from ..norms import NORMS
-from ..systems import SYSTEMS, default_system_name, resolve_system
-from ..tolerance import DTYPES
+from ...integrators.registry import METHOD_NAMES
+from ...laws import LAWS
+from ...norms import NORMS
+from ...systems import SYSTEMS, default_system_name, resolve_system
+from ...tolerance import DTYPES
 from .checker import Checker, SpecError, parse_values
 from .ic_spec import InitialConditionsSpec, parse_initial_conditions
 
@@ -58,7 +58,7 @@ class IntegrationSpec:
         """Keyword arguments for ``stabjax.simulate`` (unset ones left out)."""
         method = self.method
         if self.implicit != "actuated":
-            from ..integrators.semi_implicit import SemiImplicitEuler
+            from ...integrators.semi_implicit import SemiImplicitEuler
 
             method = SemiImplicitEuler(components=self.implicit)
         return {

@@ -21,8 +21,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .._version import __version__
-from .checker import SpecError
+from ..._version import __version__
+from ..spec.checker import SpecError
 
 MANIFEST = "manifest.json"
 LOCK = "lock"
@@ -42,7 +42,7 @@ def source_digest(package_dir=None) -> str:
     hashes the source itself. ``package_dir`` defaults to the installed ``stabjax``.
     """
     if package_dir is None:
-        package_dir = Path(__file__).resolve().parent.parent
+        package_dir = Path(__file__).resolve().parents[2]  # stabjax/, above sweep/store/
     package_dir = Path(package_dir)
     digest = hashlib.sha256()
     for path in sorted(package_dir.rglob("*.py")):

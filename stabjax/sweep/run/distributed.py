@@ -1,7 +1,7 @@
 """Chunks as tasks of a Dask distributed cluster.
 
 Each task is one chunk: the worker plans the sweep from the spec (once per worker process,
-cached), runs ``runner.run_chunk`` with ``stabjax.simulate`` and returns the chunk's arrays,
+cached), runs ``chunk.run_chunk`` with ``stabjax.simulate`` and returns the chunk's arrays,
 which travel back to the client; the client saves them in ``OUT.partial/`` and hands them to
 the sink. Workers therefore need stabjax installed but no disk shared with the client. A
 worker that dies takes its running tasks with it and the scheduler reruns them on another
@@ -16,7 +16,8 @@ from __future__ import annotations
 
 import os
 
-from .runner import plan_sweep, run_chunk
+from ..plan.sweep_plan import plan_sweep
+from .chunk import run_chunk
 
 _PLANS: dict = {}  # spec digest -> plan, per worker process
 
@@ -31,7 +32,7 @@ def _plan_for(spec):
 
 def compute_chunk(spec, chunk):
     """The task: the arrays of one chunk (the same function the in-process runner calls)."""
-    from ..simulation import simulate
+    from ...simulation import simulate
 
     return run_chunk(_plan_for(spec), chunk, simulate)
 

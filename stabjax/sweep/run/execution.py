@@ -15,13 +15,15 @@ from contextlib import nullcontext
 
 import numpy as np
 
-from ..laws import LAWS
-from ..norms import dilate
-from ..simulation import simulate as stabjax_simulate
-from . import basin
-from .partial import PartialDirectory, now
-from .runner import CERTIFY_FIELDS, FIELDS, SweepPlan, dtype_of, run_chunk, start_time
-from .spec import build_system
+from ...laws import LAWS
+from ...norms import dilate
+from ...simulation import simulate as stabjax_simulate
+from ..measures import basin
+from ..plan.fields import CERTIFY_FIELDS, FIELDS, dtype_of
+from ..plan.sweep_plan import SweepPlan, start_time
+from ..spec.sweep_spec import build_system
+from ..store.partial import PartialDirectory, now
+from .chunk import run_chunk
 
 
 @dataclasses.dataclass
@@ -108,14 +110,14 @@ def execute(
         if hasattr(sink, "open"):
             sink.open(created, device_description(client))
         if plan.spec.basin_halfwidth:
-            from .sequential import sample_point
+            from ..sampling.sequential import sample_point
 
             _point_by_point(plan, sample_point, sink, simulate, partial, progress, after_chunk)
             return SweepResult(
                 plan, getattr(sink, "fields", None), [None] * len(plan.laws), created, device_description(None)
             )
         if plan.spec.initial_conditions.refine:
-            from .refine import refine_point
+            from ..sampling.refine import refine_point
 
             n_simulated = _point_by_point(plan, refine_point, sink, simulate, partial, progress, after_chunk)
             if hasattr(sink, "n_simulated"):
@@ -156,7 +158,7 @@ def execute(
 def _point_by_point(plan, run_point, sink, simulate, partial, progress, after_chunk):
     """``run_point`` (``refine.refine_point`` or ``sequential.sample_point``) for every parameter point,
     in this process; returns the trajectories simulated per point, where ``run_point`` reports them."""
-    from .runner import Chunk
+    from ..plan.sweep_plan import Chunk
 
     count = plan.initial_conditions.count
     n_simulated, done = [], 0

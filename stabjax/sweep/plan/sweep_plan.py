@@ -1,41 +1,24 @@
-"""The plan of a sweep: parameter points × initial conditions, cut into chunks; one chunk's run.
+"""The plan of a sweep: parameter points × initial conditions, cut into chunks.
 
 The work is cut into chunks (a box of parameter points × a box of initial conditions,
 ``layout.flat_boxes``, at most ``integration.chunk_size`` trajectories, padded to one shape so
-one compiled function serves them all). ``execution.execute`` runs them, in this process or on
+one compiled function serves them all). ``run.execution.execute`` runs them, in this process or on
 a Dask cluster, and keeps or streams their results.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import os
 
 import numpy as np
 
-from ..laws import LAWS
-from ..simulation import plan_steps
-from ..tolerance import default_tolerance
+from ...laws import LAWS
+from ...simulation import plan_steps
+from ...tolerance import default_tolerance
+from ..spec.sweep_spec import START_TIME, Spec, SpecError, build_system
 from .initial_conditions import InitialConditions, from_spec
 from .layout import flat_boxes
-from .partial import source_digest  # noqa: F401  (re-exported)
-from .spec import START_TIME, Spec, SpecError, build_system
-
-#: per-trajectory result fields copied from ``SimulationResult``
-FIELDS = (
-    "settling_time",
-    "settling_time_error",
-    "settling_time_at_tol",
-    "converged",
-    "status",
-    "max_norm",
-    "final_norm",
-    "floor",
-    "reexcited",
-    "tail_spans_switch",
-)
-#: extra fields when certification is on
-CERTIFY_FIELDS = ("certified", "settling_time_refined", "status_refined", "floor_refined")
+from .memory import _check_memory
 
 
 @dataclasses.dataclass(frozen=True)
@@ -157,75 +140,6 @@ def _tolerance(spec, law_plans) -> float:
     return float(max(tolerances))
 
 
-#: bytes per trajectory the in-process runner holds: its result fields (and certification's) as
-#: float64, plus the initial state
-BYTES_PER_TRAJECTORY = 8 * (len(FIELDS) + len(CERTIFY_FIELDS))
-
-
-def _ic_count(ic) -> tuple[int, str]:
-    if ic.kind == "grid":
-        return int(np.prod(ic.resolution, dtype=np.int64)) * 4**ic.refine, "initial_conditions.resolution"
-    if ic.kind in ("box", "ball"):
-        return int(ic.count), "initial_conditions.count"
-    directions = ic.directions if isinstance(ic.directions, int) else len(ic.directions)
-    return int(directions) * len(ic.radii), "initial_conditions.radii"
-
-
-def _available_memory() -> int:
-    try:
-        return int(os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
-    except (ValueError, OSError, AttributeError):
-        return 8 * 2**30
-
-
-#: bytes per trajectory of a chunk while it runs: the state and up to four RK4 stages, the
-#: carried metrics and the settling candidates, as float64, times two for certification's pairs
-CHUNK_BYTES_PER_STATE = 8 * 2 * (5 + 4)
-CHUNK_BYTES_PER_TRAJECTORY = 8 * 2 * (2 * 4 + 16) + BYTES_PER_TRAJECTORY
-
-
-def chunk_memory(spec, n_states) -> int:
-    """Estimated peak bytes of one chunk while it runs (its arrays, not JAX's own runtime)."""
-    return spec.integration.chunk_size * (n_states * CHUNK_BYTES_PER_STATE + CHUNK_BYTES_PER_TRAJECTORY)
-
-
-def results_memory(spec, law_plans, n_states) -> int:
-    """Bytes of a sweep's results held in memory (NetCDF output, ``run_sweep``)."""
-    n_ics, _ = _ic_count(spec.initial_conditions)
-    n_points = sum(plan.n_points for plan in law_plans)
-    return n_points * n_ics * BYTES_PER_TRAJECTORY + n_ics * n_states * 8
-
-
-def _check_memory(spec, law_plans, n_states, streaming=False) -> None:
-    """Refuse, before allocating anything, a sweep that cannot fit in memory (``--check`` too):
-    its results when they are kept in memory, a chunk in any case."""
-    available = _available_memory()
-    n_ics, key = _ic_count(spec.initial_conditions)
-    n_points = sum(plan.n_points for plan in law_plans)
-    eager = spec.initial_conditions.kind in ("ball", "rays")  # drawn whole (initial_conditions)
-    if (not streaming or eager) and (needed := results_memory(spec, law_plans, n_states)) > available // 2:
-        advice = (
-            "reduce it (balls and rays are drawn whole; a box or grid streams)"
-            if eager
-            else "write a Zarr output (-o NAME.zarr; library: sweep_to_file(spec, 'NAME.zarr')), which streams "
-            "chunk by chunk, or reduce it"
-        )
-        raise SpecError(
-            spec.source,
-            key,
-            f"a sweep whose results fit in memory: {n_points} parameter points x {n_ics} initial conditions "
-            f"need about {needed / 2**30:.1f} GiB, more than half of the {available / 2**30:.1f} GiB "
-            f"available; {advice}",
-        )
-    if (needed := chunk_memory(spec, n_states)) > available // 2:
-        raise SpecError(
-            spec.source,
-            "integration.chunk_size",
-            f"a chunk that fits in memory: {spec.integration.chunk_size} trajectories need about "
-            f"{needed / 2**30:.1f} GiB, more than half of the {available / 2**30:.1f} GiB available; reduce it",
-        )
-
-
 def _check_step_plan(spec, law_plans) -> None:
     """The run's step planning, done at planning time (``--check`` included): ``SpecError`` naming the key."""
     horizon = spec.integration.step_kwargs()
@@ -276,86 +190,6 @@ def _dilation_weights(spec, law_plans):
     return tuple(found.tolist())
 
 
-# -- execution ---------------------------------------------------------------------------
-def pad_rows(array, block):
-    """``array`` padded to ``block`` rows by repeating its last row: one compiled shape for every call."""
-    array = np.asarray(array)
-    return np.concatenate([array, np.repeat(array[-1:], block - len(array), axis=0)])
-
-
-def run_chunk(plan: SweepPlan, chunk: Chunk, simulate) -> dict:
-    """Simulate one chunk; returns the result fields, shape (points, ics), unpadded.
-
-    With swept start times the chunk's points are run in one call per t0 value (t0 is static:
-    the step at which the run starts), each padded to the chunk's shape.
-    """
-    law_plan = plan.laws[chunk.law]
-    if law_plan.t0 is None:
-        return _run_points(plan, chunk, np.arange(chunk.points.start, chunk.points.stop), simulate, {})
-    points = np.arange(chunk.points.start, chunk.points.stop)
-    starts = law_plan.t0[points]
-    parts = {}
-    for t0 in np.unique(starts):
-        parts[float(t0)] = _run_points(plan, chunk, points[starts == t0], simulate, {"t0": float(t0)})
-    out = {}
-    for name in next(iter(parts.values())):
-        value = np.empty((len(points), chunk.ics.stop - chunk.ics.start), dtype=dtype_of(name))
-        for t0, arrays in parts.items():
-            value[starts == t0] = arrays[name]
-        out[name] = value
-    return out
-
-
-def _run_points(plan, chunk, points, simulate, extra) -> dict:
-    spec = plan.spec
-    law_plan = plan.laws[chunk.law]
-    point_block = min(plan.point_block, law_plan.n_points)
-    params = {p: pad_rows(v[points], point_block) for p, v in law_plan.values.items()}
-    law = LAWS[law_plan.name](**params)
-    x0 = pad_rows(plan.initial_conditions.rows(chunk.ics.start, chunk.ics.stop), plan.ic_block)
-    system = build_system(spec, law_plan.name)
-    result = simulate(system, law, x0, **plan.simulate_kwargs(), **extra)
-    n_points = len(points)
-    n_ics = chunk.ics.stop - chunk.ics.start
-    fields = FIELDS + (CERTIFY_FIELDS if spec.integration.certify else ())
-    out = {}
-    for name in fields:
-        if not hasattr(result, name):
-            raise RuntimeError(f"stabjax.simulate returned no field {name!r} (see docs/DESIGN.md)")
-        value = np.asarray(getattr(result, name))
-        out[name] = value.reshape(point_block, plan.ic_block)[:n_points, :n_ics]
-    return encode_fields(out)
-
-
 def start_time(law_plan, point) -> dict:
     """``{"t0": ...}`` of a point when t0 is swept, else nothing (a fixed t0 is in ``simulate_kwargs``)."""
     return {} if law_plan.t0 is None else {"t0": float(law_plan.t0[point])}
-
-
-def encode_fields(arrays: dict) -> dict:
-    """The stored form of a chunk's fields: their dtypes, and -1 for "not checked" in the
-    certification fields (the trajectories that were not sampled have no refined time)."""
-    arrays = dict(arrays)
-    if "settling_time_refined" in arrays:
-        unchecked = np.isnan(arrays["settling_time_refined"])
-        for name in ("certified", "status_refined"):
-            arrays[name] = np.where(unchecked, -1, arrays[name])
-    return {name: np.asarray(value).astype(dtype_of(name)) for name, value in arrays.items()}
-
-
-def dtype_of(name):
-    return (
-        np.int8
-        if name
-        in (
-            "converged",
-            "status",
-            "certified",
-            "status_refined",
-            "reexcited",
-            "tail_spans_switch",
-            "refinement_level",
-            "sampled",
-        )
-        else np.float64
-    )

@@ -66,3 +66,9 @@ def box_size(box) -> int:
 
 def box_shape(box) -> tuple:
     return tuple(item.stop - item.start for item in box)
+
+
+def pad_rows(array, block):
+    """``array`` padded to ``block`` rows by repeating its last row: one compiled shape for every call."""
+    array = np.asarray(array)
+    return np.concatenate([array, np.repeat(array[-1:], block - len(array), axis=0)])

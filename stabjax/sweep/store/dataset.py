@@ -8,14 +8,14 @@ import json
 import numpy as np
 import xarray as xr
 
-from .._version import __version__
-from ..laws import LAWS
-from ..laws.base import parameter_long_name as generic_long_name
-from ..norms import NORM_DESCRIPTIONS
-from ..status import STATUS_MEANINGS, Status
-from . import basin
-from .execution import SweepResult
-from .spec import build_system
+from ..._version import __version__
+from ...laws import LAWS
+from ...laws.base import parameter_long_name as generic_long_name
+from ...norms import NORM_DESCRIPTIONS
+from ...status import STATUS_MEANINGS, Status
+from ..measures import basin
+from ..run.execution import SweepResult
+from ..spec.sweep_spec import build_system
 
 _VARIABLES = {
     "settling_time": (
@@ -440,7 +440,7 @@ def _global_attrs(plan, created: str, device: str) -> dict:
         attrs["sampling"] = (
             f"sequential: batches of {spec.sampling_batch} states per point until the Wilson 95% "
             f"half-width of the basin fraction is <= {spec.basin_halfwidth:g} or the count runs out "
-            "(stabjax/sweep/sequential.py)"
+            "(stabjax/sweep/sampling/sequential.py)"
         )
     if spec.initial_conditions.refine:
         ic = spec.initial_conditions
@@ -450,6 +450,6 @@ def _global_attrs(plan, created: str, device: str) -> dict:
             "split where an edge neighbour differs in status, settling period floor(t/T) or "
             f"settling time by more than {ic.refine_time_rtol:g} of the larger"
             + (", and the eight neighbours of a split cell" if ic.refine_buffer else "")
-            + " (stabjax/sweep/refine.py)"
+            + " (stabjax/sweep/sampling/refine.py)"
         )
     return attrs

@@ -16,10 +16,11 @@ import warnings
 
 import numpy as np
 
-from ..laws import LAWS
-from ..simulation import plan_steps
-from .runner import BYTES_PER_TRAJECTORY, SweepPlan, chunk_memory, results_memory
-from .spec import build_system
+from ...laws import LAWS
+from ...simulation import plan_steps
+from ..spec.sweep_spec import build_system
+from .memory import BYTES_PER_TRAJECTORY, chunk_memory, results_memory
+from .sweep_plan import SweepPlan
 
 #: initial conditions of the two calibration runs (the larger one at most a chunk)
 CALIBRATION_STATES = 256
@@ -154,7 +155,7 @@ def _device() -> str:
 
 def calibration(plan: SweepPlan) -> tuple[float, float, float, tuple]:
     """``(trajectory-steps per second, seconds per call, compile seconds, batch sizes)`` measured here."""
-    from ..simulation import simulate
+    from ...simulation import simulate
 
     law_plan = plan.laws[0]
     law = LAWS[law_plan.name](**{p: v[:1] for p, v in law_plan.values.items()})

@@ -14,10 +14,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..laws import LAWS
-from . import basin
-from .runner import CERTIFY_FIELDS, FIELDS, dtype_of, encode_fields, pad_rows, start_time
-from .spec import build_system
+from ...laws import LAWS
+from ..measures import basin
+from ..plan.fields import CERTIFY_FIELDS, FIELDS, dtype_of, encode_fields
+from ..plan.layout import pad_rows
+from ..plan.sweep_plan import start_time
+from ..spec.sweep_spec import build_system
 
 #: the values of a state that a point did not sample
 NOT_SAMPLED = {

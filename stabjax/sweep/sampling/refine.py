@@ -23,10 +23,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..laws import LAWS
-from .initial_conditions import cell_centres
-from .runner import CERTIFY_FIELDS, FIELDS, encode_fields, pad_rows, start_time
-from .spec import build_system
+from ...laws import LAWS
+from ..plan.fields import CERTIFY_FIELDS, FIELDS, encode_fields
+from ..plan.initial_conditions import cell_centres
+from ..plan.layout import pad_rows
+from ..plan.sweep_plan import start_time
+from ..spec.sweep_spec import build_system
 
 
 def differs(status, settling_time, converged, period, rtol) -> np.ndarray:

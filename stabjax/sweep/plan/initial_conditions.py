@@ -11,7 +11,7 @@ import dataclasses
 
 import numpy as np
 
-from ..norms import dilate, homogeneous_norm
+from ...norms import dilate, homogeneous_norm
 
 
 @dataclasses.dataclass(frozen=True)

@@ -15,7 +15,11 @@ from __future__ import annotations
 import numpy as np
 import xarray as xr
 
-from . import basin
+from ..measures import basin
+from ..measures.order_statistics import order_statistics, stream_quantiles
+from ..plan.fields import dtype_of
+from ..plan.layout import box_index, box_shape, flat_boxes
+from ..run.execution import fields_of
 from .dataset import (
     INITIAL_STATE_ATTRS,
     N_SIMULATED_ATTRS,
@@ -30,10 +34,6 @@ from .dataset import (
     parameter_variables,
     trajectory_attrs,
 )
-from .execution import fields_of
-from .layout import box_index, box_shape, flat_boxes
-from .order_statistics import order_statistics, stream_quantiles
-from .runner import dtype_of
 
 #: values of one per-trajectory variable that a block of the measure pass may read at once
 MEASURE_BUDGET = 2**22

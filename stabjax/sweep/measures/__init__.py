@@ -1,0 +1,1 @@
+"""Measures over a point's trajectories: basin fraction and radius, settling-time order statistics."""

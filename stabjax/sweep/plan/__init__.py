@@ -1,0 +1,1 @@
+"""Planning a sweep: parameter points, initial conditions, chunks, fields, memory, ``--check`` estimates."""

@@ -1,0 +1,1 @@
+"""Sampling strategies beyond the uniform chunks: adaptive refinement, sequential sampling."""

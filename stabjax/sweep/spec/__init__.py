@@ -1,0 +1,1 @@
+"""Reading a sweep spec file: its sections checked, errors naming FILE: KEY."""
