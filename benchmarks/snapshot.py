@@ -34,6 +34,7 @@ PROVENANCE = {
     "command",
     "law_source",
     "law_digest",
+    "spec_file",
 }
 
 TINY = """
