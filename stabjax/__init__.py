@@ -16,16 +16,21 @@ configure()  # before any array is built: float64 by default (stabjax.config)
 from . import integrators, laws, systems, theory  # noqa: E402
 from .homogeneity import HomogeneityAudit, LawAudit, audit, audit_law  # noqa: E402
 from .norms import dilate, homogeneous_norm  # noqa: E402
+from .options import Certification, Horizon, Settling, Step  # noqa: E402
 from .signed_power import abspow, spow  # noqa: E402
 from .simulation import SimulationResult, Trajectory, simulate, trajectory  # noqa: E402
 from .status import Status  # noqa: E402
 from .theory import TheoryReport, g, g2_bound, h, slider_k4_bound  # noqa: E402
 
 __all__ = [
+    "Certification",
     "HomogeneityAudit",
+    "Horizon",
     "LawAudit",
+    "Settling",
     "SimulationResult",
     "Status",
+    "Step",
     "TheoryReport",
     "Trajectory",
     "__version__",

@@ -14,8 +14,9 @@
 compiled batch (the benchmarks count its instructions).
 """
 
+from ..options import DEFAULT_CHUNK_SIZE
 from .batch import lowered_batch, simulate_batch
-from .driver import DEFAULT_CHUNK_SIZE, check_inputs, simulate
+from .driver import check_inputs, simulate
 from .plan import StepPlan, plan_steps
 from .record import trajectory
 from .result import SimulationResult, Trajectory

@@ -20,6 +20,7 @@ import jax.numpy as jnp
 from .. import settling
 from ..integrators.registry import resolve_method
 from ..norms import settling_norm_of_rows
+from ..options import DEFAULT_METHOD, KEYWORDS, Horizon, Settling, Step, resolve
 from .fields import phase_fields
 from .metrics import keep_candidate, metrics_from_ladders, no_candidates, window_bounds
 from .pairs import split_params
@@ -175,20 +176,32 @@ def simulate_batch(params, constants, x0, horizon, tol, blowup, plan: StepPlan, 
     )
 
 
-def lowered_batch(system, law, x0, *, method="rk4", tol=1e-6, norm="homogeneous", blowup=1e6, **horizon):
+def lowered_batch(system, law, x0, *, horizon=None, step=None, method=DEFAULT_METHOD, settling=None, **keywords):
     """The compiled batch for these inputs, lowered: a ``jax.stages.Lowered`` (``.compile().as_text()``
     gives its optimised HLO).
 
     A documented internal entry point for benchmarks: the same function and arguments that
-    ``simulate`` calls for one chunk of ``x0`` (scalar parameters only; ``horizon``: the
-    keyword arguments of :func:`~stabjax.simulation.plan.plan_steps`).
+    ``simulate`` calls for one chunk of ``x0`` (scalar parameters only). ``horizon``, ``step``,
+    ``settling`` and the plain ``keywords`` are those of :func:`~stabjax.simulate`; a tolerance
+    left to the default rule is 1e-6 here.
     """
+    groups = {cls: {key: keywords.pop(key, None) for key in KEYWORDS[cls]} for cls in (Horizon, Step, Settling)}
+    if keywords:
+        raise TypeError(f"lowered_batch got unexpected keyword arguments {sorted(keywords)}")
+    horizon = resolve(Horizon, horizon, **groups[Horizon])
+    step = resolve(Step, step, **groups[Step])
+    settling = resolve(Settling, settling, **groups[Settling])
+    tol = 1e-6 if settling.tol is None else settling.tol
     stepper = resolve_method(method).for_system(system)
-    plan, _, t1 = plan_steps(law, **horizon)
+    plan, _, t1 = plan_steps(law, horizon, step)
     x0 = jnp.asarray(x0)
     params, constants, _ = split_params((system, law), (), x0.dtype)
     params = jax.tree.map(lambda leaf: jnp.broadcast_to(leaf, (x0.shape[0],)), params)
     scalars = dict(
-        horizon=jnp.asarray(float(t1), x0.dtype), tol=jnp.asarray(tol, x0.dtype), blowup=jnp.asarray(blowup, x0.dtype)
+        horizon=jnp.asarray(float(t1), x0.dtype),
+        tol=jnp.asarray(tol, x0.dtype),
+        blowup=jnp.asarray(settling.blowup, x0.dtype),
     )
-    return simulate_batch.lower(params, constants, x0, plan=plan, stepper=stepper, norm=norm, **scalars).lowered
+    return simulate_batch.lower(
+        params, constants, x0, plan=plan, stepper=stepper, norm=settling.norm, **scalars
+    ).lowered

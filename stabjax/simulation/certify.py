@@ -23,10 +23,20 @@ def certification_sample(total: int, certify, seed: int) -> np.ndarray:
     return np.sort(rng.choice(total, size=min(int(certify), total), replace=False))
 
 
-def certify_pairs(run, plan, metrics, certify, rtol, seed, pair_param, pair_state, dt_values, n_states):
+def certify_pairs(run, plan, metrics, certification, pair_param, pair_state, dt_values, n_states):
     """Re-run the chosen pairs at dt/2.
 
-    Returns ``(certified, refined time, refined status, refined floor, step error)``.
+    Args:
+        run: ``run(plan, pairs=(pair_param, pair_state), report=None)`` -> the metrics of those pairs.
+        plan: the coarse run's :class:`~stabjax.simulation.plan.StepPlan` (refined here to dt/2).
+        metrics: the coarse run's metrics of every pair.
+        certification: a :class:`stabjax.Certification` (which pairs, ``rtol``, ``seed``).
+        pair_param, pair_state: each pair's parameter point and initial state.
+        dt_values: the step (an array over the parameter points, or a float).
+        n_states: initial states per parameter point.
+
+    Returns:
+        ``(certified, refined time, refined status, refined floor, step error)``.
 
     A pair is certified when both runs have the same status and, where both settled, their
     settling times agree (relative ``rtol``, or within half a coarse step) and both error
@@ -35,7 +45,8 @@ def certify_pairs(run, plan, metrics, certify, rtol, seed, pair_param, pair_stat
     runs settled (NaN elsewhere): the part of the coarse time's error the ladder cannot see.
     """
     total = pair_param.size
-    chosen = certification_sample(total, certify, seed)
+    rtol = certification.rtol
+    chosen = certification_sample(total, certification.certify, certification.seed)
     refined = run(plan.refined(), pairs=(pair_param[chosen], pair_state[chosen]), report=None)
     coarse_time = np.asarray(metrics.settling_time)[chosen]
     coarse_status = np.asarray(metrics.status)[chosen]

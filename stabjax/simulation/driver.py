@@ -8,7 +8,6 @@ reference), optionally re-run at dt/2 (``certify``). Nothing per step is stored.
 
 from __future__ import annotations
 
-import math
 import warnings
 from typing import Callable
 
@@ -18,7 +17,7 @@ import numpy as np
 from ..config import x64_enabled
 from ..integrators import registry
 from ..laws.base import FeedbackLaw
-from ..norms import check_norm
+from ..options import DEFAULT_CHUNK_SIZE, DEFAULT_DTYPE, DEFAULT_METHOD, Certification, Horizon, Settling, Step, resolve
 from ..status import Status
 from ..systems import ControlSystem
 from ..tolerance import DTYPES, default_tolerance, residual_estimate
@@ -29,9 +28,6 @@ from .pairs import flatten_params, run_pairs, split_params
 from .plan import plan_steps
 from .reference_batch import reference_batch
 from .result import SimulationResult
-
-#: trajectories per compiled call, by default
-DEFAULT_CHUNK_SIZE = 16384
 
 
 def check_inputs(system, law, x0, dtype):
@@ -86,50 +82,64 @@ def simulate(
     law: FeedbackLaw,
     x0,
     *,
+    horizon: Horizon | None = None,
+    step: Step | None = None,
+    method=DEFAULT_METHOD,
+    settling: Settling | None = None,
+    certification: Certification | None = None,
+    dtype: str = DEFAULT_DTYPE,
+    chunk_size: int = DEFAULT_CHUNK_SIZE,
+    progress: Callable[[int, int], None] | None = None,
     t1=None,
     periods=None,
+    t0=None,
     dt=None,
     steps_per_half_period=None,
     steps=None,
-    t0: float = 0.0,
-    method="rk4",
-    tol: float | None = None,
-    norm: str = "homogeneous",
-    dtype: str = "float64",
-    certify=False,
-    certify_rtol: float = 0.01,
-    chunk_size: int = DEFAULT_CHUNK_SIZE,
-    blowup: float = 1e6,
-    seed: int = 0,
-    progress: Callable[[int, int], None] | None = None,
+    tol=None,
+    norm=None,
+    blowup=None,
+    certify=None,
+    certify_rtol=None,
+    seed=None,
 ) -> SimulationResult:
     """Simulate ``law`` on ``system`` from every initial state in ``x0`` (shape ``(N, n)``).
 
     Args:
-        system, law: the control system and feedback law; the law's (and system's)
-            parameters may carry batch axes, which are broadcast together (shape B).
+        system: the control system; its parameters may carry batch axes.
+        law: the feedback law; its (and the system's) parameters may carry batch axes, which are
+            broadcast together (shape B).
         x0: initial states, shape ``(N, n)``.
-        t1, periods: horizon; for periodic laws in periods of T (or t1, a multiple of T/2).
-        dt, steps_per_half_period, steps: the step; for periodic laws steps are counted per
-            half period so that no step straddles kT or kT + T/2.
-        t0: start time (default 0) on the step grid (t0/dt whole); ``periods`` count from it,
-            ``t1`` stays the end time, settling times are durations from t0. Only t0 mod T
-            matters for a T-periodic law; an autonomous law does not depend on it.
+        horizon: a :class:`stabjax.Horizon`: ``t1`` or ``periods`` (of T) from the start time
+            ``t0`` (default 0, on the step grid; ``periods`` count from it, ``t1`` stays the end
+            time, settling times are durations from t0; only t0 mod T matters for a T-periodic law,
+            an autonomous law does not depend on it).
+        step: a :class:`stabjax.Step`: ``dt``, ``steps_per_half_period`` or ``steps``; periodic
+            laws count steps per half period so that no step straddles kT or kT + T/2.
         method: a name in ``stabjax.integrators.METHOD_NAMES`` (``"euler"``, ``"heun"``,
             ``"rk4"``, ``"semi_implicit_euler"``, ``"reference"``) or a stepper object
             (``stabjax.integrators.RK4()``, ``Reference(rtol=1e-12)``, …).
-        tol: settling tolerance in the settling norm (default: ``stabjax.tolerance``,
-            float64: 1e-8 in ρ̄, 1e-6 in |x|_inf; float32: 1e-3; raised to 10x the a priori
-            residual estimate when that is larger).
-        norm: ``"homogeneous"`` (default): ρ̄(x) = Σ|x_i|^{1/r_i} (``defrhobar``) with
-            ``law.settling_weights()``; ``"max"``: |x|_inf.
-        certify: re-run at dt/2 — ``True`` for every trajectory, an int for a random sample of
-            that many, ``False`` for none — and report whether status and settling time agree
-            (relative ``certify_rtol``, or within half a coarse step) and both runs' settling
+        settling: a :class:`stabjax.Settling` (default ``Settling()``): the tolerance ``tol``
+            (None: ``stabjax.tolerance``, float64: 1e-8 in ρ̄, 1e-6 in |x|_inf; float32: 1e-3;
+            raised to 10x the a priori residual estimate when that is larger), the ``norm``
+            (``"homogeneous"``: ρ̄(x) = Σ|x_i|^{1/r_i} (``defrhobar``) with
+            ``law.settling_weights()``; ``"max"``: |x|_inf) and ``blowup`` (|x|_inf beyond it
+            counts as divergence).
+        certification: a :class:`stabjax.Certification`, or None (default) for none: re-run at
+            dt/2 (every trajectory, or a seeded sample) and report whether status and settling
+            time agree (relative ``rtol``, or within half a coarse step) and both runs' settling
             time error estimates are within ``CERTIFY_ERROR_RTOL`` (10 %) of the time.
+        dtype: ``"float64"`` or ``"float32"``.
         chunk_size: trajectories per compiled call; memory is bounded by it, independent of
             the number of steps.
-        blowup: |x|_inf beyond this counts as divergence.
+        progress: optional ``callable(done, total)`` called after each chunk.
+        t1, periods, t0, dt, steps_per_half_period, steps, tol, norm, blowup, certify,
+            certify_rtol, seed: the plain keywords, a thin layer kept for one release:
+            ``t1``/``periods``/``t0`` make the ``horizon``, ``dt``/``steps_per_half_period``/
+            ``steps`` the ``step``, ``tol``/``norm``/``blowup`` the ``settling``, and
+            ``certify`` (True: all, an int: a sample of that many, False: none) with
+            ``certify_rtol`` and ``seed`` the ``certification``. An object and its own keywords
+            together raise ``ValueError``.
 
     Unbatched (scalar) parameters are compiled in as constants (exponents such as 1/2 or 3
     then cost a sqrt or two multiplies instead of exp and log): a new scalar value means a
@@ -139,27 +149,26 @@ def simulate(
     Returns:
         A :class:`SimulationResult`.
     """
+    horizon = resolve(Horizon, horizon, t1=t1, periods=periods, t0=t0)
+    step = resolve(Step, step, dt=dt, steps_per_half_period=steps_per_half_period, steps=steps)
+    settling = resolve(Settling, settling, tol=tol, norm=norm, blowup=blowup)
+    certification = resolve(Certification, certification, certify=certify, certify_rtol=certify_rtol, seed=seed)
     stepper = registry.resolve_method(method).for_system(system)
     method_name = stepper.method_name
-    check_norm(norm)
+    norm = settling.norm
     x0 = check_inputs(system, law, x0, dtype)
     if not (isinstance(chunk_size, int) and chunk_size >= 1):
         raise ValueError(f"chunk_size must be a positive integer, got {chunk_size!r}")
-    if not (float(blowup) > 0 and math.isfinite(float(blowup))):
-        raise ValueError(f"blowup must be a finite positive bound on |x|_inf, got {blowup!r}")
     warn_unmet_hypotheses(law)
-    plan, dt_values, horizon = plan_steps(
-        law, t1=t1, periods=periods, dt=dt, steps_per_half_period=steps_per_half_period, steps=steps, t0=t0
-    )
+    plan, dt_values, duration = plan_steps(law, horizon, step)
+    t0 = horizon.t0
     if plan.start_step and not stepper.fixed_step:
         raise ValueError(
             f"t0 = {t0}: the reference solver starts at t = 0 (mod T) only; "
             "use a fixed-step method for other start times"
         )
     residual = residual_estimate(law, dt_values, norm)
-    tol = default_tolerance(law, dt_values, dtype, norm) if tol is None else float(tol)
-    if not (tol > 0 and math.isfinite(tol)):
-        raise ValueError(f"tol must be a finite positive number, got {tol}")
+    tol = default_tolerance(law, dt_values, dtype, norm) if settling.tol is None else settling.tol
     if stepper.fixed_step and tol < residual:
         warnings.warn(
             f"tol = {tol:.3g} is below the a priori residual (h^(r_i/-κ) per coordinate) = {residual:.3g} that "
@@ -180,9 +189,9 @@ def simulate(
     pair_state = np.tile(np.arange(n_states), n_points)
     x0_device = jnp.asarray(x0, dtype=float_dtype)
     scalars = dict(
-        horizon=jnp.asarray(horizon, float_dtype) if np.ndim(horizon) == 0 else jnp.asarray(0.0, float_dtype),
+        horizon=jnp.asarray(duration, float_dtype) if np.ndim(duration) == 0 else jnp.asarray(0.0, float_dtype),
         tol=jnp.asarray(tol, float_dtype),
-        blowup=jnp.asarray(blowup, float_dtype),
+        blowup=jnp.asarray(settling.blowup, float_dtype),
     )
 
     def run(plan_, pairs=(pair_param, pair_state), report=progress):
@@ -205,10 +214,10 @@ def simulate(
 
     certified = refined_time = refined_status = refined_floor = None
     settling_time_error = shaped(metrics.settling_time_error)
-    if certify:
+    if certification is not None:
         certified, refined_time, refined_status, refined_floor, step_error = map(
             shaped,
-            certify_pairs(run, plan, metrics, certify, certify_rtol, seed, pair_param, pair_state, dt_values, n_states),
+            certify_pairs(run, plan, metrics, certification, pair_param, pair_state, dt_values, n_states),
         )
         # where the step was halved, the error bar covers the step as well as the ladder
         settling_time_error = np.where(
@@ -246,11 +255,11 @@ def simulate(
         norm_weights=np.stack([np.broadcast_to(np.asarray(w, dtype=float), shape) for w in law.settling_weights()], -1),
         dt=np.asarray(dt_values, dtype=float).reshape(np.shape(dt_values)),
         method=method_name,
-        t1=np.asarray(horizon, dtype=float),
+        t1=np.asarray(duration, dtype=float),
         dtype=dtype,
         steps=plan.total_steps,
         steps_per_half_period=plan.steps_per_phase if plan.periodic else None,
         batch_shape=shape,
-        t0=float(t0),
+        t0=t0,
         method_detail=stepper.detail,
     )

@@ -8,9 +8,10 @@ follows a batched, traced T without recompiling.
 from __future__ import annotations
 
 import dataclasses
-import math
 
 import numpy as np
+
+from ..options import Horizon, Step, resolve
 
 #: fewest steps a final window may have (two per half, for a 2-cycle)
 MIN_WINDOW = 4
@@ -53,29 +54,49 @@ class StepPlan:
         return dataclasses.replace(self, steps_per_phase=2 * self.steps_per_phase, start_step=2 * self.start_step)
 
 
-def plan_steps(law, *, t1=None, periods=None, dt=None, steps_per_half_period=None, steps=None, t0=None):
-    """Turn the user's horizon and step options into ``(StepPlan, dt, horizon)``.
+def plan_steps(
+    law,
+    horizon: Horizon | None = None,
+    step: Step | None = None,
+    *,
+    t1=None,
+    periods=None,
+    t0=None,
+    dt=None,
+    steps_per_half_period=None,
+    steps=None,
+):
+    """Turn the horizon and the step into ``(StepPlan, dt, horizon duration)``.
 
-    ``dt`` and the horizon (the duration from the start time ``t0``) are arrays over a batch of
-    periods T (periodic laws), else floats. ``t0`` (default 0) must lie on the step grid, so that
-    steps stay aligned with kT and kT + T/2; ``periods`` count from it, ``t1`` stays the end time.
-    An autonomous law does not depend on t0 (durations from t0 are the same for every t0).
-    Raises ``ValueError`` naming the option when they are missing, contradictory, or do not
-    align the steps with the law's switching times.
+    Args:
+        law: the feedback law (its period T, when periodic, aligns the steps).
+        horizon: a :class:`~stabjax.options.Horizon` (``t1`` or ``periods``, from ``t0``).
+        step: a :class:`~stabjax.options.Step` (``dt``, ``steps_per_half_period`` or ``steps``).
+        t1, periods, t0, dt, steps_per_half_period, steps: the same as plain keywords (the thin
+            layer kept for one release; not together with ``horizon`` or ``step``).
+
+    Returns:
+        ``(plan, dt, duration)``: ``dt`` and the duration from the start time t0 are arrays over a
+        batch of periods T (periodic laws), else floats. t0 must lie on the step grid, so that steps
+        stay aligned with kT and kT + T/2; ``periods`` count from it, ``t1`` stays the end time. An
+        autonomous law does not depend on t0 (durations from t0 are the same for every t0).
+
+    Raises:
+        ValueError: naming the option when they are missing, contradictory, or do not align the
+            steps with the law's switching times.
     """
-    t0 = 0.0 if t0 is None else t0
-    if not (math.isfinite(float(t0)) and float(t0) >= 0):
-        raise ValueError(f"t0 must be a finite time >= 0, got {t0}")
-    t0 = float(t0)
-    if t1 is not None and t0 and law.period is not None:
-        if not float(t1) > t0:
-            raise ValueError(f"t1 = {t1} must be later than t0 = {t0}")
-        t1 = float(t1) - t0  # the duration from t0
-    plan, dt_values, horizon = _plan_from_zero(
-        law, t1=t1, periods=periods, dt=dt, steps_per_half_period=steps_per_half_period, steps=steps
-    )
+    horizon = resolve(Horizon, horizon, t1=t1, periods=periods, t0=t0)
+    step = resolve(Step, step, dt=dt, steps_per_half_period=steps_per_half_period, steps=steps)
+    t0 = horizon.t0 if horizon is not None else 0.0
+    end = horizon.t1 if horizon is not None else None
+    if end is not None and t0 and law.period is not None:
+        if not end > t0:
+            raise ValueError(f"t1 = {end} must be later than t0 = {t0}")
+        end = end - t0  # the duration from t0
+    periods = horizon.periods if horizon is not None else None
+    plan, dt_values, duration = _plan_from_zero(law, end, periods, step)
     if not t0 or not plan.periodic:
-        return plan, dt_values, horizon
+        return plan, dt_values, duration
     T_values = np.unique(np.asarray(law.period, dtype=float))
     if T_values.size != 1:
         raise ValueError(
@@ -90,63 +111,54 @@ def plan_steps(law, *, t1=None, periods=None, dt=None, steps_per_half_period=Non
             f"{(start + 1) * h:.12g}"
         )
     start %= 2 * plan.steps_per_phase  # the law is T-periodic: only t0 mod T matters
-    return dataclasses.replace(plan, start_step=start), dt_values, horizon
+    return dataclasses.replace(plan, start_step=start), dt_values, duration
 
 
-def _plan_from_zero(law, *, t1=None, periods=None, dt=None, steps_per_half_period=None, steps=None):
-    for name, value in (("t1", t1), ("periods", periods), ("dt", dt)):
-        if value is not None and not (float(value) > 0 and math.isfinite(float(value))):
-            raise ValueError(f"{name} must be a finite positive number, got {value}")
-    for name, value in (("steps", steps), ("steps_per_half_period", steps_per_half_period)):
-        if value is not None and not (float(value) >= 1 and float(value) == int(value)):
-            raise ValueError(f"{name} must be a positive whole number, got {value}")
+def _plan_from_zero(law, t1, periods, step):
+    dt, steps_per_half_period, steps = (
+        (None, None, None) if step is None else (step.dt, step.steps_per_half_period, step.steps)
+    )
     period = law.period
     if period is None:
         if periods is not None or steps_per_half_period is not None:
             raise ValueError(f"{law.name} is autonomous: give t1 and dt (or steps), not periods/steps_per_half_period")
         if t1 is None:
             raise ValueError("t1 (the horizon) is required for an autonomous law")
-        t1 = float(t1)
-        if not (t1 > 0 and math.isfinite(t1)):
-            raise ValueError(f"t1 must be a finite positive time, got {t1}")
-        if (dt is None) == (steps is None):
+        if step is None:
             raise ValueError("give exactly one of dt and steps")
         if steps is None:
-            steps = _whole(t1 / float(dt), "t1/dt", f"t1 = {t1}, dt = {dt}")
-        if int(steps) < 2:
+            steps = _whole(t1 / dt, "t1/dt", f"t1 = {t1}, dt = {dt}")
+        if steps < 2:
             raise ValueError(f"steps must be >= 2, got {steps}")
-        return StepPlan(False, int(steps), 1), t1 / int(steps), t1
+        return StepPlan(False, steps, 1), t1 / steps, t1
 
     T = np.asarray(period, dtype=float)
     T_values = np.unique(T)
-    if periods is not None and t1 is not None:
-        raise ValueError("give t1 or periods, not both")
     if periods is None and t1 is None:
         raise ValueError(f"{law.name} is periodic: give the horizon as periods (number of periods T) or t1")
     if periods is not None:
-        n_half = _whole(2 * float(periods), "2*periods", f"periods = {periods}")
+        n_half = _whole(2 * periods, "2*periods", f"periods = {periods}")
     else:
         if T_values.size != 1:
             raise ValueError("t1 with a batch of periods T is ambiguous: give the horizon as periods")
-        n_half = _whole(2 * float(t1) / T_values[0], "t1/(T/2)", f"t1 = {t1}, T = {T_values[0]}")
+        n_half = _whole(2 * t1 / T_values[0], "t1/(T/2)", f"t1 = {t1}, T = {T_values[0]}")
     if n_half < 1:
         raise ValueError(f"the horizon must cover at least half a period, got {n_half} half periods")
-    given = sum(v is not None for v in (dt, steps_per_half_period, steps))
-    if given != 1:
+    if step is None:
         raise ValueError("give exactly one of dt, steps_per_half_period and steps")
     if steps_per_half_period is None:
         if steps is not None:
-            steps_per_half_period = _whole(int(steps) / n_half, "steps per half period", f"steps = {steps}")
+            steps_per_half_period = _whole(steps / n_half, "steps per half period", f"steps = {steps}")
         else:
             if T_values.size != 1:
                 raise ValueError(
                     "dt with a batch of periods T would need a different step count per T: "
                     "give steps_per_half_period instead (dt = T/(2·steps_per_half_period) then follows T)"
                 )
-            steps_per_half_period = _whole(T_values[0] / 2 / float(dt), "(T/2)/dt", f"T = {T_values[0]}, dt = {dt}")
-    if int(steps_per_half_period) < 2:
+            steps_per_half_period = _whole(T_values[0] / 2 / dt, "(T/2)/dt", f"T = {T_values[0]}, dt = {dt}")
+    if steps_per_half_period < 2:
         raise ValueError(f"steps_per_half_period must be >= 2, got {steps_per_half_period}")
-    plan = StepPlan(True, int(steps_per_half_period), n_half)
+    plan = StepPlan(True, steps_per_half_period, n_half)
     return plan, T / (2 * plan.steps_per_phase), n_half * T / 2
 
 

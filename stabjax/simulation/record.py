@@ -8,6 +8,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..integrators import registry
+from ..options import DEFAULT_METHOD, Horizon, Settling, Step, resolve
 from .batch import step_size
 from .driver import check_inputs
 from .fields import phase_fields
@@ -50,21 +51,40 @@ def trajectory(
     law,
     x0,
     *,
+    horizon: Horizon | None = None,
+    step: Step | None = None,
+    save_every: int = 1,
+    method=DEFAULT_METHOD,
+    settling: Settling | None = None,
     t1=None,
     periods=None,
     dt=None,
     steps_per_half_period=None,
     steps=None,
-    save_every: int = 1,
-    method="rk4",
-    blowup: float = 1e6,
+    blowup=None,
 ) -> Trajectory:
     """States and controls of a few trajectories (for plots), every ``save_every`` steps.
 
-    The law's parameters must be scalars here. ``u`` at a saved time is the control of the
-    phase whose step produced that state (phase 1 at t = 0). ``method``: a fixed-step
-    method (``stabjax.integrators.FIXED_STEP_METHODS``) or stepper object.
+    Args:
+        system: the control system (scalar parameters).
+        law: the feedback law (scalar parameters).
+        x0: initial states, shape ``(N, n)``.
+        horizon: a :class:`stabjax.Horizon` from t0 = 0.
+        step: a :class:`stabjax.Step`.
+        save_every: keep every ``save_every``-th step.
+        method: a fixed-step method (``stabjax.integrators.FIXED_STEP_METHODS``) or stepper object.
+        settling: a :class:`stabjax.Settling`; only its ``blowup`` applies: a trajectory beyond it
+            (or not finite) is frozen at its last state within it.
+        t1, periods, dt, steps_per_half_period, steps, blowup: the plain keywords (the thin layer
+            kept for one release, as in :func:`~stabjax.simulate`).
+
+    Returns:
+        A :class:`Trajectory`; ``u`` at a saved time is the control of the phase whose step
+        produced that state (phase 1 at t = 0).
     """
+    horizon = resolve(Horizon, horizon, t1=t1, periods=periods)
+    step = resolve(Step, step, dt=dt, steps_per_half_period=steps_per_half_period, steps=steps)
+    settling = resolve(Settling, settling, blowup=blowup)
     if isinstance(method, str):
         registry.check_method(method, registry.FIXED_STEP_METHODS)
     stepper = registry.resolve_method(method).for_system(system)
@@ -72,14 +92,19 @@ def trajectory(
         raise ValueError(f"trajectory method must be one of {registry.FIXED_STEP_METHODS}, got {method!r}")
     if not (isinstance(save_every, int) and save_every >= 1):
         raise ValueError(f"save_every must be a positive integer, got {save_every!r}")
+    if horizon is not None and horizon.t0:
+        raise ValueError(f"t0 = {horizon.t0}: trajectory starts at t0 = 0 only (simulate takes a start time)")
     x0 = check_inputs(system, law, x0, "float64")
     if batch_shape((system, law)) != ():
         raise ValueError("trajectory needs scalar law parameters; use simulate for batches")
-    plan, dt_value, horizon = plan_steps(
-        law, t1=t1, periods=periods, dt=dt, steps_per_half_period=steps_per_half_period, steps=steps
-    )
+    plan, dt_value, duration = plan_steps(law, horizon, step)
     xs, us, phases = _record_batch(
-        (system, law), jnp.asarray(x0), jnp.asarray(float(np.max(horizon))), jnp.asarray(blowup), plan, stepper
+        (system, law),
+        jnp.asarray(x0),
+        jnp.asarray(float(np.max(duration))),
+        jnp.asarray(settling.blowup),
+        plan,
+        stepper,
     )
     h = float(np.asarray(dt_value))
     keep = np.arange(0, plan.total_steps + 1, save_every)

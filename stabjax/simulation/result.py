@@ -8,7 +8,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .. import settling
-from ..norms import NORM_DESCRIPTIONS
+from ..options import Settling, start_time_attrs
 from ..status import Status
 
 
@@ -57,8 +57,7 @@ class SimulationResult:
     def attrs(self) -> dict:
         """The numerical settings, as flat attributes for a labelled results file."""
         attrs = {
-            "tol": self.tol,
-            "norm": NORM_DESCRIPTIONS[self.norm],
+            **Settling(tol=self.tol, norm=self.norm).attrs(),
             "method": self.method,
             "dtype": self.dtype,
             "steps": self.steps,
@@ -75,9 +74,7 @@ class SimulationResult:
             attrs["method_detail"] = self.method_detail
         if self.steps_per_half_period is not None:
             attrs["steps_per_half_period"] = self.steps_per_half_period
-        if self.t0:
-            attrs["t0"] = self.t0
-            attrs["settling_time_origin"] = "durations from t0"
+        attrs.update(start_time_attrs(self.t0))
         dt = np.unique(self.dt)
         if dt.size == 1:
             attrs["dt"] = float(dt[0])
