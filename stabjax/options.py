@@ -231,6 +231,11 @@ class Certification(eqx.Module):
         return {"certify": json.dumps(self.certify)}
 
 
+def certification_attrs(certification: Certification | None) -> dict:
+    """Results-file attributes of a certification, or of none."""
+    return certification.attrs() if certification is not None else {"certify": json.dumps(False)}
+
+
 def _is_count(value, low: int) -> bool:
     return isinstance(value, int) and not isinstance(value, bool) and value >= low
 

@@ -196,4 +196,11 @@ def test_defaults_come_from_the_options_module(tmp_path):
 
 
 #: the modules that take the options: none may spell a default itself
-ENTRY_POINTS = ("simulation/driver.py", "simulation/record.py", "simulation/plan.py", "simulation/batch.py")
+ENTRY_POINTS = (
+    "simulation/driver.py",
+    "simulation/record.py",
+    "simulation/plan.py",
+    "simulation/batch.py",
+    "sweep/spec/sweep_spec.py",
+    "cli/simulate.py",
+)

@@ -46,7 +46,7 @@ def test_good_spec_loads_with_ranges(tmp_path):
     assert spec.swept_names == ("k3", "kappa2")
     np.testing.assert_allclose(swept["kappa2"], [-0.2, -0.15, -0.1, -0.05])
     assert spec.initial_conditions.resolution == (5, 5)
-    assert spec.integration.tol is None  # "auto"
+    assert spec.integration.settling.tol is None  # "auto"
 
 
 def test_log_range(tmp_path):

@@ -10,6 +10,7 @@ import xarray as xr
 
 from ..integrators.registry import METHOD_NAMES
 from ..laws import default_law
+from ..options import DEFAULT_METHOD
 from ..simulation import simulate as simulate_fn
 from ..simulation import trajectory as trajectory_fn
 from ..status import STATUS_NAMES
@@ -55,7 +56,7 @@ def _parse_state(text, n):
 @click.option("--steps-per-half-period", type=int, default=None, help="Steps per half period (periodic laws).")
 @click.option("--dt", type=float, default=None, help="Step size (autonomous laws).")
 @click.option("--steps", type=int, default=None, help="Total number of steps.")
-@click.option("--method", default="rk4", show_default=True, help=" | ".join(METHOD_NAMES))
+@click.option("--method", default=DEFAULT_METHOD, show_default=True, help=" | ".join(METHOD_NAMES))
 @click.option(
     "--tol",
     type=float,

@@ -61,7 +61,8 @@ class Preflight:
                 if self.results_bytes
                 else "; results stream to the Zarr store"
             ),
-            f"output: at most {_mib(self.output_bytes)} on disk (uncompressed), as much again in OUT.partial/ while it runs",
+            f"output: at most {_mib(self.output_bytes)} on disk (uncompressed), "
+            "as much again in OUT.partial/ while it runs",
         ]
         if self.upper_bound:
             lines.append(f"upper bounds: {self.upper_bound}")
@@ -92,18 +93,18 @@ def _duration(seconds: float) -> str:
 
 def steps_of(plan: SweepPlan) -> tuple[int, int]:
     """``(steps per trajectory (the longest law), trajectory-steps of the whole sweep)``."""
-    horizon = plan.spec.integration.step_kwargs()
-    certify = plan.spec.integration.certify
+    integration = plan.spec.integration
+    certification = integration.certification
     total, longest = 0, 0
     for law_plan in plan.laws:
-        step_plan, _, _ = plan_steps(LAWS[law_plan.name](**law_plan.values), **horizon)
+        step_plan, _, _ = plan_steps(LAWS[law_plan.name](**law_plan.values), integration.horizon, integration.step)
         steps = step_plan.total_steps
         longest = max(longest, steps)
         chunks = [c for c in plan.chunks if c.law == law_plan.index]
         padded = min(plan.point_block, law_plan.n_points) * plan.ic_block  # what each compiled call runs
         total += len(chunks) * padded * steps
-        if certify:
-            checked = padded if certify is True else min(int(certify), padded)
+        if certification is not None:
+            checked = padded if certification.sample is None else min(certification.sample, padded)
             total += len(chunks) * checked * 2 * steps  # the dt/2 re-run has twice the steps
     return longest, total
 
@@ -113,7 +114,7 @@ def estimate(plan: SweepPlan, streaming: bool, calibrate: bool = True) -> Prefli
     n_states = plan.initial_conditions.n_states
     steps, total = steps_of(plan)
     output = plan.n_trajectories * BYTES_PER_TRAJECTORY + plan.initial_conditions.count * n_states * 8
-    calls = len(plan.chunks) * (2 if spec.integration.certify else 1)
+    calls = len(plan.chunks) * (2 if spec.integration.certification is not None else 1)
     ceiling = []
     if spec.initial_conditions.refine:
         ceiling.append(
@@ -136,13 +137,15 @@ def estimate(plan: SweepPlan, streaming: bool, calibrate: bool = True) -> Prefli
     if not calibrate:
         return preflight
     rate, call_seconds, compile_seconds, sizes = calibration(plan)
-    compiles = 2 if spec.integration.certify else 1  # the dt/2 re-run is compiled on its own
+    compiles = 2 if spec.integration.certification is not None else 1  # the dt/2 re-run is compiled on its own
     return dataclasses.replace(
         preflight,
         rate=rate,
         call_seconds=call_seconds,
         compile_seconds=compiles * compile_seconds,
-        rate_source=f"calibrated here on {' and '.join(map(str, sizes))} states at the first parameter point, {_device()}",
+        rate_source=(
+            f"calibrated here on {' and '.join(map(str, sizes))} states at the first parameter point, {_device()}"
+        ),
     )
 
 
@@ -160,8 +163,8 @@ def calibration(plan: SweepPlan) -> tuple[float, float, float, tuple]:
     law_plan = plan.laws[0]
     law = LAWS[law_plan.name](**{p: v[:1] for p, v in law_plan.values.items()})
     system = build_system(plan.spec, law_plan.name)
-    options = {**plan.simulate_kwargs(), "certify": False}
-    step_plan, _, _ = plan_steps(law, **plan.spec.integration.step_kwargs())
+    options = {**plan.simulate_kwargs(), "certification": None}
+    step_plan, _, _ = plan_steps(law, plan.spec.integration.horizon, plan.spec.integration.step)
     largest = min(plan.initial_conditions.count, CALIBRATION_LARGE, plan.ic_block * plan.point_block)
     sizes = tuple(sorted({min(CALIBRATION_STATES, largest), largest}))
     runs, compile_seconds = [], 0.0

@@ -64,11 +64,16 @@ class SweepPlan:
     ic_block: int
     tol: float  # settling tolerance used for every chunk
 
-    def simulate_kwargs(self) -> dict:
+    def simulate_kwargs(self, t0=None) -> dict:
+        """Keyword arguments for ``stabjax.simulate``: the spec's options with the sweep's tolerance
+        (and a swept start time ``t0``)."""
+        integration = self.spec.integration
+        horizon = integration.horizon if t0 is None else integration.horizon.starting_at(t0)
         return {
-            **self.spec.integration.simulate_kwargs(),
-            "tol": self.tol,
-            "chunk_size": self.spec.integration.chunk_size,
+            **integration.simulate_kwargs(),
+            "horizon": horizon,
+            "settling": integration.settling.with_tol(self.tol),
+            "chunk_size": integration.chunk_size,
         }
 
     @property
@@ -129,27 +134,28 @@ def _tolerance(spec, law_plans) -> float:
     """The spec's tol, or (``tol = "auto"``) the simulator's default rule applied once to the
     whole sweep — max(default, 10 × a priori residual) over every parameter point — so that
     results do not depend on how the sweep is cut into chunks."""
-    if spec.integration.tol is not None:
-        return spec.integration.tol
-    horizon = spec.integration.step_kwargs()
+    integration = spec.integration
+    if integration.settling.tol is not None:
+        return integration.settling.tol
     tolerances = []
     for plan in law_plans:
         law = LAWS[plan.name](**plan.values)
-        _, dt_values, _ = plan_steps(law, **horizon)
-        tolerances.append(default_tolerance(law, dt_values, spec.integration.dtype, spec.integration.norm))
+        _, dt_values, _ = plan_steps(law, integration.horizon, integration.step)
+        tolerances.append(default_tolerance(law, dt_values, integration.dtype, integration.settling.norm))
     return float(max(tolerances))
 
 
 def _check_step_plan(spec, law_plans) -> None:
     """The run's step planning, done at planning time (``--check`` included): ``SpecError`` naming the key."""
-    horizon = spec.integration.step_kwargs()
+    horizon, step = spec.integration.horizon, spec.integration.step
+    given = [key for key in ("t1", "periods") if getattr(horizon, key) is not None] + list(step.attrs())
     for plan in law_plans:
         law = LAWS[plan.name](**plan.values)
         try:
-            plan_steps(law, **horizon)
+            plan_steps(law, horizon, step)
             for t0 in np.unique(plan.t0) if plan.t0 is not None else ():
                 try:
-                    plan_steps(law, **horizon, t0=float(t0))
+                    plan_steps(law, horizon.starting_at(float(t0)), step)
                 except ValueError as error:
                     raise SpecError(
                         spec.source, f"sweep.{START_TIME}", f"start times that fit law {plan.name}: {error}"
@@ -159,7 +165,7 @@ def _check_step_plan(spec, law_plans) -> None:
                 (
                     k
                     for k in ("dt", "steps", "steps_per_half_period", "periods", "t1")
-                    if k in horizon and k.split("_")[0] in str(error)
+                    if k in given and k.split("_")[0] in str(error)
                 ),
                 "integration",
             )
@@ -191,5 +197,6 @@ def _dilation_weights(spec, law_plans):
 
 
 def start_time(law_plan, point) -> dict:
-    """``{"t0": ...}`` of a point when t0 is swept, else nothing (a fixed t0 is in ``simulate_kwargs``)."""
+    """``{"t0": ...}`` of a point when t0 is swept, else nothing (a fixed t0 is in the spec's horizon):
+    the arguments of ``SweepPlan.simulate_kwargs``."""
     return {} if law_plan.t0 is None else {"t0": float(law_plan.t0[point])}

@@ -42,10 +42,10 @@ def _run_points(plan, chunk, points, simulate, extra) -> dict:
     law = LAWS[law_plan.name](**params)
     x0 = pad_rows(plan.initial_conditions.rows(chunk.ics.start, chunk.ics.stop), plan.ic_block)
     system = build_system(spec, law_plan.name)
-    result = simulate(system, law, x0, **plan.simulate_kwargs(), **extra)
+    result = simulate(system, law, x0, **plan.simulate_kwargs(**extra))
     n_points = len(points)
     n_ics = chunk.ics.stop - chunk.ics.start
-    fields = FIELDS + (CERTIFY_FIELDS if spec.integration.certify else ())
+    fields = FIELDS + (CERTIFY_FIELDS if spec.integration.certification is not None else ())
     out = {}
     for name in fields:
         if not hasattr(result, name):

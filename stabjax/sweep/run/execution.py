@@ -42,7 +42,7 @@ class SweepResult:
 def fields_of(plan: SweepPlan) -> tuple:
     refined = ("refinement_level",) if plan.spec.initial_conditions.refine else ()
     sampled = ("sampled",) if plan.spec.basin_halfwidth else ()
-    return FIELDS + (CERTIFY_FIELDS if plan.spec.integration.certify else ()) + refined + sampled
+    return FIELDS + (CERTIFY_FIELDS if plan.spec.integration.certification is not None else ()) + refined + sampled
 
 
 class MemorySink:
@@ -203,7 +203,7 @@ def simulate_converged(plan, law_index, point, x0, simulate):
     params = {p: v[point : point + 1] for p, v in law_plan.values.items()}
     law = LAWS[law_plan.name](**params)
     system = build_system(plan.spec, law_plan.name)
-    result = simulate(system, law, x0, **plan.simulate_kwargs(), **start_time(law_plan, point))
+    result = simulate(system, law, x0, **plan.simulate_kwargs(**start_time(law_plan, point)))
     return np.asarray(result.converged).reshape(-1).astype(bool)
 
 

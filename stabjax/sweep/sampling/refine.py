@@ -38,7 +38,7 @@ def differs(status, settling_time, converged, period, rtol) -> np.ndarray:
         settle_period = np.where(converged, np.floor(settling_time / period), -1) if period else None
         for axis in (0, 1):
             for shift in (1, -1):
-                other = lambda a: np.roll(a, shift, axis=axis)  # noqa: E731
+                other = lambda a, shift=shift, axis=axis: np.roll(a, shift, axis=axis)  # noqa: E731
                 valid = np.ones(status.shape, bool)
                 edge = [slice(None)] * 2
                 edge[axis] = 0 if shift == 1 else -1
@@ -86,7 +86,7 @@ def refine_point(plan, law_index: int, point: int, simulate, partial=None) -> di
     base = ics.rows(0, 1)[0]
     base[first] = base[second] = 0.0
     period = float(np.asarray(law.period).reshape(-1)[0]) if law.period is not None else None
-    fields = FIELDS + (CERTIFY_FIELDS if spec.integration.certify else ())
+    fields = FIELDS + (CERTIFY_FIELDS if spec.integration.certification is not None else ())
 
     def run(level, cells):
         """Simulate the centres of ``cells`` (K, 2) of ``level``; saved in the partial directory."""
@@ -103,7 +103,7 @@ def refine_point(plan, law_index: int, point: int, simulate, partial=None) -> di
             count = len(x0)
             bucket = max(256, 1 << (count - 1).bit_length())
             padded = pad_rows(x0, bucket)
-            result = simulate(system, law, padded, **plan.simulate_kwargs(), **start_time(law_plan, point))
+            result = simulate(system, law, padded, **plan.simulate_kwargs(**start_time(law_plan, point)))
             arrays = encode_fields({f: np.asarray(getattr(result, f)).reshape(-1)[:count] for f in fields})
             if partial is not None:
                 partial.save(name, identity, arrays)

@@ -45,7 +45,7 @@ def sample_point(plan, law_index: int, point: int, simulate, partial=None) -> di
     system = build_system(spec, law_plan.name)
     count = plan.initial_conditions.count
     batch = spec.sampling_batch
-    fields = FIELDS + (CERTIFY_FIELDS if spec.integration.certify else ())
+    fields = FIELDS + (CERTIFY_FIELDS if spec.integration.certification is not None else ())
     out = {f: np.full(count, NOT_SAMPLED.get(f, np.nan), dtype=dtype_of(f)) for f in fields}
     sampled = np.zeros(count, np.int8)
     converged = trials = 0
@@ -57,7 +57,7 @@ def sample_point(plan, law_index: int, point: int, simulate, partial=None) -> di
         if arrays is None:
             x0 = plan.initial_conditions.rows(start, stop)
             padded = pad_rows(x0, batch)
-            result = simulate(system, law, padded, **plan.simulate_kwargs(), **start_time(law_plan, point))
+            result = simulate(system, law, padded, **plan.simulate_kwargs(**start_time(law_plan, point)))
             arrays = encode_fields({f: np.asarray(getattr(result, f)).reshape(-1)[: stop - start] for f in fields})
             if partial is not None:
                 partial.save(name, identity, arrays)

@@ -21,6 +21,17 @@ import numpy as np
 from ...integrators.registry import METHOD_NAMES
 from ...laws import LAWS
 from ...norms import NORMS
+from ...options import (
+    DEFAULT_BLOWUP,
+    DEFAULT_CHUNK_SIZE,
+    DEFAULT_DTYPE,
+    DEFAULT_METHOD,
+    DEFAULT_NORM,
+    Certification,
+    Horizon,
+    Settling,
+    Step,
+)
 from ...systems import SYSTEMS, default_system_name, resolve_system
 from ...tolerance import DTYPES
 from .checker import Checker, SpecError, parse_values
@@ -29,46 +40,31 @@ from .ic_spec import InitialConditionsSpec, parse_initial_conditions
 
 @dataclasses.dataclass(frozen=True)
 class IntegrationSpec:
-    """Validated ``[integration]`` table."""
+    """Validated ``[integration]`` table: the option objects ``simulate`` takes."""
 
-    method: str = "rk4"
-    steps_per_half_period: int | None = None
-    dt: float | None = None
-    steps: int | None = None
-    periods: float | None = None
-    t1: float | None = None
-    tol: float | None = None  # None: the simulator's rule, resolved once per sweep
-    norm: str = "homogeneous"  # settling norm: rho_bar (defrhobar) or "max" (|x|_inf)
-    certify: object = False
-    dtype: str = "float64"
-    chunk_size: int = 16384
-    blowup: float = 1e6
-    t0: float = 0.0  # start time (a [sweep] t0 makes it a dimension instead)
+    horizon: Horizon
+    step: Step
+    method: str = DEFAULT_METHOD
+    settling: Settling = dataclasses.field(default_factory=Settling)  # tol None: resolved once per sweep
+    certification: Certification | None = None
+    dtype: str = DEFAULT_DTYPE
+    chunk_size: int = DEFAULT_CHUNK_SIZE
     implicit: str = "actuated"  # semi_implicit_euler: its implicit components ("actuated" or "declared")
 
-    def step_kwargs(self) -> dict:
-        """The horizon and step options, as ``plan_steps`` takes them (unset ones left out)."""
-        keys = ("steps_per_half_period", "dt", "steps", "periods", "t1")
-        kwargs = {key: getattr(self, key) for key in keys if getattr(self, key) is not None}
-        if self.t0:
-            kwargs["t0"] = self.t0
-        return kwargs
-
     def simulate_kwargs(self) -> dict:
-        """Keyword arguments for ``stabjax.simulate`` (unset ones left out)."""
+        """Keyword arguments for ``stabjax.simulate``: the method and the option objects."""
         method = self.method
         if self.implicit != "actuated":
             from ...integrators.semi_implicit import SemiImplicitEuler
 
             method = SemiImplicitEuler(components=self.implicit)
         return {
+            "horizon": self.horizon,
+            "step": self.step,
             "method": method,
-            "tol": self.tol,
-            "norm": self.norm,
+            "settling": self.settling,
+            "certification": self.certification,
             "dtype": self.dtype,
-            "certify": self.certify,
-            "blowup": self.blowup,
-            **self.step_kwargs(),
         }
 
 
@@ -272,40 +268,40 @@ def _parse_integration(check, table) -> IntegrationSpec:
     horizon_keys = [k for k in ("periods", "t1") if k in table]
     if len(horizon_keys) != 1:
         check.fail(key, f"exactly one of periods, t1; got {horizon_keys or 'none'}")
-    method = table.get("method", "rk4")
+    method = table.get("method", DEFAULT_METHOD)
     check.choice(f"{key}.method", method, METHOD_NAMES)
     implicit = table.get("implicit", "actuated")
     check.choice(f"{key}.implicit", implicit, IMPLICIT_CHOICES)
     if "implicit" in table and method != "semi_implicit_euler":
         check.fail(f"{key}.implicit", f'applies to method = "semi_implicit_euler" only, not {method!r}')
-    dtype = table.get("dtype", "float64")
+    dtype = table.get("dtype", DEFAULT_DTYPE)
     check.choice(f"{key}.dtype", dtype, DTYPES)
-    norm = table.get("norm", "homogeneous")
+    norm = table.get("norm", DEFAULT_NORM)
     check.choice(f"{key}.norm", norm, NORMS)
     certify = table.get("certify", False)
     if not isinstance(certify, bool):
         certify = check.integer(f"{key}.certify", certify, low=1, what="true, false or a sample size >= 1")
 
-    def opt_int(name):
-        return check.integer(f"{key}.{name}", table[name], low=1) if name in table else None
+    def opt_int(name):  # a step count: at least two (Step)
+        return check.integer(f"{key}.{name}", table[name], low=2) if name in table else None
 
     def opt_pos(name):
         return check.number(f"{key}.{name}", table[name], low=0.0, closed=False) if name in table else None
 
     return IntegrationSpec(
+        horizon=Horizon(
+            t1=opt_pos("t1"), periods=opt_pos("periods"), t0=check.number(f"{key}.t0", table.get("t0", 0.0), low=0.0)
+        ),
+        step=Step(dt=opt_pos("dt"), steps_per_half_period=opt_int("steps_per_half_period"), steps=opt_int("steps")),
         method=method,
-        steps_per_half_period=opt_int("steps_per_half_period"),
-        dt=opt_pos("dt"),
-        steps=opt_int("steps"),
-        periods=opt_pos("periods"),
-        t1=opt_pos("t1"),
-        tol=_tolerance(check, f"{key}.tol", table.get("tol", "auto")),
-        norm=norm,
-        certify=certify,
+        settling=Settling(
+            tol=_tolerance(check, f"{key}.tol", table.get("tol", "auto")),
+            norm=norm,
+            blowup=check.number(f"{key}.blowup", table.get("blowup", DEFAULT_BLOWUP), low=0.0, closed=False),
+        ),
+        certification=Certification.from_keywords(certify=certify),
         dtype=dtype,
-        chunk_size=check.integer(f"{key}.chunk_size", table.get("chunk_size", 16384), low=1),
-        blowup=check.number(f"{key}.blowup", table.get("blowup", 1e6), low=0.0, closed=False),
-        t0=check.number(f"{key}.t0", table.get("t0", 0.0), low=0.0),
+        chunk_size=check.integer(f"{key}.chunk_size", table.get("chunk_size", DEFAULT_CHUNK_SIZE), low=1),
         implicit=implicit,
     )
 
@@ -365,11 +361,9 @@ def _check_laws(check, spec):
                 check.fail("parameters", f"a value for {p}, a parameter of system {spec.system_for(law)}")
         periodic = built.period is not None
         integration = spec.integration
-        if periodic and integration.t1 is None and integration.periods is None:
-            check.fail("integration", "periods or t1")
-        if not periodic and integration.periods is not None:
+        if not periodic and integration.horizon.periods is not None:
             check.fail("integration.periods", f"t1: law {law} is autonomous (no period)")
-        if not periodic and integration.steps_per_half_period is not None:
+        if not periodic and integration.step.steps_per_half_period is not None:
             check.fail("integration.steps_per_half_period", f"dt or steps: law {law} is autonomous (no period)")
 
 

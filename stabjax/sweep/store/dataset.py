@@ -11,7 +11,7 @@ import xarray as xr
 from ..._version import __version__
 from ...laws import LAWS
 from ...laws.base import parameter_long_name as generic_long_name
-from ...norms import NORM_DESCRIPTIONS
+from ...options import certification_attrs
 from ...status import STATUS_MEANINGS, Status
 from ..measures import basin
 from ..run.execution import SweepResult
@@ -81,14 +81,14 @@ def _version(package: str) -> str:
 def _settled_horizon(law_name, values, spec):
     """Horizon for ``settled_by_horizon_fraction``: the one the law's theorem promises (its class's
     ``promised_periods``: T for the unicycle, 2T for the slider), else the simulation horizon."""
-    integration = spec.integration
+    horizon = spec.integration.horizon
     if "T" in values:
         promised = LAWS[law_name].promised_horizon(values["T"])
         if promised is not None:
             return promised
-        if integration.periods is not None:
-            return integration.periods * values["T"], f"{integration.periods:g} T (the horizon)"
-    return np.full_like(next(iter(values.values())), integration.t1, dtype=float), "t1 (the horizon)"
+        if horizon.periods is not None:
+            return horizon.periods * values["T"], f"{horizon.periods:g} T (the horizon)"
+    return np.full_like(next(iter(values.values())), horizon.t1, dtype=float), "t1 (the horizon)"
 
 
 def parameter_layout(plan):
@@ -252,7 +252,7 @@ QUANTILE_MEASURES = ("settling_time_quantile", "settling_time_quantile_lower", "
 
 def measure_names(plan) -> tuple:
     names = ["basin_fraction", "basin_fraction_lower", "basin_fraction_upper", "settled_by_horizon_fraction"]
-    if plan.spec.integration.certify:
+    if plan.spec.integration.certification is not None:
         names.append("certified_fraction")
     if plan.spec.basin_halfwidth:
         names.append("n_sampled")
@@ -412,23 +412,18 @@ def _global_attrs(plan, created: str, device: str) -> dict:
         "created": created,
         "method": integration.method,
         **({"implicit_components": integration.implicit} if integration.method == "semi_implicit_euler" else {}),
-        "horizon": f"{integration.periods:g} periods"
-        if integration.periods is not None
-        else f"t1 = {integration.t1:g} s",
-        "tol": plan.tol,
+        **integration.horizon.attrs(),
+        **integration.step.attrs(),
+        **integration.settling.with_tol(plan.tol).attrs(),
         "tol_rule": "given in the spec"
-        if integration.tol is not None
+        if integration.settling.tol is not None
         else "auto: max(default, 10 x a priori residual h^(r_i/-kappa)) over the sweep",
-        "norm": NORM_DESCRIPTIONS[integration.norm],
         "dtype": integration.dtype,
-        "certify": json.dumps(integration.certify),
+        **certification_attrs(integration.certification),
         "ic_kind": "samples" if ics.kind == "samples" else ics.kind,
         "Conventions": "CF-1.10",
         "history": f"{created} stabjax sweep {spec.source}",
     }
-    for key in ("steps_per_half_period", "dt", "steps"):
-        if getattr(integration, key) is not None:
-            attrs[key] = getattr(integration, key)
     if ics.kind == "grid":
         attrs["ic_fixed"] = json.dumps(ics.fixed, sort_keys=True)
     if ics.weights is not None:
