@@ -99,7 +99,8 @@ def main():
         print(
             f"{name}: best {best:.3f} s (all {', '.join(f'{t:.2f}' for t in times[name])}), "
             f"compile {compile_times[name] - best:.2f} s, {n * workload.n_steps / best / 1e6:.3f} M traj-steps/s; "
-            f"CPU time best {min(cpu[name]):.3f} s = {min(cpu[name]) / n / workload.n_steps * 1e9:.0f} ns per traj-step",
+            f"CPU time best {min(cpu[name]):.3f} s = "
+            f"{min(cpu[name]) / n / workload.n_steps * 1e9:.0f} ns per traj-step",
             flush=True,
         )
     if len(names) > 1:
@@ -122,4 +123,7 @@ def main():
 
 
 if __name__ == "__main__":
+    import stabjax
+
+    stabjax.configure()  # float64 and one CPU device per core: importing stabjax sets no JAX flag
     main()

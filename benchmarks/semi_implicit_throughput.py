@@ -243,4 +243,7 @@ def main(trajectories, repeats, rk4_steps, diffrax_sample, json_path):
 
 
 if __name__ == "__main__":
+    import stabjax
+
+    stabjax.configure()  # float64 and one CPU device per core: importing stabjax sets no JAX flag
     main()

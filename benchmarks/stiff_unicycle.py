@@ -38,4 +38,7 @@ def main(n_states=256, seed=0):
 
 
 if __name__ == "__main__":
+    import stabjax
+
+    stabjax.configure()  # float64 and one CPU device per core: importing stabjax sets no JAX flag
     main()

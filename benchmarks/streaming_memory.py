@@ -58,4 +58,7 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
+    import stabjax
+
+    stabjax.configure()  # float64 and one CPU device per core: importing stabjax sets no JAX flag
     main()

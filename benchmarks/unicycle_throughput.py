@@ -189,7 +189,9 @@ def run_benchmark(
         x = x0[:n]
         log(f"[bench] {name}: {n} trajectories x {workload.n_steps} steps, {repeats} repeats ...")
         # scipy is pure Python: no warm-up to pay for, and one repeat is minutes
-        first, times, ratio, output = time_call(lambda: function(workload, x), repeats, warmup=name != "scipy")
+        first, times, ratio, output = time_call(
+            lambda function=function, x=x: function(workload, x), repeats, warmup=name != "scipy"
+        )
         timing = Timing(name, description, n, first, times, cpu_per_wall=ratio)
         timing.traj_steps_per_s = n * workload.n_steps / timing.best_s
         timings[name], outputs[name] = timing, output
@@ -269,7 +271,8 @@ def markdown(report: dict) -> str:
         f"Workload: {w['n_trajectories']} trajectories x {w['n_steps']} RK4 steps (h = {w['dt']:g}), "
         f"tol = {w['tol']:g}; best of {report['repeats']} after a warm-up.",
         "",
-        "| implementation | trajectories timed | best [s] | compile [s] | M traj-steps/s | stabjax speed-up | cores used (cpu/wall) |",
+        "| implementation | trajectories timed | best [s] | compile [s] | M traj-steps/s | stabjax speed-up "
+        "| cores used (cpu/wall) |",
         "| --- | ---: | ---: | ---: | ---: | ---: | ---: |",
     ]
     for name, t in report["timings"].items():
@@ -281,7 +284,8 @@ def markdown(report: dict) -> str:
         "",
         f"Agreement with stabjax (relative, rtol = {RTOL:g}):",
         "",
-        "| implementation | tol | n | settled | inf mismatch | settling max rel | final states within rtol (componentwise) | (normwise) | final max abs | max_norm max rel |",
+        "| implementation | tol | n | settled | inf mismatch | settling max rel "
+        "| final states within rtol (componentwise) | (normwise) | final max abs | max_norm max rel |",
         "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
     ]
     blocks = [(w["tol"], report["agreement"]), (report["check_tol"], report["check_agreement"])]
@@ -317,9 +321,9 @@ def _request_host_devices(count: int) -> int:
     """
     import jax
 
-    from stabjax.config import set_cpu_devices
+    import stabjax
 
-    set_cpu_devices(count)
+    stabjax.configure(cpu_devices=count)
     return jax.local_device_count()
 
 

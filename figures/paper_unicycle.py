@@ -87,4 +87,7 @@ def main(argv):
 
 
 if __name__ == "__main__":
+    import stabjax
+
+    stabjax.configure()  # float64 and one CPU device per core: importing stabjax sets no JAX flag
     main(sys.argv)

@@ -4,23 +4,21 @@ The systems and laws are those of d'Andréa-Novel, Coron and Perruquetti, *Small
 stabilization of nonholonomic or underactuated mechanical systems: the unicycle and the
 slider examples*; equation labels in docstrings refer to that paper.
 
-Importing stabjax calls :func:`configure` with its defaults (float64 on, one JAX CPU device
-per core where JAX has not started yet); that is the only configuration done at import.
+Importing stabjax changes no JAX global state. stabjax computes in float64 by default, which
+JAX allows only once the program opts in: call :func:`configure` first (float64 on, one JAX CPU
+device per core; ``stabjax.config``).
 """
 
+from . import integrators, laws, systems, theory
 from ._version import __version__
 from .config import configure
-
-configure()  # before any array is built: float64 by default (stabjax.config)
-
-from . import integrators, laws, systems, theory  # noqa: E402
-from .homogeneity import HomogeneityAudit, LawAudit, audit, audit_law  # noqa: E402
-from .norms import dilate, homogeneous_norm  # noqa: E402
-from .options import Certification, Horizon, Settling, Step  # noqa: E402
-from .signed_power import abspow, spow  # noqa: E402
-from .simulation import SimulationResult, Trajectory, simulate, trajectory  # noqa: E402
-from .status import Status  # noqa: E402
-from .theory import TheoryReport, g, g2_bound, h, slider_k4_bound  # noqa: E402
+from .homogeneity import HomogeneityAudit, LawAudit, audit, audit_law
+from .norms import dilate, homogeneous_norm
+from .options import Certification, Horizon, Settling, Step
+from .signed_power import abspow, spow
+from .simulation import SimulationResult, Trajectory, simulate, trajectory
+from .status import Status
+from .theory import TheoryReport, g, g2_bound, h, slider_k4_bound
 
 __all__ = [
     "Certification",

@@ -1,6 +1,7 @@
 """Weighted dilations, the homogeneous "norm", and a numerical homogeneity audit.
 
-The dilation and the norm themselves live in ``stabjax.norms``. With weights r = (r_1, …, r_n) > 0, the dilation is Λ_r(λ, x) = (λ^{r_1} x_1, …, λ^{r_n} x_n)
+The dilation and the norm themselves live in ``stabjax.norms``. With weights r = (r_1, …, r_n) > 0,
+the dilation is Λ_r(λ, x) = (λ^{r_1} x_1, …, λ^{r_n} x_n)
 (``deflambdar``) and ρ̄(x) = Σ_i |x_i|^{1/r_i} (``defrhobar``) is r-homogeneous of degree 1.
 A vector field F is r-homogeneous of degree κ when every F_i is r-homogeneous of degree
 κ + r_i, i.e. F_i(Λ_r(λ, x)) = λ^{κ+r_i} F_i(x) (``defhomo1``, ``defhomo2``).
@@ -16,10 +17,10 @@ from __future__ import annotations
 import dataclasses
 from typing import Callable
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .config import require_x64
 from .norms import check_weights
 from .systems import resolve_system
 
@@ -154,8 +155,7 @@ def audit(
     Returns:
         A :class:`HomogeneityAudit`.
     """
-    if not jax.config.jax_enable_x64:
-        raise ValueError("audit computes in float64: call stabjax.configure(x64=True) (or unset STABJAX_ENABLE_X64=0)")
+    require_x64("the homogeneity audit")
     if not isinstance(n_samples, (int, np.integer)) or n_samples < 2:
         raise ValueError(f"n_samples must be an integer >= 2, got {n_samples!r}")
     if not (np.isfinite(rtol) and rtol > 0):

@@ -1,8 +1,13 @@
 """Shared fixtures: a seeded random generator and the plain-numpy signed power used by the
-independent transcriptions of the paper's formulas."""
+independent transcriptions of the paper's formulas. The suite runs configured as a library
+user would (``stabjax.configure()``: float64, one CPU device per core), once, before any test."""
 
 import numpy as np
 import pytest
+
+import stabjax
+
+stabjax.configure()
 
 
 @pytest.fixture

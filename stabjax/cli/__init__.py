@@ -2,7 +2,8 @@
 
 Each command lives in its own module exposing a ``click`` command named ``command``;
 library errors (``ValueError``, ``stabjax.sweep.SpecError``, …) become usage errors
-with exit status 2 (see ``_errors.py``), never tracebacks.
+with exit status 2 (see ``_errors.py``), never tracebacks. The command line computes as
+documented (``stabjax.config.configure_defaults``: float64, one CPU device per core).
 """
 
 import importlib
@@ -10,6 +11,7 @@ import importlib
 import click
 
 from .._version import __version__
+from ..config import configure_defaults
 
 #: command name -> module of this package defining ``command``
 COMMANDS = {
@@ -24,6 +26,7 @@ COMMANDS = {
 @click.version_option(__version__, prog_name="stabjax")
 def main():
     """Batch simulation and gain sweeps of small-time stabilizing feedback laws."""
+    configure_defaults()  # float64 and one CPU device per core, before any command builds an array
 
 
 def _register():

@@ -14,7 +14,7 @@ from typing import Callable
 import jax.numpy as jnp
 import numpy as np
 
-from ..config import x64_enabled
+from ..config import require_x64
 from ..integrators import registry
 from ..laws.base import FeedbackLaw
 from ..options import DEFAULT_CHUNK_SIZE, DEFAULT_DTYPE, DEFAULT_METHOD, Certification, Horizon, Settling, Step, resolve
@@ -43,11 +43,8 @@ def check_inputs(system, law, x0, dtype):
         )
     if dtype not in DTYPES:
         raise ValueError(f"dtype must be 'float64' or 'float32', got {dtype!r}")
-    if dtype == "float64" and not x64_enabled():
-        raise ValueError(
-            "dtype='float64' needs jax_enable_x64 (stabjax.configure(x64=True), or unset "
-            "STABJAX_ENABLE_X64=0), or pass dtype='float32'"
-        )
+    if dtype == "float64":
+        require_x64("dtype='float64' (the default)", "pass dtype='float32'")
     x0 = np.asarray(x0, dtype=float)
     if x0.ndim == 1:
         x0 = x0[None, :]
