@@ -4,7 +4,10 @@ Every system is an immutable ``equinox.Module`` called as ``system(x, u)``, with
 of shape ``(..., n)`` and ``u`` of shape ``(..., m)`` (leading axes broadcast), returning
 ẋ of shape ``(..., n)``. Its metadata lives on the class (``system_name``, ``label``,
 ``state_names``, ``control_names``, ``actuated``, ``approximates``), and a class that
-sets its own ``system_name`` registers itself in ``SYSTEMS``.
+sets its own ``system_name`` registers itself in ``SYSTEMS`` (a name taken by another class is
+refused); a system outside stabjax can also be named by import path
+(``"package.module:ClassName"``) or by an entry point of group ``stabjax.systems``
+(``docs/extending.md``).
 
 ``actuated`` lists the pairs (state index, control index) for which ẋ_i is driven
 directly by u_j (near the origin ẋ_i increases with u_j): the semi-implicit integrator
@@ -15,21 +18,22 @@ treats those components implicitly (see ``stabjax.integrators``), with any furth
 
 from __future__ import annotations
 
+import abc
 import dataclasses
 
 import equinox as eqx
 import jax.numpy as jnp
 
+from .registry import Registry, import_path
 from .signed_power import abspow
-
-#: system name -> system class, filled as the classes are defined
-SYSTEMS: dict[str, type] = {}
 
 
 class ControlSystem(eqx.Module):
-    """Base class: a vector field f(x, u); subclasses set the class metadata below."""
+    """Base class: a vector field f(x, u); subclasses define ``__call__`` and ``state_names``,
+    ``control_names`` (the sizes), and may set the other class metadata below."""
 
-    system_name = "control_system"
+    #: the name the system is registered under (``None``: its import path, not registered)
+    system_name = None
     #: the paper's label of the equations
     label = ""
     state_names = ()
@@ -40,12 +44,13 @@ class ControlSystem(eqx.Module):
 
     def __init_subclass__(cls, **kwargs):
         super().__init_subclass__(**kwargs)
-        if "system_name" in cls.__dict__:
-            SYSTEMS[cls.system_name] = cls
+        if cls.__dict__.get("system_name") is not None:
+            SYSTEMS.register(cls.system_name, cls)
 
     @property
     def name(self) -> str:
-        return self.system_name
+        """``system_name``, else the class's import path ``"module:ClassName"``."""
+        return self.system_name or import_path(type(self))
 
     @property
     def n_states(self) -> int:
@@ -60,8 +65,9 @@ class ControlSystem(eqx.Module):
         """The constructor's parameters (e.g. ``nu`` of ``DI_modif_nu``, ``n`` of a chain)."""
         return tuple(f.name for f in dataclasses.fields(cls))
 
+    @abc.abstractmethod
     def __call__(self, x, u):
-        raise NotImplementedError
+        """ẋ of shape ``(..., n_states)`` at ``x`` (``(..., n_states)``) and ``u`` (``(..., n_controls)``)."""
 
     @property
     def implicit_pairs(self) -> tuple:
@@ -85,8 +91,18 @@ class ControlSystem(eqx.Module):
             raise ValueError(f"{self.name}: control u must have last axis {self.n_controls}, got shape {jnp.shape(u)}")
 
 
+#: system name (or import path, or entry-point name) -> system class
+SYSTEMS = Registry("system", group="stabjax.systems", base=ControlSystem)
+
+
 def _stack(*components):
     return jnp.stack(jnp.broadcast_arrays(*components), axis=-1)
+
+
+def _unit_gain_actuation(x):
+    """(drift 0, input gain 1) for the one implicit pair of a system whose actuated ẋ_i is u_j itself."""
+    one = jnp.ones_like(x[..., 0])
+    return ((jnp.zeros_like(one), one),)
 
 
 class Integrator(ControlSystem):
@@ -98,9 +114,7 @@ class Integrator(ControlSystem):
     control_names = ("u",)
     actuated = ((0, 0),)
 
-    def actuation(self, x):
-        one = jnp.ones_like(x[..., 0])
-        return ((jnp.zeros_like(one), one),)
+    actuation = staticmethod(_unit_gain_actuation)
 
     def __call__(self, x, u):
         return jnp.broadcast_to(u[..., :1], jnp.broadcast_shapes(x.shape, u.shape[:-1] + (1,)))
@@ -131,9 +145,7 @@ class ChainOfIntegrators(ControlSystem):
     def actuated(self) -> tuple:
         return ((self.n - 1, 0),)
 
-    def actuation(self, x):
-        one = jnp.ones_like(x[..., 0])
-        return ((jnp.zeros_like(one), one),)
+    actuation = staticmethod(_unit_gain_actuation)
 
     def __call__(self, x, u):
         return _stack(*(x[..., i + 1] for i in range(self.n - 1)), u[..., 0])
@@ -148,9 +160,7 @@ class DoubleIntegrator(ControlSystem):
     control_names = ("u",)
     actuated = ((1, 0),)
 
-    def actuation(self, x):
-        one = jnp.ones_like(x[..., 0])
-        return ((jnp.zeros_like(one), one),)
+    actuation = staticmethod(_unit_gain_actuation)
 
     def __call__(self, x, u):
         return _stack(x[..., 1], u[..., 0])
@@ -167,9 +177,7 @@ class ModifiedDoubleIntegrator(ControlSystem):
     control_names = ("u",)
     actuated = ((1, 0),)
 
-    def actuation(self, x):
-        one = jnp.ones_like(x[..., 0])
-        return ((jnp.zeros_like(one), one),)
+    actuation = staticmethod(_unit_gain_actuation)
 
     def __call__(self, x, u):
         # DI_modif_nu: ẋ1 = |x1|^ν x2, ẋ2 = u
@@ -316,8 +324,11 @@ def slider_approx() -> ControlSystem:
 def default_system_name(law, *, homogeneous: bool = False) -> str:
     """The system a law runs on when none is named: the first of ``law.systems`` (the one its
     theorem is written for), or with ``homogeneous=True`` the homogeneous approximation among
-    them where there is one (``unicycle-simp1``, ``slider-simp1``; the homogeneity audit)."""
+    them where there is one (``unicycle-simp1``, ``slider-simp1``; the homogeneity audit).
+    ``ValueError`` when the law names no system (a law outside stabjax may leave it to the caller)."""
     names = tuple(law.systems)
+    if not names:
+        raise ValueError(f"law {law.name} names no system (its class sets no systems): name one")
     if homogeneous:
         approximations = [n for n in names if n in SYSTEMS and SYSTEMS[n].approximates is not None]
         if approximations:
@@ -325,21 +336,37 @@ def default_system_name(law, *, homogeneous: bool = False) -> str:
     return names[0]
 
 
+def written_for(law, name: str, cls) -> bool:
+    """Whether a law may close on system class ``cls`` named ``name``: it lists the name or the class's
+    ``system_name``, lists no system at all, or the system is not one of stabjax's (named by the caller)."""
+    listed = tuple(law.systems)
+    return not listed or name in listed or cls.system_name in listed or not cls.__module__.startswith("stabjax.")
+
+
 def resolve_system(law, system=None, *, homogeneous: bool = False) -> ControlSystem:
     """The ``ControlSystem`` to close ``law`` on: an instance, a name, or ``None`` (the law's own).
 
     The one rule used by ``simulate``'s command, the sweep specs and the audit: ``None``
-    picks :func:`default_system_name`. A name's class gets its parameters (``nu`` of the
-    modified double integrator, ``n`` of a chain) from the law. ``ValueError`` when the name
-    is unknown, the sizes do not fit, or the law is not written for that system.
+    picks :func:`default_system_name`. A name (registered, an import path
+    ``"package.module:ClassName"`` or an entry point of ``stabjax.systems``) gets its class's
+    parameters (``nu`` of the modified double integrator, ``n`` of a chain) from the law.
+
+    Args:
+        law: the feedback law.
+        system: a ``ControlSystem``, a name, or ``None``.
+        homogeneous: prefer the law's homogeneous approximation (the audit).
+
+    Returns:
+        The system instance.
+
+    Raises:
+        ValueError: the name is unknown, the sizes do not fit, or the law is not written for that system.
     """
     if isinstance(system, ControlSystem):
         return system
     if system is None:
         system = default_system_name(law, homogeneous=homogeneous)
-    if system not in SYSTEMS:
-        raise ValueError(f"unknown system {system!r}; systems are {sorted(SYSTEMS)}")
-    cls = SYSTEMS[system]
+    cls = SYSTEMS.resolve(system)
     wanted = cls.parameter_names()
     params = dict(law.parameters)
     if "n" in wanted:
@@ -350,6 +377,6 @@ def resolve_system(law, system=None, *, homogeneous: bool = False) -> ControlSys
     instance = cls(**{p: params[p] for p in wanted})
     if instance.n_states != law.n_states:
         raise ValueError(f"law {law.name} has {law.n_states} states but system {system!r} has {instance.n_states}")
-    if system not in law.systems:
+    if not written_for(law, system, cls):
         raise ValueError(f"law {law.name} is written for {list(law.systems)}, not {system!r}")
     return instance

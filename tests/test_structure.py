@@ -110,11 +110,14 @@ def test_modules_are_small(name):
 
 def test_method_table_needs_no_jax():
     """The name table loads with JAX unimportable (a spec checker or a help text need not start JAX)."""
+    # empty parent packages: only the table's module and what it imports run
     code = (
-        "import sys, importlib.util\n"
+        "import sys, types\n"
         "sys.modules['jax'] = None\n"
-        f"spec = importlib.util.spec_from_file_location('registry', {str(PACKAGE / 'integrators' / 'registry.py')!r})\n"
-        "module = importlib.util.module_from_spec(spec); spec.loader.exec_module(module)\n"
+        f"packages = (('stabjax', {str(PACKAGE)!r}), ('stabjax.integrators', {str(PACKAGE / 'integrators')!r}))\n"
+        "for name, path in packages:\n"
+        "    sys.modules[name] = types.ModuleType(name); sys.modules[name].__path__ = [path]\n"
+        "import stabjax.integrators.registry as module\n"
         "print(','.join(module.METHOD_NAMES))\n"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout

@@ -1,23 +1,26 @@
 """The method table: name → stepper class, for specs, the command line and ``simulate``.
 
 This module imports no JAX (a spec checker or a command's help can read ``METHOD_NAMES``
-without starting JAX); :func:`resolve_method` imports the stepper's module when it is
-asked for one. Strings are accepted at every edge (``simulate(method="rk4")``, a spec's
-``integration.method``, ``--method``) and become stepper objects here.
+without starting JAX): the table (``stabjax.registry.Registry``) holds import paths and
+imports a stepper's module when it is asked for one. Strings are accepted at every edge
+(``simulate(method="rk4")``, a spec's ``integration.method``, ``--method``) and become stepper
+objects here.
 """
 
 from __future__ import annotations
 
-import importlib
+from ..registry import Registry
 
-#: method name -> (module, class) of its stepper, in the order the documentation lists them
-METHODS = {
-    "euler": ("stabjax.integrators.explicit", "Euler"),
-    "heun": ("stabjax.integrators.explicit", "Heun"),
-    "rk4": ("stabjax.integrators.explicit", "RK4"),
-    "semi_implicit_euler": ("stabjax.integrators.semi_implicit", "SemiImplicitEuler"),
-    "reference": ("stabjax.integrators.reference", "Reference"),
-}
+#: method name -> its stepper class, imported when first asked for, in the order the documentation lists them
+METHODS = Registry("method")
+for _name, _path in (
+    ("euler", "stabjax.integrators.explicit:Euler"),
+    ("heun", "stabjax.integrators.explicit:Heun"),
+    ("rk4", "stabjax.integrators.explicit:RK4"),
+    ("semi_implicit_euler", "stabjax.integrators.semi_implicit:SemiImplicitEuler"),
+    ("reference", "stabjax.integrators.reference:Reference"),
+):
+    METHODS.register(_name, _path)
 METHOD_NAMES = tuple(METHODS)
 #: the adaptive reference is not a fixed-step method (no ``trajectory``, no residual floor)
 FIXED_STEP_METHODS = tuple(name for name in METHODS if name != "reference")
@@ -32,8 +35,7 @@ def check_method(name, choices=METHOD_NAMES) -> str:
 
 def method_class(name: str):
     """The stepper class registered under ``name``."""
-    module, cls = METHODS[check_method(name)]
-    return getattr(importlib.import_module(module), cls)
+    return METHODS[check_method(name)]
 
 
 def resolve_method(method):

@@ -21,11 +21,7 @@ import numpy as np
 from ..control_forms import power_gap_form
 from ..signed_power import spow
 from ..theory import TheoryReport, condition
-from .base import AutonomousLaw, PhaseHomogeneity, as_parameter, concrete
-
-
-def _parameter():
-    return eqx.field(converter=as_parameter)
+from .base import AutonomousLaw, PhaseHomogeneity, concrete, parameter
 
 
 class VirtualControl(eqx.Module):
@@ -64,8 +60,8 @@ class VirtualControl(eqx.Module):
 class PowerVirtualControl(VirtualControl):
     """ȳ(x1) = -k{x1}^a: with weight r1 = 1 it has degree a (``FLDI1`` with a = 1+κ)."""
 
-    k: jnp.ndarray = _parameter()
-    exponent: jnp.ndarray = _parameter()
+    k: jnp.ndarray = parameter()
+    exponent: jnp.ndarray = parameter()
 
     def __check_init__(self):
         value = concrete(self.exponent)
@@ -99,9 +95,9 @@ class BacksteppingStep(VirtualControl):
     """v(x, y) = -k{{y}^l - {ȳ(x)}^l}^{(κ+r_{n+1})/(l r_{n+1})} (``feedback-v(x,y)``), r_{n+1} = ȳ's degree."""
 
     inner: VirtualControl
-    l: jnp.ndarray = _parameter()
-    kappa: jnp.ndarray = _parameter()
-    k: jnp.ndarray = _parameter()
+    l: jnp.ndarray = parameter()
+    kappa: jnp.ndarray = parameter()
+    k: jnp.ndarray = parameter()
 
     def __check_init__(self):
         l = concrete(self.l)
@@ -176,7 +172,7 @@ class BacksteppingLaw(AutonomousLaw):
     """The feedback u = v(x) of a chain of integrators, v built by backstepping steps."""
 
     virtual: VirtualControl
-    kappa: jnp.ndarray = _parameter()
+    kappa: jnp.ndarray = parameter()
 
     law_name = "backstepping"
     label = "feedback-v(x,y)"

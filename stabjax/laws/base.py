@@ -4,9 +4,18 @@ A law is an immutable ``equinox.Module`` whose numeric fields are its parameters
 as in the paper), and whose class carries its metadata: name, label, theorem, sizes, the
 systems it runs on, default parameters, long names and the horizon its theorem promises.
 A class that sets its own ``law_name`` and has ``defaults`` registers itself in
-``stabjax.laws.LAWS`` (``registry``). Numeric fields are arrays, so a law can carry a batch axis on any of
-them and be ``vmap``-ed over (a gain sweep in one compiled call). Its static structure
-(which phases exist, which variant of a formula) is marked static.
+``stabjax.laws.LAWS`` (``registry``); any law class can also be named by its import path.
+Numeric fields are arrays, so a law can carry a batch axis on any of them and be ``vmap``-ed
+over (a gain sweep in one compiled call): a field declared with :func:`parameter`, or with a
+plain annotation (``k: float``, converted the same way when the class is defined). Its static
+structure (which phases exist, which variant of a formula) is marked ``eqx.field(static=True)``.
+
+What a law must define is abstract (``abc``): ``feedback`` (:class:`AutonomousLaw`) or
+``phase_1``/``phase_2`` and a field ``T`` (:class:`TwoPhasePeriodicLaw`), and ``homogeneity()``.
+Everything else has a fallback: ``law_name`` (the import path), ``systems`` (any system whose
+sizes fit), ``n_states`` (the length of the weights), ``defaults`` (none: every parameter is
+given), ``theory()`` (no hypotheses), control forms and tail exponent (none declared), long
+names (the generic ones), ``promised_periods`` (none).
 
 Every law is called as ``law(t, x) -> u`` with ``x`` of shape ``(..., n)``. Laws are
 *time-piecewise stationary*: on each phase the law is a continuous stationary feedback
@@ -14,17 +23,19 @@ Every law is called as ``law(t, x) -> u`` with ``x`` of shape ``(..., n)``. Laws
 have phase 1 on [kT, kT + T/2] and phase 2 on (kT + T/2, (k+1)T) (``defTPC``).
 """
 
-from __future__ import annotations
-
+import abc
 import dataclasses
 import functools
+import inspect
 from typing import Callable, NamedTuple
 
 import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
+from equinox import AbstractVar
 
+from ..registry import import_path
 from ..theory import TheoryReport
 from . import registry
 
@@ -35,6 +46,30 @@ def as_parameter(value):
     if not jnp.issubdtype(array.dtype, jnp.floating):
         array = array.astype(jnp.result_type(float))
     return array
+
+
+def parameter(**kwargs):
+    """A numeric law parameter field: converted by :func:`as_parameter` (``eqx.field`` options pass through)."""
+    return eqx.field(converter=as_parameter, **kwargs)
+
+
+#: annotations of a plain numeric parameter field (by their last dotted name)
+_NUMERIC_ANNOTATIONS = {"float", "int", "Array", "ndarray", "ArrayLike"}
+
+
+def _declare_plain_parameters(cls) -> None:
+    """Give each field ``cls`` annotates as a number or array (``k: float``, ``T: jax.Array``, with or
+    without a plain default) and declares without ``eqx.field`` the converter of :func:`parameter`.
+
+    Runs before equinox turns the class into a dataclass, so a law outside stabjax declares its
+    parameters in plain Python and gets floating-point arrays all the same.
+    """
+    for name, annotation in inspect.get_annotations(cls).items():
+        text = annotation if isinstance(annotation, str) else getattr(annotation, "__qualname__", repr(annotation))
+        value = cls.__dict__.get(name, dataclasses.MISSING)
+        if text.rsplit(".", 1)[-1] not in _NUMERIC_ANNOTATIONS or isinstance(value, dataclasses.Field):
+            continue
+        setattr(cls, name, parameter() if value is dataclasses.MISSING else parameter(default=value))
 
 
 def concrete(value):
@@ -62,17 +97,19 @@ class FeedbackLaw(eqx.Module):
 
     @property
     def name(self) -> str:
-        return type(self).law_name
+        """``law_name``, else the class's import path ``"module:ClassName"``."""
+        return type(self).law_name or import_path(type(self))
 
-    law_name = "feedback_law"
+    #: the name the law is registered and written under (``None``: its import path, not registered)
+    law_name = None
     #: label of the formula the law transcribes
     label = ""
     #: the theorem whose hypotheses ``theory()`` reports
     theorem = ""
     #: names of the systems (``stabjax.systems.SYSTEMS``) the law is written for; the first is
-    #: the one its theorem is about, and the default (``stabjax.systems.resolve_system``)
+    #: the one its theorem is about, and the default (``stabjax.systems.resolve_system``);
+    #: empty: any system whose sizes fit, named explicitly
     systems = ()
-    n_states = 0
     n_controls = 1
     #: parameters at which the theorem holds (the command line's defaults); ``None``: the law is
     #: built from structure (e.g. backstepping) and not registered by name
@@ -85,8 +122,14 @@ class FeedbackLaw(eqx.Module):
 
     def __init_subclass__(cls, **kwargs):
         super().__init_subclass__(**kwargs)
-        if "law_name" in cls.__dict__ and cls.defaults is not None:
+        _declare_plain_parameters(cls)
+        if "law_name" in cls.__dict__ and cls.law_name is not None and cls.defaults is not None:
             registry.register(cls)
+
+    @property
+    def n_states(self) -> int:
+        """The state dimension (the length of the first phase's weights unless the class sets it)."""
+        return len(self.homogeneity()[0].weights)
 
     @classmethod
     def parameter_names(cls) -> tuple:
@@ -114,9 +157,9 @@ class FeedbackLaw(eqx.Module):
         """The period T of a periodic law, ``None`` for an autonomous law."""
         return None
 
+    @abc.abstractmethod
     def phase_feedbacks(self) -> tuple[Callable, ...]:
         """The continuous stationary feedback of each phase, in time order."""
-        raise NotImplementedError
 
     def phase_fractions(self) -> tuple[float, ...]:
         """Length of each phase as a fraction of the period (``(1.0,)`` when autonomous)."""
@@ -132,9 +175,9 @@ class FeedbackLaw(eqx.Module):
         """
         return tuple((lambda x, j: None) for _ in self.phase_feedbacks())
 
+    @abc.abstractmethod
     def homogeneity(self) -> tuple[PhaseHomogeneity, ...]:
-        """Weights and degree of the closed loop on each phase."""
-        raise NotImplementedError
+        """Weights and degree of the closed loop on each phase (:class:`PhaseHomogeneity` each)."""
 
     def settling_weights(self):
         """Weights of the homogeneous norm ρ̄ (``defrhobar``) in which settling is measured.
@@ -156,8 +199,8 @@ class FeedbackLaw(eqx.Module):
         return self.homogeneity()[-1].weights
 
     def theory(self) -> TheoryReport:
-        """Every hypothesis of the law's theorem with both sides and whether it holds."""
-        raise NotImplementedError
+        """Every hypothesis of the law's theorem with both sides and whether it holds (none by default)."""
+        return TheoryReport(self.theorem or "(none stated)", self.name, ())
 
     # -- parameters --------------------------------------------------------------------
     @property
@@ -199,6 +242,9 @@ class FeedbackLaw(eqx.Module):
                 f"needed for ({label}) to be defined and continuous",
                 parameters=(parameter, *also),
             )
+
+
+registry.LAWS.base = FeedbackLaw  # every law, registered or named by path, derives from it
 
 
 class LawParameterError(ValueError):
@@ -247,10 +293,11 @@ def _short(array) -> str:
 
 
 class AutonomousLaw(FeedbackLaw):
-    """A stationary feedback u = feedback(x) (one phase)."""
+    """A stationary feedback u = feedback(x) (one phase): define ``feedback`` and ``homogeneity``."""
 
+    @abc.abstractmethod
     def feedback(self, x):
-        raise NotImplementedError
+        """The control u of shape ``(..., n_controls)`` at states ``x`` of shape ``(..., n_states)``."""
 
     def phase_feedbacks(self):
         return (self.feedback,)
@@ -271,8 +318,10 @@ class AutonomousLaw(FeedbackLaw):
 class TwoPhasePeriodicLaw(FeedbackLaw):
     """A T-periodic law with phase 1 on [kT, kT + T/2] and phase 2 on (kT + T/2, (k+1)T).
 
-    Subclasses have a parameter ``T`` and define ``phase_1(x)`` and ``phase_2(x)``.
+    Subclasses have a parameter ``T`` and define ``phase_1(x)``, ``phase_2(x)`` and ``homogeneity``.
     """
+
+    T: AbstractVar[jnp.ndarray]
 
     #: the phase (0-based) whose closed loop brings the state to the origin: phase 2 for the
     #: paper's laws (phase 1 steers the underactuated part, the drift coordinate x1 is left to
@@ -308,11 +357,13 @@ class TwoPhasePeriodicLaw(FeedbackLaw):
         ratios = [jnp.asarray(r) / jnp.asarray(s) for r, s in zip(arrival.weights, settling_weights, strict=False)]
         return -jnp.asarray(arrival.degree) / functools.reduce(jnp.minimum, ratios)
 
+    @abc.abstractmethod
     def phase_1(self, x):
-        raise NotImplementedError
+        """The control on [kT, kT + T/2]."""
 
+    @abc.abstractmethod
     def phase_2(self, x):
-        raise NotImplementedError
+        """The control on (kT + T/2, (k+1)T)."""
 
     def phase_feedbacks(self):
         return (self.phase_1, self.phase_2)

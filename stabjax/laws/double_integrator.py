@@ -6,25 +6,20 @@ All four closed loops are r-homogeneous of degree κ < 0 with weights (1, 1+κ),
 
 from __future__ import annotations
 
-import equinox as eqx
 import jax.numpy as jnp
 
 from ..control_forms import power_gap_form
 from ..signed_power import spow
 from ..theory import TheoryReport, condition, g, g2_bound, h, in_interval
-from .base import AutonomousLaw, PhaseHomogeneity, as_parameter, concrete
-
-
-def _parameter():
-    return eqx.field(converter=as_parameter)
+from .base import AutonomousLaw, PhaseHomogeneity, concrete, parameter
 
 
 class DoubleIntegratorG1(AutonomousLaw):
     """u = -k1{x1}^{1+2κ} - k2{x2}^{(1+2κ)/(1+κ)} (``FLDIBP``, Theorem ``thmG1``)."""
 
-    kappa: jnp.ndarray = _parameter()
-    k1: jnp.ndarray = _parameter()
-    k2: jnp.ndarray = _parameter()
+    kappa: jnp.ndarray = parameter()
+    k1: jnp.ndarray = parameter()
+    k2: jnp.ndarray = parameter()
 
     law_name = "di_g1"
     defaults = dict(kappa=-0.25, k1=1.0, k2=1.5)
@@ -68,9 +63,9 @@ class DoubleIntegratorG1(AutonomousLaw):
 class DoubleIntegratorG2(AutonomousLaw):
     """u = -k2{{x2}^{(1-κ)/(1+κ)} + k1^{(1-κ)/(1+κ)}{x1}^{1-κ}}^{(1+2κ)/(1-κ)} (``FLDIH``, ``thmG2``)."""
 
-    kappa: jnp.ndarray = _parameter()
-    k1: jnp.ndarray = _parameter()
-    k2: jnp.ndarray = _parameter()
+    kappa: jnp.ndarray = parameter()
+    k1: jnp.ndarray = parameter()
+    k2: jnp.ndarray = parameter()
 
     law_name = "di_g2"
     defaults = dict(kappa=-0.25, k1=1.0, k2=3.0)
@@ -119,10 +114,10 @@ class DoubleIntegratorG2(AutonomousLaw):
 class DoubleIntegratorDesingularized(AutonomousLaw):
     """u = -k2{{x2}^l - {x̄2}^l}^{(1+2κ)/(l(1+κ))}, x̄2 = -k1{x1}^{1+κ} (``FLDI``, ``FLDI1``, ``thmDI``)."""
 
-    kappa: jnp.ndarray = _parameter()
-    l: jnp.ndarray = _parameter()
-    k1: jnp.ndarray = _parameter()
-    k2: jnp.ndarray = _parameter()
+    kappa: jnp.ndarray = parameter()
+    l: jnp.ndarray = parameter()
+    k1: jnp.ndarray = parameter()
+    k2: jnp.ndarray = parameter()
 
     law_name = "di_desingularized"
     defaults = dict(kappa=-0.25, l=2.0, k1=1.0, k2=3.0)
@@ -176,11 +171,11 @@ class ModifiedDoubleIntegratorLaw(AutonomousLaw):
     itself, as implemented, uses {x2}^l.)
     """
 
-    nu: jnp.ndarray = _parameter()
-    kappa: jnp.ndarray = _parameter()
-    l: jnp.ndarray = _parameter()
-    k1: jnp.ndarray = _parameter()
-    k2: jnp.ndarray = _parameter()
+    nu: jnp.ndarray = parameter()
+    kappa: jnp.ndarray = parameter()
+    l: jnp.ndarray = parameter()
+    k1: jnp.ndarray = parameter()
+    k2: jnp.ndarray = parameter()
 
     law_name = "di_modified"
     defaults = dict(nu=0.3, kappa=-0.2, l=3.0, k1=1.0, k2=5.0)

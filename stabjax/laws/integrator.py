@@ -6,20 +6,19 @@ From x0 the solution of ẋ = -k{x}^a (a = 1+κ ∈ (0, 1)) reaches 0 at
 
 from __future__ import annotations
 
-import equinox as eqx
 import jax.numpy as jnp
 
 from ..control_forms import power_gap_form
 from ..signed_power import spow
 from ..theory import TheoryReport, condition, in_interval
-from .base import AutonomousLaw, PhaseHomogeneity, as_parameter
+from .base import AutonomousLaw, PhaseHomogeneity, parameter
 
 
 class IntegratorPowerLaw(AutonomousLaw):
     """u = -k{x}^{1+κ}; closed loop ẋ = -k{x}^{1+κ}, homogeneous of degree κ with r = 1."""
 
-    kappa: jnp.ndarray = eqx.field(converter=as_parameter)
-    k: jnp.ndarray = eqx.field(converter=as_parameter)
+    kappa: jnp.ndarray = parameter()
+    k: jnp.ndarray = parameter()
 
     law_name = "integrator_power"
     label = "scalar check"

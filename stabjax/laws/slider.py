@@ -31,14 +31,10 @@ import jax.numpy as jnp
 from ..control_forms import independent_of_component, power_gap_form
 from ..signed_power import abspow, spow
 from ..theory import TheoryReport, condition, in_interval, slider_k4_bound, unknown_condition
-from .base import PhaseHomogeneity, TwoPhasePeriodicLaw, as_parameter, concrete
+from .base import PhaseHomogeneity, TwoPhasePeriodicLaw, concrete, parameter
 
 U1_AS_WRITTEN = "as_written"
 U1_HOMOGENEOUS = "homogeneous"
-
-
-def _parameter():
-    return eqx.field(converter=as_parameter)
 
 
 def slider_weights(kappa1, kappa2, mu):
@@ -54,16 +50,16 @@ def slider_weights(kappa1, kappa2, mu):
 class SliderLaw(TwoPhasePeriodicLaw):
     """Theorem ``thm:slider_LFTS`` law (see the module docstring for the formulas)."""
 
-    T: jnp.ndarray = _parameter()
-    kappa1: jnp.ndarray = _parameter()
-    kappa2: jnp.ndarray = _parameter()
-    mu: jnp.ndarray = _parameter()
-    k1: jnp.ndarray = _parameter()
-    k2: jnp.ndarray = _parameter()
-    k3: jnp.ndarray = _parameter()
-    k4: jnp.ndarray = _parameter()
-    k5: jnp.ndarray = _parameter()
-    k6: jnp.ndarray = _parameter()
+    T: jnp.ndarray = parameter()
+    kappa1: jnp.ndarray = parameter()
+    kappa2: jnp.ndarray = parameter()
+    mu: jnp.ndarray = parameter()
+    k1: jnp.ndarray = parameter()
+    k2: jnp.ndarray = parameter()
+    k3: jnp.ndarray = parameter()
+    k4: jnp.ndarray = parameter()
+    k5: jnp.ndarray = parameter()
+    k6: jnp.ndarray = parameter()
     u1_exponent: str = eqx.field(static=True, default=U1_AS_WRITTEN)
 
     law_name = "slider"

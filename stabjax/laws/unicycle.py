@@ -12,30 +12,25 @@ approximation (``unicycle-simp1``).
 
 from __future__ import annotations
 
-import equinox as eqx
 import jax.numpy as jnp
 
 from ..control_forms import independent_of_component, power_gap_form
 from ..signed_power import abspow, spow
 from ..theory import TheoryReport, condition, h, in_interval
-from .base import PhaseHomogeneity, TwoPhasePeriodicLaw, as_parameter, concrete
-
-
-def _parameter():
-    return eqx.field(converter=as_parameter)
+from .base import PhaseHomogeneity, TwoPhasePeriodicLaw, concrete, parameter
 
 
 class UnicycleLaw(TwoPhasePeriodicLaw):
     """Theorem ``thm:unicycle_LFTS_1`` law (see the module docstring for the formulas)."""
 
-    T: jnp.ndarray = _parameter()
-    nu: jnp.ndarray = _parameter()
-    kappa1: jnp.ndarray = _parameter()
-    kappa2: jnp.ndarray = _parameter()
-    l: jnp.ndarray = _parameter()
-    k1: jnp.ndarray = _parameter()
-    k2: jnp.ndarray = _parameter()
-    k3: jnp.ndarray = _parameter()
+    T: jnp.ndarray = parameter()
+    nu: jnp.ndarray = parameter()
+    kappa1: jnp.ndarray = parameter()
+    kappa2: jnp.ndarray = parameter()
+    l: jnp.ndarray = parameter()
+    k1: jnp.ndarray = parameter()
+    k2: jnp.ndarray = parameter()
+    k3: jnp.ndarray = parameter()
 
     law_name = "unicycle"
     label = "u1u2_unicycle_en0_fast4"
