@@ -58,6 +58,11 @@ def test_simulate_bad_input_exit_2():
 
 
 def test_help_mentions_options():
-    for command in ("simulate", "sweep"):
+    expected = {
+        "simulate": ("--x0", "--param", "--system", "--certify", "import path"),
+        "sweep": ("--restart", "--overwrite", "--workers", "--scheduler", "--check"),
+    }
+    for command, options in expected.items():
         result = CliRunner().invoke(main, [command, "--help"])
-        assert result.exit_code == 0 and "--" in result.output
+        assert result.exit_code == 0, result.output
+        assert [o for o in options if o not in result.output] == []

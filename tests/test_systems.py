@@ -41,6 +41,18 @@ CASES = [
 ]
 
 
+#: (states, controls) of each system's equations
+SIZES = {
+    "integrator": (1, 1),
+    "double_integrator": (2, 1),
+    "modified_double_integrator": (2, 1),
+    "unicycle": (3, 2),
+    "unicycle_approx": (3, 2),
+    "slider": (6, 2),
+    "slider_approx": (6, 2),
+}
+
+
 @pytest.mark.parametrize("name, params", CASES)
 def test_matches_hand_transcription(name, params, rng):
     system = systems.SYSTEMS[name](**params)
@@ -52,8 +64,8 @@ def test_matches_hand_transcription(name, params, rng):
     np.testing.assert_allclose(single, np.asarray(system(x, u))[:3], rtol=1e-15)
     jitted = jax.jit(lambda s, a, b: s(a, b))(system, x, u)
     np.testing.assert_allclose(jitted, system(x, u), rtol=1e-15)
-    assert len(system.state_names) == system.n_states
-    assert len(system.control_names) == system.n_controls
+    # the sizes of the paper's equations, written again here (not read from the class)
+    assert (system.n_states, system.n_controls) == SIZES[name]
 
 
 def test_modified_double_integrator_at_nu_zero_is_the_double_integrator(rng):

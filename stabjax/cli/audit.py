@@ -5,7 +5,7 @@ from __future__ import annotations
 import click
 
 from .. import homogeneity
-from ..laws import LAWS, default_law
+from ..laws import default_law
 from ._errors import translate_errors
 
 
@@ -42,11 +42,12 @@ def parse_parameters(pairs) -> dict:
 def command(law_name, system_name, pairs, n_samples, seed, rtol):
     """Audit the homogeneity of LAW closed on SYSTEM (default: its homogeneous approximation).
 
+    LAW and SYSTEM are registered names, import paths package.module:ClassName or entry points
+    (docs/extending.md).
+
     Prints, per phase, the measured degree of each component with its spread and the
     verdict, then the hypotheses of the law's theorem (law.theory()).
     """
-    if law_name not in LAWS:
-        raise ValueError(f"unknown law {law_name!r}; laws are {', '.join(sorted(LAWS))}")
     law = default_law(law_name, **parse_parameters(pairs))
     report = homogeneity.audit_law(law, system_name, n_samples=n_samples, seed=seed, rtol=rtol)
     click.echo(str(report))

@@ -42,7 +42,11 @@ def _parse_state(text, n):
 
 @click.command(context_settings={"help_option_names": ["-h", "--help"]})
 @click.argument("law")
-@click.option("--system", default=None, help="System name (default: the law's first system, e.g. unicycle).")
+@click.option(
+    "--system",
+    default=None,
+    help="System name or import path package.module:ClassName (default: the law's first system, e.g. unicycle).",
+)
 @click.option(
     "--param",
     "params",
@@ -90,6 +94,9 @@ def command(
     save_every,
 ):
     """Simulate LAW from the initial states given with --x0 and print a table.
+
+    LAW is a registered name, an import path package.module:ClassName or an entry point's name
+    (docs/extending.md).
 
     Example: stabjax simulate unicycle --system unicycle --param T=2 --param k2=1
     --x0 0.1,0.05,-0.02 --periods 2 --steps-per-half-period 500

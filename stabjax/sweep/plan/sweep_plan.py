@@ -12,6 +12,7 @@ import dataclasses
 
 import numpy as np
 
+from ...config import configure_defaults
 from ...laws import LAWS
 from ...simulation import plan_steps
 from ...tolerance import default_tolerance
@@ -91,6 +92,7 @@ def plan_sweep(spec: Spec, streaming: bool = False) -> SweepPlan:
     ``streaming``: the results go to a Zarr store chunk by chunk (``zarr_output``) rather than
     into memory, so only a chunk's memory is checked, not the whole sweep's.
     """
+    configure_defaults()  # a Dask worker gets its spec unpickled, not parsed: float64 before any array
     swept = dict(spec.swept)
     law_plans = []
     for index, name in enumerate(spec.laws):

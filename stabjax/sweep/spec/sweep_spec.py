@@ -2,7 +2,9 @@
 
 A spec names the system, the law (or a list of laws, which becomes a dimension
 ``law``), fixed and swept parameters, the initial conditions and the integration
-settings. Everything is checked when the file is loaded; any problem raises
+settings. A law or system is a registered name, an import path ``"package.module:ClassName"``
+or an installed entry point's name (``stabjax.registry``; ``docs/extending.md``). Everything is
+checked when the file is loaded; any problem raises
 :class:`SpecError` naming the file, the key and what was expected (the CLI turns it
 into exit status 2, no traceback). See ``docs/sweeps.md`` for the format.
 """
@@ -18,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ...config import configure_defaults
 from ...integrators.registry import METHOD_NAMES
 from ...laws import LAWS
 from ...norms import NORMS
@@ -32,10 +35,11 @@ from ...options import (
     Settling,
     Step,
 )
-from ...systems import SYSTEMS, default_system_name, resolve_system
+from ...systems import SYSTEMS, default_system_name, resolve_system, written_for
 from ...tolerance import DTYPES
 from .checker import Checker, SpecError, parse_values
 from .ic_spec import InitialConditionsSpec, parse_initial_conditions
+from .names import law_provenance, resolve_name
 
 
 @dataclasses.dataclass(frozen=True)
@@ -95,8 +99,10 @@ class Spec:
         return json.dumps(self.raw, sort_keys=True, separators=(",", ":"))
 
     def digest(self) -> str:
-        """SHA-256 of the canonical JSON: identifies the sweep for resuming."""
-        return hashlib.sha256(self.to_json().encode()).hexdigest()
+        """SHA-256 of the canonical JSON, and of the source of laws from outside stabjax: identifies the
+        sweep for resuming (an edited user law does not resume its old chunks)."""
+        outside = law_provenance(self).get("law_digest", "")
+        return hashlib.sha256((self.to_json() + outside).encode()).hexdigest()
 
     def law_parameter_names(self, law: str) -> tuple:
         return LAWS[law].parameter_names()
@@ -134,6 +140,7 @@ def load_spec(path) -> Spec:
 
 def parse_spec(raw: dict, source="<spec>") -> Spec:
     """Validate a spec given as a dict (the content of a TOML file)."""
+    configure_defaults()  # the sweep computes as documented (float64) whatever imported stabjax
     check = Checker(source)
     check.keys(
         "",
@@ -151,13 +158,13 @@ def parse_spec(raw: dict, source="<spec>") -> Spec:
     if law_dimension and not laws:
         check.fail("law", "a law name or a non-empty list of law names")
     for law in laws:
-        check.choice("law", law, tuple(LAWS))
+        resolve_name(check, "law", law, LAWS)
     if len(set(laws)) != len(laws):
         check.fail("law", f"distinct law names, got {list(laws)}")
 
     system = check.string("system", raw.get("system", "auto"))
     if system != "auto":
-        check.choice("system", system, ("auto", *SYSTEMS))
+        resolve_name(check, "system", system, SYSTEMS)
 
     all_parameters = {p for law in laws for p in LAWS[law].parameter_names()}
     fixed_table = check.table("parameters", raw.get("parameters", {}))
@@ -347,9 +354,13 @@ def _check_laws(check, spec):
             message = str(error)
             key = _keys_of(getattr(error, "parameters", None) or _parameter_in(message), spec, swept)
             check.fail(key, f"a value for which law {law} is defined: {message}")
-        if spec.system != "auto" and spec.system not in built.systems:
+        if spec.system != "auto" and not written_for(built, spec.system, SYSTEMS[spec.system]):
             check.fail("system", f"a system law {law} is written for: one of {list(built.systems)} or 'auto'")
-        system_parameters = SYSTEMS[spec.system_for(law)].parameter_names()
+        try:
+            system_name = spec.system_for(law)
+        except ValueError as error:
+            check.fail("system", f"a system to close law {law} on: {error}")
+        system_parameters = SYSTEMS[system_name].parameter_names()
         for p in system_parameters:
             if p in swept:
                 check.fail(

@@ -15,6 +15,7 @@ from ...options import certification_attrs
 from ...status import STATUS_MEANINGS, Status
 from ..measures import basin
 from ..run.execution import SweepResult
+from ..spec.names import law_provenance
 from ..spec.sweep_spec import build_system
 
 _VARIABLES = {
@@ -403,6 +404,7 @@ def _global_attrs(plan, created: str, device: str) -> dict:
         "title": spec.title or f"stabjax sweep of {', '.join(spec.laws)}",
         "system": ", ".join(dict.fromkeys(build_system(spec, law).name for law in spec.laws)),
         "law": ", ".join(spec.laws),
+        **law_provenance(spec),  # laws from outside stabjax: import path and module digest
         "spec": spec.to_json(),
         "spec_file": spec.source,
         "stabjax_version": __version__,
