@@ -52,9 +52,13 @@ def load_import_path(path: str):
     try:
         obj = importlib.import_module(module_name)
     except ModuleNotFoundError as error:
-        if error.name is not None and module_name.startswith(error.name):
+        if error.name == module_name or module_name.startswith(f"{error.name}."):
             raise ValueError(f"{path!r}: no module named {error.name!r} on sys.path") from None
-        raise
+        raise ValueError(f"{path!r}: importing module {module_name!r} failed: {error}") from error
+    except Exception as error:  # the user's module itself fails: say which, keep the cause chained
+        raise ValueError(
+            f"{path!r}: importing module {module_name!r} failed: {type(error).__name__}: {error}"
+        ) from error
     for part in qualname.split("."):
         try:
             obj = getattr(obj, part)
@@ -119,17 +123,17 @@ class Registry(Mapping):
 
     # -- lookup ------------------------------------------------------------------------
     def __getitem__(self, name: str):
+        if not isinstance(name, str):
+            raise RegistryError(f"{self.kind} must be named by a string, got {name!r}")
         entry = self._entries.get(name)
         if isinstance(entry, str):
-            entry = self._entries[name] = self._checked(load_import_path(entry), entry)
+            entry = self._entries[name] = self._checked(load_import_path(entry), repr(entry))
         if entry is not None:
             return entry
         if name in self._resolved:
             return self._resolved[name]
-        if not isinstance(name, str):
-            raise RegistryError(f"{self.kind} must be named by a string, got {name!r}")
         if ":" in name:
-            cls = self._checked(load_import_path(name), name)
+            cls = self._checked(load_import_path(name), repr(name))
         else:
             point = self._entry_point(name)
             if point is None:

@@ -1,7 +1,9 @@
 """Feedback laws of the paper, as batchable ``equinox`` modules called as ``law(t, x)``.
 
 ``LAWS`` maps a law's name to its class; each class registers itself when its module is
-imported (``registry``), so a new law is one new module plus one import line below.
+imported (``registry``), so a new law is one new module plus one import line below. A law
+outside stabjax derives from the public ``AutonomousLaw`` or ``TwoPhasePeriodicLaw`` and is
+named by import path or entry point (``docs/extending.md``).
 """
 
 from .backstepping import (
@@ -13,7 +15,7 @@ from .backstepping import (
     backstepping_step,
     chain_of_integrators_law,
 )
-from .base import AutonomousLaw, FeedbackLaw, LawParameterError, PhaseHomogeneity, TwoPhasePeriodicLaw
+from .base import AutonomousLaw, FeedbackLaw, LawParameterError, PhaseHomogeneity, TwoPhasePeriodicLaw, parameter
 from .double_integrator import (
     DoubleIntegratorDesingularized,
     DoubleIntegratorG1,
@@ -61,6 +63,7 @@ __all__ = [
     "di_modified",
     "integrator_power",
     "law_class",
+    "parameter",
     "slider",
     "slider_homogeneous",
     "slider_weights",
