@@ -107,5 +107,5 @@ def test_actuated_pairs_are_driven_by_their_control(rng):
         system = systems.SYSTEMS[name](**params)
         x = rng.normal(size=system.n_states) * 0.1
         for state, control in system.actuated:
-            jac = jax.jacobian(lambda u: system(x, u))(np.zeros(system.n_controls) + 0.5)
+            jac = jax.jacobian(lambda u, system=system, x=x: system(x, u))(np.zeros(system.n_controls) + 0.5)
             assert float(jac[state, control]) > 0, (name, state, control)
