@@ -206,4 +206,5 @@ def test_check_prints_the_cost_with_a_calibrated_wall_time(tmp_path):
     assert "results stream to the Zarr store" in result.output
     assert "with 2 worker(s) as fast as this machine, at" in result.output and "M trajectory-steps/s" in result.output
     assert "calibrated here on 7 states" in result.output
+    assert "tasks: 18 simulate calls (one per chunk)" in result.output
     assert not (tmp_path / "x.zarr").exists() and not (tmp_path / "x.zarr.partial").exists()

@@ -105,10 +105,27 @@ def test_cli_workers_and_scheduler(tmp_path, reference, client):
     assert "Traceback" not in nobody.output and not (tmp_path / "y.nc.partial").exists()
 
 
-def test_point_by_point_sweeps_refuse_a_cluster_before_starting_one(tmp_path):
-    from test_refine import SLICE
+def test_a_refined_sweep_on_workers_writes_the_in_process_file(tmp_path, client):
+    """Through the CLI (``--scheduler``): each parameter point's levels are tasks, two points at once."""
+    from test_sweep_layout import SLICE_TWO_POINTS
 
-    spec = write(tmp_path, SLICE)
-    result = CliRunner().invoke(main, ["sweep", str(spec), "-o", str(tmp_path / "r.nc"), "--workers", "2"])
-    assert result.exit_code == 2 and "initial_conditions.refine: runs in one process" in result.output
-    assert "dask:" not in result.output and not (tmp_path / "r.nc.partial").exists()
+    spec = write(tmp_path, SLICE_TWO_POINTS.replace("resolution = 12", "resolution = 6"))
+    in_process = quiet(sweep_to_file, spec, tmp_path / "here.nc")
+    address = client.scheduler.address
+    result = CliRunner().invoke(main, ["sweep", str(spec), "-o", str(tmp_path / "cluster.nc"), "--scheduler", address])
+    assert result.exit_code == 0, result.output
+    on_workers = open_result(tmp_path / "cluster.nc")
+    assert on_workers.attrs["device"].startswith("dask: 2 worker(s)")
+    assert int(on_workers["refinement_level"].max()) == 2  # both levels refined something
+    assert_same_result(in_process, on_workers)
+
+
+def test_a_sequential_sweep_on_workers_writes_the_in_process_file(tmp_path, client):
+    from test_sequential import SEQUENTIAL
+
+    spec = write(tmp_path, SEQUENTIAL)
+    in_process = quiet(sweep_to_file, spec, tmp_path / "here.nc")
+    on_workers = quiet(sweep_to_file, spec, tmp_path / "cluster.zarr", client=client).load()
+    assert on_workers.attrs["device"].startswith("dask: 2 worker(s)")
+    assert len(set(on_workers["n_sampled"].values.tolist())) > 1  # points stopped after different batches
+    assert_same_result(in_process, on_workers)

@@ -1,6 +1,8 @@
 """Zarr output that streams: box-shaped chunks, states made by range, exact streamed quantiles,
 and a store equal, variable for variable, to the file the in-memory path writes."""
 
+import functools
+
 import numpy as np
 import pytest
 import xarray as xr
@@ -36,6 +38,10 @@ def assert_same_result(a: xr.Dataset, b: xr.Dataset):
     assert strip(a.attrs) == strip(b.attrs)
 
 
+def _blocks(values, size):
+    return (values[i : i + size] for i in range(0, len(values), size))
+
+
 def test_stream_quantiles_equal_numpy_bit_for_bit(rng):
     for trial in range(60):
         n = int(rng.integers(1, 2000))
@@ -45,7 +51,7 @@ def test_stream_quantiles_equal_numpy_bit_for_bit(rng):
         if trial % 4 == 0:
             values = -values
         q = np.concatenate([[0.0, 1.0], rng.uniform(size=3)])
-        blocks = lambda: (values[i : i + 97] for i in range(0, n, 97))  # noqa: E731
+        blocks = functools.partial(_blocks, values, 97)
         np.testing.assert_array_equal(stream_quantiles(blocks, n, q), np.quantile(values, q))
     assert np.all(np.isnan(stream_quantiles(lambda: iter(()), 0, [0.5])))
 

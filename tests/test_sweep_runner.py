@@ -10,7 +10,7 @@ from _sweep_fakes import fake_simulate
 from test_sweep_spec import GOOD, write
 
 from stabjax.sweep import SpecError, load_spec, open_result, partial_path, plan_sweep, run_sweep, sweep_to_file
-from stabjax.sweep.run import execution
+from stabjax.sweep.run import checkpoint
 from stabjax.sweep.store import partial as partial_module
 
 SMALL_CHUNKS = GOOD.replace("periods = 1", "periods = 1\nchunk_size = 10")
@@ -31,7 +31,7 @@ def interrupt_after(k):
 @pytest.fixture
 def fixed_clock(monkeypatch):
     monkeypatch.setattr(partial_module, "now", lambda: "2026-01-01T00:00:00+00:00")
-    monkeypatch.setattr(execution, "now", lambda: "2026-01-01T00:00:00+00:00")
+    monkeypatch.setattr(checkpoint, "now", lambda: "2026-01-01T00:00:00+00:00")
 
 
 def test_resume_gives_identical_file(tmp_path, fixed_clock):

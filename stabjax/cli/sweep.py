@@ -60,14 +60,15 @@ def _check_output_folder(output: Path) -> None:
     "--workers",
     type=click.IntRange(min=1),
     default=None,
-    help="Run the chunks on a local Dask cluster of N worker processes (one task thread each, "
+    help="Run the batches (chunks, refinement levels, sampled batches) on a local Dask cluster of N "
+    "worker processes (one task thread each, "
     "this machine's cores split between them).",
 )
 @click.option(
     "--scheduler",
     default=None,
     metavar="ADDRESS",
-    help="Run the chunks on a running Dask cluster (dask scheduler / dask worker, dask-jobqueue, ...), "
+    help="Run the batches on a running Dask cluster (dask scheduler / dask worker, dask-jobqueue, ...), "
     "e.g. tcp://host:8786; its workers need stabjax installed, not a shared disk.",
 )
 @translate_errors
@@ -90,12 +91,15 @@ def command(spec, output, quiet, restart, check, overwrite, workers, scheduler):
     plan = sweep_lib.plan_sweep(loaded, streaming=sweep_lib.is_zarr(output))
     if check:
         from ..sweep.plan.preflight import estimate
+        from ..sweep.sampling.select import strategy_for
 
         click.echo(
             f"{spec}: valid; {sum(law.n_points for law in plan.laws)} parameter points x "
             f"{plan.initial_conditions.count} initial conditions"
         )
         click.echo(estimate(plan, streaming=sweep_lib.is_zarr(output)).describe(workers))
+        tasks, what = strategy_for(plan).tasks(plan)
+        click.echo(f"tasks: {tasks:,} simulate calls ({what}), each a Dask task with --workers/--scheduler")
         return
     sweep_lib.check_output(output, overwrite)  # before any work
     _check_output_folder(output)
@@ -104,13 +108,6 @@ def command(spec, output, quiet, restart, check, overwrite, workers, scheduler):
     client = cluster = None
     if workers is not None or scheduler is not None:
         from ..sweep.run.distributed import connect
-
-        if loaded.initial_conditions.refine or loaded.basin_halfwidth:  # before any worker starts
-            key = "initial_conditions.refine" if loaded.initial_conditions.refine else "measures.basin_halfwidth"
-            raise click.UsageError(
-                f"{spec}: {key}: runs in one process (each level or batch depends on the ones "
-                "before); run it without --workers/--scheduler"
-            )
 
         client, cluster = connect(scheduler=scheduler, workers=workers)
         if not quiet:
@@ -136,7 +133,7 @@ def command(spec, output, quiet, restart, check, overwrite, workers, scheduler):
 
     chunks_done = []
 
-    def progress(done, total):  # called once per finished chunk, loaded or computed, here or on a worker
+    def progress(done, total):  # called once per finished chunk or point, loaded or computed, here or on a worker
         chunks_done.append(1)
         if bar is not None:
             bar.update(done - bar.n)

@@ -11,8 +11,11 @@ import shutil
 from pathlib import Path
 
 from .plan.memory import BYTES_PER_TRAJECTORY
-from .plan.sweep_plan import plan_sweep
-from .run.execution import execute
+from .plan.sweep_plan import SweepPlan, plan_sweep
+from .run.checkpoint import NoCheckpoint
+from .run.execution import SweepResult, execute
+from .run.executor import InProcess
+from .run.sink import Sink
 from .spec.sweep_spec import Spec, load_spec
 from .store.dataset import build_dataset
 from .store.files import (
@@ -26,6 +29,8 @@ from .store.files import (
     require_disk_space,
     write_dataset,
 )
+from .store.memory import MemorySink
+from .store.partial import PartialDirectory
 
 
 def _as_spec(spec) -> Spec:
@@ -33,15 +38,43 @@ def _as_spec(spec) -> Spec:
 
 
 def run_sweep(spec, *, simulate=None, partial_dir=None, progress=None, after_chunk=None, client=None):
-    """Run a sweep (a :class:`Spec` or a spec file path) and return its Dataset (in memory).
+    """Run a sweep and return its Dataset (in memory).
 
-    ``client``: a ``dask.distributed.Client`` whose workers compute the chunks (default: this process).
+    Args:
+        spec: a :class:`Spec` or a spec file path.
+        simulate: the simulator (default ``stabjax.simulate``); a stand-in speeds up unit tests
+            (in-process only: a Dask cluster always runs ``stabjax.simulate``).
+        partial_dir: where finished batches are kept for resuming (``None``: nowhere).
+        progress: optional ``callable(done, total)`` in trajectories.
+        after_chunk: optional ``callable(units_computed)`` after each computed chunk or point.
+        client: a ``dask.distributed.Client`` whose workers compute the batches (default: this process).
+
+    Returns:
+        The ``xarray.Dataset`` of ``docs/DATASET.md``.
     """
     plan = plan_sweep(_as_spec(spec))
-    result = execute(
-        plan, simulate=simulate, partial_dir=partial_dir, progress=progress, after_chunk=after_chunk, client=client
-    )
+    result = run_plan(plan, MemorySink(plan), simulate, partial_dir, progress, after_chunk, client)
     return build_dataset(result)
+
+
+def run_plan(
+    plan: SweepPlan, sink: Sink, simulate=None, partial_dir=None, progress=None, after_chunk=None, client=None
+) -> SweepResult:
+    """``execute`` with the executor (here, or ``client``'s workers) and the checkpoint
+    (``partial_dir``, or none) the arguments ask for."""
+    if client is not None and simulate is not None:
+        raise ValueError("simulate: a Dask cluster runs stabjax.simulate; pass simulate=None with client")
+    if client is not None:
+        from .run.distributed import DaskExecutor
+
+        executor = DaskExecutor(plan, client)
+    else:
+        executor = InProcess(plan, simulate)
+    checkpoint = PartialDirectory(partial_dir, plan.spec) if partial_dir is not None else NoCheckpoint()
+    with checkpoint:
+        return execute(
+            plan, sink=sink, executor=executor, checkpoint=checkpoint, progress=progress, after_chunk=after_chunk
+        )
 
 
 def partial_path(out) -> Path:
@@ -95,9 +128,7 @@ def sweep_to_file(
         f"a sweep of {plan.n_trajectories} trajectories (its chunks and the results file)",
     )
     if not streaming:
-        result = execute(
-            plan, simulate=simulate, partial_dir=partial, progress=progress, after_chunk=after_chunk, client=client
-        )
+        result = run_plan(plan, MemorySink(plan), simulate, partial, progress, after_chunk, client)
         dataset = build_dataset(result)
         write_dataset(dataset, out, overwrite=overwrite)
     else:
@@ -105,17 +136,7 @@ def sweep_to_file(
 
         Path(out).parent.mkdir(parents=True, exist_ok=True)
         writing = Path(out).with_name(f".{Path(out).name.rstrip('/')}.writing")
-        sink = ZarrSink(plan, writing)
-        result = execute(
-            plan,
-            simulate=simulate,
-            partial_dir=partial,
-            progress=progress,
-            after_chunk=after_chunk,
-            client=client,
-            sink=sink,
-        )
-        sink.finish(result.bisection)
+        run_plan(plan, ZarrSink(plan, writing), simulate, partial, progress, after_chunk, client)
         replace_output(writing, out, overwrite)
         dataset = open_result(out, load=False)
     _remove_partial(partial)

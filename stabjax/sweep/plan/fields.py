@@ -48,3 +48,16 @@ def dtype_of(name):
         )
         else np.float64
     )
+
+
+def fields_of(plan) -> tuple:
+    """Every per-trajectory field a plan's output holds: the simulated ones, then ``refinement_level``
+    (refined grids) and ``sampled`` (sequential sampling)."""
+    refined = ("refinement_level",) if plan.spec.initial_conditions.refine else ()
+    sampled = ("sampled",) if plan.spec.basin_halfwidth else ()
+    return simulated_fields(plan) + refined + sampled
+
+
+def simulated_fields(plan) -> tuple:
+    """The fields each batch's simulation returns (certification's when it is on)."""
+    return FIELDS + (CERTIFY_FIELDS if plan.spec.integration.certification is not None else ())

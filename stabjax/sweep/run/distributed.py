@@ -1,11 +1,12 @@
-"""Chunks as tasks of a Dask distributed cluster.
+"""Batches as tasks of a Dask distributed cluster (``DaskExecutor``).
 
-Each task is one chunk: the worker plans the sweep from the spec (once per worker process,
-cached), runs ``chunk.run_chunk`` with ``stabjax.simulate`` and returns the chunk's arrays,
-which travel back to the client; the client saves them in ``OUT.partial/`` and hands them to
-the sink. Workers therefore need stabjax installed but no disk shared with the client. A
-worker that dies takes its running tasks with it and the scheduler reruns them on another
-worker (tasks are pure functions of the spec and the chunk), so the result does not depend
+Each task is one batch (a chunk, a refinement level, a batch of sampled states): the worker
+plans the sweep from the spec (once per worker process, cached), runs ``batch.run_batch`` with
+``stabjax.simulate`` and returns the batch's arrays, which travel back to the client; the client
+saves them in ``OUT.partial/`` and hands them to the sampling strategy and the sink. Workers
+therefore need stabjax installed but no disk shared with the client. A worker that dies takes
+its running tasks with it and the scheduler reruns them on another worker (tasks are pure
+functions of the spec and the batch), so the result does not depend
 on which worker computed what, nor on how many there were.
 
 ``local_cluster(n_workers)`` starts worker processes on this machine with one Dask thread
@@ -16,8 +17,10 @@ from __future__ import annotations
 
 import os
 
-from ..plan.sweep_plan import plan_sweep
-from .chunk import run_chunk
+from ..plan.sweep_plan import SweepPlan, plan_sweep
+from ..sampling.strategy import Batch
+from .batch import run_batch
+from .executor import Executor, local_devices
 
 _PLANS: dict = {}  # spec digest -> plan, per worker process
 
@@ -30,44 +33,54 @@ def _plan_for(spec):
     return _PLANS[digest]
 
 
-def compute_chunk(spec, chunk):
-    """The task: the arrays of one chunk (the same function the in-process runner calls)."""
+def compute_batch(spec, batch: Batch) -> dict:
+    """The task: the arrays of one batch (the same function the in-process executor calls)."""
     from ...simulation import simulate
 
-    return run_chunk(_plan_for(spec), chunk, simulate)
+    return run_batch(_plan_for(spec), batch, simulate)
 
 
 def max_in_flight(client) -> int:
     """Tasks kept submitted at once: two per worker thread, so workers never wait and the
-    client never holds more than that many finished chunks."""
+    client never holds more than that many finished batches."""
     return max(2, 2 * sum(client.nthreads().values()))
 
 
-def run_chunks(client, plan, chunks):
-    """``(chunk, arrays)`` for every chunk, as the cluster finishes them."""
-    from distributed import as_completed
+class DaskExecutor(Executor):
+    """The workers of a ``dask.distributed.Client``: one task per batch, retried on a lost worker.
 
-    pending = list(chunks)
-    if not pending:
-        return
-    spec = client.scatter(plan.spec, broadcast=True)
-    keys = {}
+    Each task carries the spec itself (a few kB) rather than a scattered copy: Dask's active memory
+    manager keeps one replica of scattered data, and a worker that dies with it would leave the
+    tasks it had to rerun without their input.
+    """
 
-    def submit(chunk):
-        future = client.submit(
-            compute_chunk, spec, chunk, key=f"stabjax-{plan.spec.digest()[:12]}-{chunk.name}", pure=False, retries=2
+    def __init__(self, plan: SweepPlan, client):
+        from distributed import as_completed
+
+        self.plan = plan
+        self.client = client
+        self.capacity = max_in_flight(client)
+        self._prefix = f"stabjax-{plan.spec.digest()[:12]}"
+        self._batches = {}
+        self._finished = as_completed()
+
+    def submit(self, batch: Batch) -> None:
+        future = self.client.submit(
+            compute_batch, self.plan.spec, batch, key=f"{self._prefix}-{batch.name}", pure=False, retries=2
         )
-        keys[future.key] = chunk
-        return future
+        self._batches[future.key] = batch
+        self._finished.add(future)
 
-    queue = as_completed([submit(pending.pop(0)) for _ in range(min(max_in_flight(client), len(pending)))])
-    for future in queue:
-        chunk = keys.pop(future.key)
+    def next_done(self) -> tuple[Batch, dict]:
+        future = next(self._finished)
+        batch = self._batches.pop(future.key)
         arrays = future.result()
         future.release()
-        if pending:
-            queue.add(submit(pending.pop(0)))
-        yield chunk, arrays
+        return batch, arrays
+
+    def description(self) -> str:
+        threads = self.client.nthreads()  # worker address -> threads
+        return f"dask: {len(threads)} worker(s), {sum(threads.values())} thread(s); client {local_devices()}"
 
 
 def cpu_threads_per_worker(n_workers: int) -> int:

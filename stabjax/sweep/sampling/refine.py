@@ -16,19 +16,20 @@
 What it costs: the trajectories of level 0 plus four per marked cell and level (``n_simulated``).
 What it can miss: a feature smaller than a coarse cell that does not touch a cell boundary where
 the coarse values differ (an island of the basin inside a cell whose centre and neighbours agree).
-Each (parameter point, level) is saved in ``OUT.partial/`` as it finishes, so a run resumes.
+Each (parameter point, level) is one batch, saved in ``OUT.partial/`` as it finishes, so a run
+resumes; the points are independent units, so an executor may run many at once (Dask workers).
 """
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from ...laws import LAWS
-from ..plan.fields import CERTIFY_FIELDS, FIELDS, encode_fields
 from ..plan.initial_conditions import cell_centres
-from ..plan.layout import pad_rows
-from ..plan.sweep_plan import start_time
-from ..spec.sweep_spec import build_system
+from ..plan.sweep_plan import SweepPlan
+from .strategy import Batch, SamplingStrategy, Unit, point_chunk
 
 
 def differs(status, settling_time, converged, period, rtol) -> np.ndarray:
@@ -38,7 +39,7 @@ def differs(status, settling_time, converged, period, rtol) -> np.ndarray:
         settle_period = np.where(converged, np.floor(settling_time / period), -1) if period else None
         for axis in (0, 1):
             for shift in (1, -1):
-                other = lambda a, shift=shift, axis=axis: np.roll(a, shift, axis=axis)  # noqa: E731
+                other = functools.partial(np.roll, shift=shift, axis=axis)
                 valid = np.ones(status.shape, bool)
                 edge = [slice(None)] * 2
                 edge[axis] = 0 if shift == 1 else -1
@@ -72,46 +73,65 @@ def _children(marked) -> np.ndarray:
     )
 
 
-def refine_point(plan, law_index: int, point: int, simulate, partial=None) -> dict:
+class AdaptiveRefinement(SamplingStrategy):
+    """Each parameter point refined level by level (the module docstring); one unit per point."""
+
+    def __init__(self):
+        self._simulated = None
+
+    def units(self, plan: SweepPlan):
+        self._simulated = [np.zeros(law.n_points, np.int64) for law in plan.laws]
+        for law in plan.laws:
+            for point in range(law.n_points):
+                yield self._unit(plan, law.index, point)
+
+    def _unit(self, plan, law_index, point) -> Unit:
+        arrays = yield from refine_point(plan, law_index, point)
+        self._simulated[law_index][point] = int(arrays.pop("n_simulated"))
+        count = plan.initial_conditions.count
+        return point_chunk(plan, law_index, point), {name: value.reshape(1, count) for name, value in arrays.items()}
+
+    def tasks(self, plan: SweepPlan) -> tuple[int, str]:
+        levels = plan.spec.initial_conditions.refine + 1
+        return plan.n_points * levels, "at most one per parameter point and level"
+
+    def n_simulated(self) -> list | None:
+        return self._simulated
+
+
+def refine_point(plan, law_index: int, point: int):
     """The fields of one parameter point on the effective grid, flattened (C order), plus
-    ``refinement_level`` (int8) and ``n_simulated`` (a 0-d count)."""
+    ``refinement_level`` (int8) and ``n_simulated`` (a 0-d count): a generator that yields the
+    batch of each level and is sent its arrays."""
     spec = plan.spec
     ic = spec.initial_conditions
     law_plan = plan.laws[law_index]
     params = {p: v[point : point + 1] for p, v in law_plan.values.items()}
     law = LAWS[law_plan.name](**params)
-    system = build_system(spec, law_plan.name)
     ics = plan.initial_conditions
     first, second = (ics.state_names.index(c) for c in ic.coordinates)
     base = ics.rows(0, 1)[0]
     base[first] = base[second] = 0.0
     period = float(np.asarray(law.period).reshape(-1)[0]) if law.period is not None else None
-    fields = FIELDS + (CERTIFY_FIELDS if spec.integration.certification is not None else ())
 
     def run(level, cells):
-        """Simulate the centres of ``cells`` (K, 2) of ``level``; saved in the partial directory."""
+        """The batch of the centres of ``cells`` (K, 2) of ``level``."""
         name = f"L{law_index}_P{point:05d}_refine{level:02d}"
-        identity = f"{name}:{len(cells)} cells"
-        arrays = partial.load(name, identity, fields) if partial is not None else None
-        if arrays is None:
-            shape = [n * 2**level for n in ic.resolution]
-            a = cell_centres(*ic.ranges[0], shape[0])[cells[:, 0]]
-            b = cell_centres(*ic.ranges[1], shape[1])[cells[:, 1]]
-            x0 = np.broadcast_to(base, (len(cells), len(base))).copy()
-            x0[:, first], x0[:, second] = a, b
-            # padded to a power of two (repeating the last state): a few compiled shapes serve every level
-            count = len(x0)
-            bucket = max(256, 1 << (count - 1).bit_length())
-            padded = pad_rows(x0, bucket)
-            result = simulate(system, law, padded, **plan.simulate_kwargs(**start_time(law_plan, point)))
-            arrays = encode_fields({f: np.asarray(getattr(result, f)).reshape(-1)[:count] for f in fields})
-            if partial is not None:
-                partial.save(name, identity, arrays)
-        return arrays
+        shape = [n * 2**level for n in ic.resolution]
+        a = cell_centres(*ic.ranges[0], shape[0])[cells[:, 0]]
+        b = cell_centres(*ic.ranges[1], shape[1])[cells[:, 1]]
+        x0 = np.broadcast_to(base, (len(cells), len(base))).copy()
+        x0[:, first], x0[:, second] = a, b
+        # padded to a power of two (repeating the last state): a few compiled shapes serve every level
+        bucket = max(256, 1 << (len(x0) - 1).bit_length())
+        arrays = yield Batch(
+            name, f"{name}:{len(cells)} cells", law_index, slice(point, point + 1), 1, bucket, states=x0
+        )
+        return {f: v.reshape(-1) for f, v in arrays.items()}
 
     shape = tuple(ic.resolution)
     cells = np.stack(np.meshgrid(np.arange(shape[0]), np.arange(shape[1]), indexing="ij"), -1).reshape(-1, 2)
-    grid = {f: v.reshape(shape) for f, v in run(0, cells).items()}
+    grid = {f: v.reshape(shape) for f, v in (yield from run(0, cells)).items()}
     level_of = np.zeros(shape, np.int8)
     simulated = len(cells)
     for level in range(ic.refine):
@@ -124,7 +144,7 @@ def refine_point(plan, law_index: int, point: int, simulate, partial=None) -> di
         level_of = np.repeat(np.repeat(level_of, 2, axis=0), 2, axis=1)
         children = _children(marked)
         if len(children):
-            arrays = run(level + 1, children)
+            arrays = yield from run(level + 1, children)
             for f, v in arrays.items():
                 grid[f][children[:, 0], children[:, 1]] = v
             level_of[children[:, 0], children[:, 1]] = level + 1

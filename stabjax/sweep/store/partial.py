@@ -11,7 +11,6 @@ process that no longer exists on this host is taken over.
 
 from __future__ import annotations
 
-import datetime
 import hashlib
 import json
 import os
@@ -22,16 +21,13 @@ from pathlib import Path
 import numpy as np
 
 from ..._version import __version__
+from ..run.checkpoint import Checkpoint, now
 from ..spec.checker import SpecError
 
 MANIFEST = "manifest.json"
 LOCK = "lock"
 FORMAT_VERSION = 3  # 2: reexcited, tail_spans_switch; chunk checksums and identities; 3: box chunks, encoded fields
 _IDENTITY = "_chunk_identity"
-
-
-def now() -> str:
-    return datetime.datetime.now(datetime.timezone.utc).replace(microsecond=0).isoformat()
 
 
 def source_digest(package_dir=None) -> str:
@@ -67,7 +63,7 @@ def _write_json(path: Path, content: dict) -> None:
     os.replace(tmp, path)
 
 
-class PartialDirectory:
+class PartialDirectory(Checkpoint):
     """An open, locked ``OUT.partial/``: load and save chunks, release the lock when done."""
 
     def __init__(self, path, spec):
@@ -81,6 +77,10 @@ class PartialDirectory:
         except BaseException:
             self.release()
             raise
+
+    @property
+    def created(self) -> str:
+        return self.manifest["created"]
 
     # -- lock ---------------------------------------------------------------------------
     def _lock(self):

@@ -17,9 +17,9 @@ import xarray as xr
 
 from ..measures import basin
 from ..measures.order_statistics import order_statistics, stream_quantiles
-from ..plan.fields import dtype_of
+from ..plan.fields import dtype_of, fields_of
 from ..plan.layout import box_index, box_shape, flat_boxes
-from ..run.execution import fields_of
+from ..run.sink import Sink
 from .dataset import (
     INITIAL_STATE_ATTRS,
     N_SIMULATED_ATTRS,
@@ -39,7 +39,7 @@ from .dataset import (
 MEASURE_BUDGET = 2**22
 
 
-class ZarrSink:
+class ZarrSink(Sink):
     """Stream a sweep into the Zarr store at ``path`` (a temporary name; the caller renames it)."""
 
     def __init__(self, plan, path, measure_budget: int | None = None):
@@ -55,7 +55,6 @@ class ZarrSink:
         self.ic_shape = plan.initial_conditions.shape
         self.fields = fields_of(plan)
         self.converged_rays = {}  # law -> (P, N) converged, kept for the ray bisection only
-        self.n_simulated = None  # refined grids: per law (P,), set by execution
 
     # -- layout -------------------------------------------------------------------------
     def open(self, created: str, device: str) -> None:
@@ -166,11 +165,12 @@ class ZarrSink:
         return self.converged_rays[law_index]
 
     # -- measures -----------------------------------------------------------------------
-    def finish(self, bisection) -> None:
+    def finish(self, result) -> None:
         """Write the ray brackets and the derived measures, then consolidate the metadata."""
         import zarr
 
         plan = self.plan
+        bisection, n_simulated = result.bisection, result.n_simulated
         if plan.initial_conditions.kind == "rays":
             rays = {
                 k: v
@@ -180,10 +180,10 @@ class ZarrSink:
             xr.Dataset(rays, coords=coordinates(plan), attrs=self.attrs).to_zarr(
                 self.path, mode="a", consolidated=False
             )
-        if self.n_simulated is not None:
+        if n_simulated is not None:
             _, full = parameter_layout(plan)
-            self.group["n_simulated"][...] = full(self.n_simulated)
-            self.group.attrs["n_simulated"] = int(sum(int(np.sum(n)) for n in self.n_simulated))
+            self.group["n_simulated"][...] = full(n_simulated)
+            self.group.attrs["n_simulated"] = int(sum(int(np.sum(n)) for n in n_simulated))
         horizon = np.asarray(self.group["settled_by_horizon"][...])
         n_ics = plan.initial_conditions.count
         points = max(1, self.measure_budget // n_ics)

@@ -1,0 +1,62 @@
+"""One batch's run: its parameter points and states, padded to one compiled shape, simulated."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ...laws import LAWS
+from ..plan.fields import dtype_of, encode_fields, simulated_fields
+from ..plan.layout import pad_rows
+from ..plan.sweep_plan import SweepPlan
+from ..sampling.strategy import Batch
+from ..spec.sweep_spec import build_system
+
+
+def run_batch(plan: SweepPlan, batch: Batch, simulate) -> dict:
+    """Simulate one batch.
+
+    With swept start times the batch's points are run in one call per t0 value (t0 is static:
+    the step at which the run starts), each padded to the batch's shape.
+
+    Args:
+        plan: the sweep's plan.
+        batch: what to simulate (a chunk, a refinement level, a batch of sampled states).
+        simulate: the simulator (``stabjax.simulate`` or a stand-in with its signature).
+
+    Returns:
+        The stored result fields (``plan.fields.encode_fields``), shape (points, states), unpadded.
+    """
+    law_plan = plan.laws[batch.law]
+    points = np.arange(batch.points.start, batch.points.stop)
+    states = batch.states if batch.states is not None else plan.initial_conditions.rows(batch.ics.start, batch.ics.stop)
+    if law_plan.t0 is None:
+        return _run_points(plan, batch, points, states, simulate, {})
+    starts = law_plan.t0[points]
+    parts = {}
+    for t0 in np.unique(starts):
+        parts[float(t0)] = _run_points(plan, batch, points[starts == t0], states, simulate, {"t0": float(t0)})
+    out = {}
+    for name in next(iter(parts.values())):
+        value = np.empty((len(points), len(states)), dtype=dtype_of(name))
+        for t0, arrays in parts.items():
+            value[starts == t0] = arrays[name]
+        out[name] = value
+    return out
+
+
+def _run_points(plan, batch, points, states, simulate, extra) -> dict:
+    spec = plan.spec
+    law_plan = plan.laws[batch.law]
+    params = {p: pad_rows(v[points], batch.point_block) for p, v in law_plan.values.items()}
+    law = LAWS[law_plan.name](**params)
+    x0 = pad_rows(states, batch.state_block)
+    system = build_system(spec, law_plan.name)
+    result = simulate(system, law, x0, **plan.simulate_kwargs(**extra))
+    out = {}
+    for name in simulated_fields(plan):
+        try:
+            value = np.asarray(getattr(result, name))
+        except AttributeError:
+            raise RuntimeError(f"stabjax.simulate returned no field {name!r} (see docs/DESIGN.md)") from None
+        out[name] = value.reshape(batch.point_block, batch.state_block)[: len(points), : len(states)]
+    return encode_fields(out)
