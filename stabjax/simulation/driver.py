@@ -231,7 +231,7 @@ def simulate(
             f"it, refine the step{stiff_advice}, or certify to tell a numerical floor from a real one",
             stacklevel=2,
         )
-    return SimulationResult(
+    result = SimulationResult(
         settling_time=shaped(metrics.settling_time),
         settling_time_error=settling_time_error,
         settling_time_at_tol=shaped(metrics.settling_time_at_tol),
@@ -260,3 +260,4 @@ def simulate(
         t0=t0,
         method_detail=stepper.detail,
     )
+    return result.with_registered_fields(x0)

@@ -21,7 +21,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from .. import settling
+from .. import schema, settling
 from ..status import Status
 
 #: period ends within tol whose carries are kept as candidates for the first settling
@@ -67,19 +67,8 @@ def choose_first_settling(candidates, sizes, count, levels, floor):
     return jax.tree.map(lambda slots: slots[pick], candidates), sizes[pick], jnp.any(at_rest)
 
 
-class Metrics(NamedTuple):
-    """The metrics of one trajectory (a batch of them after ``vmap``)."""
-
-    settling_time: jnp.ndarray
-    settling_time_error: jnp.ndarray
-    settling_time_at_tol: jnp.ndarray
-    status: jnp.ndarray
-    final_state: jnp.ndarray
-    final_norm: jnp.ndarray
-    max_norm: jnp.ndarray
-    floor: jnp.ndarray
-    reexcited: jnp.ndarray
-    tail_spans_switch: jnp.ndarray
+#: the metrics of one trajectory (a batch of them after ``vmap``): the ``in_batch`` fields of ``stabjax.schema``
+Metrics = NamedTuple("Metrics", [(f.name, jnp.ndarray) for f in schema.batch_fields()])
 
 
 def metrics_from_carry(

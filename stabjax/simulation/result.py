@@ -7,52 +7,21 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .. import settling
+from .. import schema, settling
 from ..options import Settling, start_time_attrs
 from ..status import Status
 
 
-@dataclasses.dataclass(frozen=True)
-class SimulationResult:
-    """Per-trajectory settling metrics and the numerical settings they rest on.
+class _ResultMethods:
+    """The methods of :class:`SimulationResult` (its fields come from ``stabjax.schema``)."""
 
-    Arrays have shape ``batch_shape + (N,)`` (``final_state``: ``batch_shape + (N, n)``),
-    where ``batch_shape`` is the broadcast shape of the law's (and system's) parameters.
-
-    ``settling_time`` is the arrival at the origin, extrapolated within the phase interval of
-    the final descent of the first settling (``simulation.metrics``); ``settling_time_at_tol``
-    the time after which the trajectory stays within tol until t1; ``reexcited`` (int8) marks
-    trajectories that left the tol ball after their first settling, ``tail_spans_switch``
-    (int8) those whose tail could not be extrapolated within one phase interval.
-    """
-
-    settling_time: np.ndarray
-    settling_time_error: np.ndarray
-    settling_time_at_tol: np.ndarray
-    converged: np.ndarray
-    status: np.ndarray
-    final_state: np.ndarray
-    final_norm: np.ndarray
-    max_norm: np.ndarray
-    floor: np.ndarray
-    reexcited: np.ndarray
-    tail_spans_switch: np.ndarray
-    certified: np.ndarray | None
-    settling_time_refined: np.ndarray | None
-    status_refined: np.ndarray | None
-    floor_refined: np.ndarray | None
-    tol: float
-    norm: str
-    norm_weights: np.ndarray
-    dt: np.ndarray
-    method: str
-    t1: np.ndarray
-    dtype: str
-    steps: int
-    steps_per_half_period: int | None
-    batch_shape: tuple
-    t0: float = 0.0  # start time; settling times are durations from it
-    method_detail: str = ""  # what the method does beyond its name (the semi-implicit solver)
+    def __getattr__(self, name):
+        # registered fields (``stabjax.schema.register_field``) live in ``extensions``
+        if name != "extensions" and not name.startswith("__"):
+            extensions = self.__dict__.get("extensions", {})
+            if name in extensions:
+                return extensions[name]
+        raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
 
     def attrs(self) -> dict:
         """The numerical settings, as flat attributes for a labelled results file."""
@@ -84,10 +53,79 @@ class SimulationResult:
         return attrs
 
     def to_dict(self) -> dict:
-        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+        """Every field and setting by name, the registered fields included."""
+        out = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name != "extensions"}
+        return {**out, **self.extensions}
 
     def status_counts(self) -> dict:
         return {s.name.lower(): int(np.sum(self.status == s)) for s in Status}
+
+    def with_registered_fields(self, x0):
+        """This result with the value of every registered field (``stabjax.schema.register_field``).
+
+        Args:
+            x0: the (N, n) initial states it was simulated from.
+
+        Returns:
+            A new result whose ``extensions`` (and attributes) hold them.
+        """
+        registered = schema.registered_fields()
+        if not registered:
+            return self
+        extensions = dict(self.extensions)
+        for f in registered:
+            value = np.asarray(f.value(self, np.asarray(x0)))
+            expected = tuple(self.batch_shape) + (np.shape(x0)[0],)
+            if value.shape != expected:
+                raise ValueError(f"field {f.name}: value(result, x0) has shape {value.shape}, expected {expected}")
+            extensions[f.name] = value.astype(f.dtype)
+        return dataclasses.replace(self, extensions=extensions)
+
+
+_SETTINGS = (
+    ("tol", float),
+    ("norm", str),
+    ("norm_weights", np.ndarray),
+    ("dt", np.ndarray),
+    ("method", str),
+    ("t1", np.ndarray),
+    ("dtype", str),
+    ("steps", int),
+    ("steps_per_half_period", int | None),
+    ("batch_shape", tuple),
+    ("t0", float, dataclasses.field(default=0.0)),  # start time; settling times are durations from it
+    ("method_detail", str, dataclasses.field(default="")),  # what the method does beyond its name
+    ("extensions", dict, dataclasses.field(default_factory=dict)),  # registered fields by name
+)
+
+SimulationResult = dataclasses.make_dataclass(
+    "SimulationResult",
+    [
+        (f.name, np.ndarray) if f.group == "always" else (f.name, np.ndarray | None, dataclasses.field(default=None))
+        for f in schema.builtin_result_fields()
+    ]
+    + list(_SETTINGS),
+    bases=(_ResultMethods,),
+    frozen=True,
+    kw_only=True,
+    namespace={
+        "__doc__": """Per-trajectory settling metrics and the numerical settings they rest on.
+
+    Its per-trajectory fields are those of ``stabjax.schema`` (groups "always" and "certification";
+    certification's are ``None`` when it is off); fields registered there are attributes too (held in
+    ``extensions``). Arrays have shape ``batch_shape + (N,)`` (``final_state``: ``batch_shape + (N, n)``),
+    where ``batch_shape`` is the broadcast shape of the law's (and system's) parameters.
+
+    ``settling_time`` is the arrival at the origin, extrapolated within the phase interval of
+    the final descent of the first settling (``simulation.metrics``); ``settling_time_at_tol``
+    the time after which the trajectory stays within tol until t1; ``reexcited`` (int8) marks
+    trajectories that left the tol ball after their first settling, ``tail_spans_switch``
+    (int8) those whose tail could not be extrapolated within one phase interval. Constructed
+    with keyword arguments only.
+    """
+    },
+)
+SimulationResult.__module__ = __name__  # pickles by name
 
 
 class Trajectory(NamedTuple):
