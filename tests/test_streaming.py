@@ -1,8 +1,6 @@
 """Zarr output that streams: box-shaped chunks, states made by range, exact streamed quantiles,
 and a store equal, variable for variable, to the file the in-memory path writes."""
 
-import functools
-
 import numpy as np
 import pytest
 import xarray as xr
@@ -12,7 +10,8 @@ from test_sweep_spec import write
 
 import stabjax.sweep.store.zarr_output as zarr_output
 from stabjax.sweep import load_spec, open_result, partial_path, plan_sweep, sweep_to_file
-from stabjax.sweep.measures.order_statistics import stream_quantiles
+from stabjax.sweep.measures.base import Context, evaluate
+from stabjax.sweep.measures.quantiles import SettlingTimeQuantiles
 from stabjax.sweep.plan.initial_conditions import slice_grid, uniform_box
 from stabjax.sweep.plan.layout import box_index, flat_boxes
 
@@ -38,8 +37,17 @@ def assert_same_result(a: xr.Dataset, b: xr.Dataset):
     assert strip(a.attrs) == strip(b.attrs)
 
 
-def _blocks(values, size):
-    return (values[i : i + size] for i in range(0, len(values), size))
+def stream_quantiles(values, quantiles, block):
+    """The quantile measure over ``values`` (all converged) read ``block`` at a time."""
+
+    class Spec:
+        pass
+
+    Spec.quantiles = quantiles
+    data = {"converged": np.ones((1, len(values)), np.int8), "settling_time": np.asarray(values)[None]}
+    context = Context(Spec, 1, len(values), ("converged", "settling_time"), {})
+    blocks = lambda names: ({n: data[n][:, i : i + block] for n in names} for i in range(0, len(values), block))  # noqa: E731
+    return evaluate([SettlingTimeQuantiles()], context, blocks)["settling_time_quantile"][0]
 
 
 def test_stream_quantiles_equal_numpy_bit_for_bit(rng):
@@ -51,9 +59,8 @@ def test_stream_quantiles_equal_numpy_bit_for_bit(rng):
         if trial % 4 == 0:
             values = -values
         q = np.concatenate([[0.0, 1.0], rng.uniform(size=3)])
-        blocks = functools.partial(_blocks, values, 97)
-        np.testing.assert_array_equal(stream_quantiles(blocks, n, q), np.quantile(values, q))
-    assert np.all(np.isnan(stream_quantiles(lambda: iter(()), 0, [0.5])))
+        np.testing.assert_array_equal(stream_quantiles(values, q, 97), np.quantile(values, q))
+    assert np.all(np.isnan(stream_quantiles(np.zeros(0), [0.5], 97)))
 
 
 @pytest.mark.parametrize(

@@ -6,33 +6,48 @@ from scipy import stats
 
 from stabjax.norms import dilate, homogeneous_norm
 from stabjax.sweep.measures import basin
+from stabjax.sweep.measures.base import Context, evaluate
+from stabjax.sweep.measures.registry import all_measures
+from stabjax.sweep.measures.statistics import wilson_interval
 from stabjax.sweep.plan.initial_conditions import rays, slice_grid, uniform_homogeneous_ball, unit_directions
 
 
 @pytest.mark.parametrize("k, n", [(0, 10), (3, 10), (10, 10), (37, 441), (440, 441)])
 def test_wilson_interval_matches_scipy(k, n):
-    lower, upper = basin.wilson_interval(k, n)
+    lower, upper = wilson_interval(k, n)
     expected = stats.binomtest(k, n).proportion_ci(confidence_level=0.95, method="wilson")
     assert lower == pytest.approx(expected.low, abs=1e-12)
     assert upper == pytest.approx(expected.high, abs=1e-12)
 
 
-def test_basin_fraction_reduces_trailing_axes():
-    converged = np.zeros((2, 4, 5), bool)
-    converged[0, :2] = True  # 10 of 20
-    fraction, lower, upper = basin.basin_fraction(converged, n_ic_axes=2)
-    np.testing.assert_allclose(fraction, [0.5, 0.0])
+def measures_of(arrays, horizon=1.0, quantiles=(0.5,)):
+    """Every built-in measure that applies, on (points, states) ``arrays`` in one block."""
+
+    class Spec:
+        pass
+
+    Spec.quantiles = quantiles
+    n_points, n_ics = arrays["converged"].shape
+    context = Context(Spec, n_points, n_ics, tuple(arrays), {"settled_by_horizon": np.full(n_points, horizon)})
+    measures = [m for m in all_measures() if m.applies(Spec, tuple(arrays))]
+    return evaluate(measures, context, lambda names: [{n: arrays[n] for n in names}])
+
+
+def test_basin_fraction_counts_every_state():
+    converged = np.zeros((2, 20), np.int8)
+    converged[0, :10] = 1  # 10 of 20
+    found = measures_of({"converged": converged, "settling_time": np.where(converged, 1.0, np.inf)})
+    np.testing.assert_allclose(found["basin_fraction"], [0.5, 0.0])
+    lower, upper = found["basin_fraction_lower"], found["basin_fraction_upper"]
     assert lower[0] < 0.5 < upper[0] and lower[1] == 0.0 and upper[1] > 0
 
 
 def test_settled_by_fraction_and_quantiles():
-    times = np.array([[0.5, 1.5, 2.5, np.inf]])
-    converged = np.isfinite(times)
-    assert basin.settled_by_fraction(times, converged, np.array([2.0]), 1)[0] == pytest.approx(0.5)
-    q = basin.settling_time_quantiles(times, converged, [0.5], 1)
-    assert q[0, 0] == pytest.approx(1.5)
-    none = basin.settling_time_quantiles(np.full((1, 3), np.inf), np.zeros((1, 3), bool), [0.5], 1)
-    assert np.isnan(none[0, 0])
+    times = np.array([[0.5, 1.5, 2.5, np.inf], [np.inf] * 4])
+    found = measures_of({"converged": np.isfinite(times).astype(np.int8), "settling_time": times}, horizon=2.0)
+    assert found["settled_by_horizon_fraction"][0] == pytest.approx(0.5)
+    assert found["settling_time_quantile"][0, 0] == pytest.approx(1.5)
+    assert np.isnan(found["settling_time_quantile"][1, 0])
 
 
 def test_basin_radius_from_grid_and_bisection():
@@ -87,18 +102,20 @@ def test_slice_grid_layout():
 
 def test_quantile_intervals_cover_the_true_quantile_95_percent_of_the_time():
     # exponential samples: the true q-quantile is -log(1-q); 2,000 repetitions of n = 60
-    from stabjax.sweep.measures.basin import settling_time_quantile_intervals
-
     rng = np.random.default_rng(11)
     quantiles = np.array([0.1, 0.5, 0.9])
     truth = -np.log1p(-quantiles)
     samples = rng.exponential(size=(2000, 60))
     converged = rng.uniform(size=samples.shape) < 0.9  # some points did not converge: left out
-    lower, upper = settling_time_quantile_intervals(samples, converged, quantiles, 1)
+    arrays = {"converged": converged.astype(np.int8), "settling_time": samples}
+    found = measures_of(arrays, quantiles=quantiles)
+    lower, upper = found["settling_time_quantile_lower"], found["settling_time_quantile_upper"]
     assert np.all(np.isfinite(lower)) and np.all(np.isfinite(upper))
     coverage = np.mean((lower <= truth) & (truth <= upper), axis=0)
     # order-statistic intervals are conservative: at least 95 % (binomial noise of 2,000 draws: ±1 %)
     assert np.all(coverage >= 0.94) and np.all(coverage <= 0.995), coverage
     # too few points for a 95 % interval of the 0.9-quantile: NaN, not a made-up bound
-    few_lower, few_upper = settling_time_quantile_intervals(samples[:1, :10], np.ones((1, 10), bool), [0.9], 1)
-    assert np.isnan(few_upper[0, 0]) and np.isfinite(few_lower[0, 0])
+    few = measures_of({"converged": np.ones((1, 10), np.int8), "settling_time": samples[:1, :10]}, quantiles=(0.9,))
+    assert np.isnan(few["settling_time_quantile_upper"][0, 0]) and np.isfinite(
+        few["settling_time_quantile_lower"][0, 0]
+    )

@@ -15,7 +15,7 @@ import xarray as xr
 
 from ..laws import LAWS
 from ..status import Status
-from ..sweep.measures.basin import wilson_interval
+from ..sweep.measures.statistics import wilson_interval
 
 #: status codes of ``stabjax.Status`` as written in the ``status`` variable
 SETTLED, NOT_SETTLED, CHATTERING, DIVERGED = (int(status) for status in Status)

@@ -6,18 +6,15 @@
 
 Sub-packages by job: ``spec`` (read and check a spec file), ``plan`` (points, initial
 conditions, chunks, memory), ``sampling`` (refinement, sequential sampling), ``run`` (execute
-chunks here or on Dask), ``measures`` (basin measures, order statistics), ``store`` (partial
+chunks here or on Dask), ``measures`` (the ``Measure`` interface, the measures a sweep writes), ``store`` (partial
 directory, NetCDF, Zarr); ``api`` runs them end to end.
 """
 
 from .api import partial_path, run_sweep, sweep_to_file
-from .measures.basin import (
-    basin_fraction,
-    basin_radius_from_grid,
-    settled_by_fraction,
-    settling_time_quantiles,
-    wilson_interval,
-)
+from .measures.base import Context, Measure, Output
+from .measures.basin import basin_radius_from_grid
+from .measures.registry import register_measure, unregister_measure
+from .measures.statistics import wilson_interval
 from .plan.sweep_plan import plan_sweep
 from .run.execution import execute
 from .spec.checker import SpecError
@@ -27,10 +24,12 @@ from .store.files import OutputExistsError, check_output, is_stabjax_result, is_
 from .store.partial import source_digest
 
 __all__ = [
+    "Context",
+    "Measure",
+    "Output",
     "OutputExistsError",
     "Spec",
     "SpecError",
-    "basin_fraction",
     "basin_radius_from_grid",
     "build_dataset",
     "check_output",
@@ -42,11 +41,11 @@ __all__ = [
     "parse_spec",
     "partial_path",
     "plan_sweep",
+    "register_measure",
     "run_sweep",
-    "settled_by_fraction",
-    "settling_time_quantiles",
     "source_digest",
     "sweep_to_file",
+    "unregister_measure",
     "wilson_interval",
     "write_dataset",
 ]

@@ -1,1 +1,2 @@
-"""Measures over a point's trajectories: basin fraction and radius, settling-time order statistics."""
+"""Per-parameter-point measures on one interface (``base.Measure``), the registry of those a sweep writes
+(``registry``), and the basin-radius brackets of ray sampling (``basin``)."""

@@ -6,12 +6,12 @@ import os
 
 import numpy as np
 
+from ... import schema
 from ..spec.checker import SpecError
-from .fields import CERTIFY_FIELDS, FIELDS
 
 #: bytes per trajectory the in-process runner holds: its result fields (and certification's) as
 #: float64, plus the initial state
-BYTES_PER_TRAJECTORY = 8 * (len(FIELDS) + len(CERTIFY_FIELDS))
+BYTES_PER_TRAJECTORY = 8 * len(schema.chunk_fields(certify=True))
 
 
 def _ic_count(ic) -> tuple[int, str]:

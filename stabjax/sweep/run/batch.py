@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from ... import schema
 from ...laws import LAWS
-from ..plan.fields import dtype_of, encode_fields, simulated_fields
+from ..plan.fields import simulated_fields
 from ..plan.layout import pad_rows
 from ..plan.sweep_plan import SweepPlan
 from ..sampling.strategy import Batch
@@ -24,7 +25,7 @@ def run_batch(plan: SweepPlan, batch: Batch, simulate) -> dict:
         simulate: the simulator (``stabjax.simulate`` or a stand-in with its signature).
 
     Returns:
-        The stored result fields (``plan.fields.encode_fields``), shape (points, states), unpadded.
+        The stored result fields (``stabjax.schema.encode``), shape (points, states), unpadded.
     """
     law_plan = plan.laws[batch.law]
     points = np.arange(batch.points.start, batch.points.stop)
@@ -37,7 +38,7 @@ def run_batch(plan: SweepPlan, batch: Batch, simulate) -> dict:
         parts[float(t0)] = _run_points(plan, batch, points[starts == t0], states, simulate, {"t0": float(t0)})
     out = {}
     for name in next(iter(parts.values())):
-        value = np.empty((len(points), len(states)), dtype=dtype_of(name))
+        value = np.empty((len(points), len(states)), dtype=schema.dtype_of(name))
         for t0, arrays in parts.items():
             value[starts == t0] = arrays[name]
         out[name] = value
@@ -59,4 +60,4 @@ def _run_points(plan, batch, points, states, simulate, extra) -> dict:
         except AttributeError:
             raise RuntimeError(f"stabjax.simulate returned no field {name!r} (see docs/DESIGN.md)") from None
         out[name] = value.reshape(batch.point_block, batch.state_block)[: len(points), : len(states)]
-    return encode_fields(out)
+    return schema.encode(out)

@@ -15,24 +15,15 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..measures import basin
-from ..plan.fields import dtype_of, simulated_fields
+from ... import schema
+from ..measures.statistics import wilson_interval
+from ..plan.fields import simulated_fields
 from ..plan.sweep_plan import SweepPlan
 from .strategy import Batch, SamplingStrategy, Unit, point_chunk
 
-#: the values of a state that a point did not sample
-NOT_SAMPLED = {
-    "status": -1,
-    "status_refined": -1,
-    "certified": -1,
-    "converged": 0,
-    "reexcited": 0,
-    "tail_spans_switch": 0,
-}
-
 
 def halfwidth(successes: int, trials: int) -> float:
-    lower, upper = basin.wilson_interval(successes, trials)
+    lower, upper = wilson_interval(successes, trials)
     return float(upper - lower) / 2
 
 
@@ -55,7 +46,7 @@ def sample_point(plan, law_index: int, point: int) -> Unit:
     count = plan.initial_conditions.count
     batch = spec.sampling_batch
     fields = simulated_fields(plan)
-    out = {f: np.full(count, NOT_SAMPLED.get(f, np.nan), dtype=dtype_of(f)) for f in fields}
+    out = {f: schema.field(f).fill(count) for f in fields}  # a state not sampled: the fill values
     sampled = np.zeros(count, np.int8)
     converged = trials = 0
     for number, start in enumerate(range(0, count, batch)):

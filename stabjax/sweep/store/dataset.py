@@ -8,58 +8,18 @@ import json
 import numpy as np
 import xarray as xr
 
+from ... import schema
 from ..._version import __version__
 from ...laws import LAWS
 from ...laws.base import parameter_long_name as generic_long_name
 from ...options import certification_attrs
-from ...status import STATUS_MEANINGS, Status
-from ..measures import basin
+from ..measures.base import Context, evaluate
+from ..measures.counts import settled_horizon
+from ..measures.registry import measures_for
+from ..plan.fields import fields_of
 from ..run.execution import SweepResult
 from ..spec.names import law_provenance
 from ..spec.sweep_spec import build_system
-
-_VARIABLES = {
-    "settling_time": (
-        "s",
-        "settling time: first arrival at the origin, extrapolated to tolerance 0 within the "
-        "phase interval of the final descent (inf when not settled)",
-    ),
-    "settling_time_error": ("s", "error estimate of the settling time"),
-    "settling_time_at_tol": ("s", "last exit time from the tolerance ball: settled from then until the horizon"),
-    "reexcited": ("1", "left the tolerance ball again after the first settling (1) or not (0)"),
-    "tail_spans_switch": (
-        "1",
-        "the final descent could not be extrapolated within one phase interval (1): "
-        "time placed at the arrival phase or the latest exit, error bar to match",
-    ),
-    "converged": ("1", "settled within tolerance by the horizon"),
-    "status": ("1", "trajectory status"),
-    "max_norm": ("1", "peak settling norm (attribute norm) along the trajectory"),
-    "final_norm": ("1", "settling norm (attribute norm) of x(t1) at the horizon"),
-    "floor": (
-        "1",
-        "chattering floor: peak settling norm over the second half of the last phase interval, or of its "
-        "part after the last switch when t0 is inside one (last 10% of the horizon: autonomous laws)",
-    ),
-    "certified": ("1", "classification and settling time survive halving the step (-1: not checked)"),
-    "settling_time_refined": ("s", "settling time at half the step (NaN: not checked)"),
-    "status_refined": ("1", "trajectory status at half the step (-1: not checked)"),
-    "floor_refined": (
-        "1",
-        "chattering floor at half the step (NaN: not checked): a floor that does not shrink "
-        "at dt/2 is the law's residual, not the step's",
-    ),
-    "sampled": (
-        "1",
-        "this parameter point ran this state (1) or stopped sampling before it (0; its other "
-        "fields then hold status -1, NaN times)",
-    ),
-    "refinement_level": (
-        "1",
-        "refinement level whose simulated cell centre this cell's values come from "
-        "(0: the coarse grid; refine: the effective resolution)",
-    ),
-}
 
 N_SIMULATED_ATTRS = {"units": "1", "long_name": "trajectories simulated at this parameter point (adaptive refinement)"}
 
@@ -77,19 +37,6 @@ def _version(package: str) -> str:
         return importlib.metadata.version(package)
     except importlib.metadata.PackageNotFoundError:
         return "unknown"
-
-
-def _settled_horizon(law_name, values, spec):
-    """Horizon for ``settled_by_horizon_fraction``: the one the law's theorem promises (its class's
-    ``promised_periods``: T for the unicycle, 2T for the slider), else the simulation horizon."""
-    horizon = spec.integration.horizon
-    if "T" in values:
-        promised = LAWS[law_name].promised_horizon(values["T"])
-        if promised is not None:
-            return promised
-        if horizon.periods is not None:
-            return horizon.periods * values["T"], f"{horizon.periods:g} T (the horizon)"
-    return np.full_like(next(iter(values.values())), horizon.t1, dtype=float), "t1 (the horizon)"
 
 
 def parameter_layout(plan):
@@ -111,14 +58,6 @@ def parameter_layout(plan):
     return param_dims, full
 
 
-def trajectory_attrs(name: str) -> dict:
-    units, long_name = _VARIABLES[name]
-    attrs = {"units": units, "long_name": long_name}
-    if name in ("status", "status_refined"):
-        attrs.update(flag_values=np.array([int(s) for s in Status], dtype=np.int8), flag_meanings=STATUS_MEANINGS)
-    return attrs
-
-
 INITIAL_STATE_ATTRS = {"units": "1", "long_name": "initial state x(0)"}
 
 
@@ -130,17 +69,19 @@ def build_dataset(result: SweepResult) -> xr.Dataset:
     data_vars = {}
     for name in result.fields[0]:
         values = full([fields_of_law[name] for fields_of_law in result.fields], ics.shape)
-        data_vars[name] = (param_dims + ics.dims, values, trajectory_attrs(name))
+        data_vars[name] = (param_dims + ics.dims, values, schema.field(name).attrs())
     data_vars["initial_state"] = (ics.dims + ("state",), ics.grid_shaped, INITIAL_STATE_ATTRS)
     data_vars.update(parameter_variables(plan, result.bisection))
     if result.n_simulated is not None:
         data_vars["n_simulated"] = (param_dims, full(result.n_simulated), N_SIMULATED_ATTRS)
     horizon = data_vars["settled_by_horizon"][1]
-    certified = data_vars["certified"][1] if "certified" in data_vars else None
-    sampled = data_vars["sampled"][1] if "sampled" in data_vars else None
-    data_vars.update(
-        measure_variables(plan, data_vars["converged"][1], data_vars["settling_time"][1], certified, horizon, sampled)
+    n_points, n_ics = horizon.size, ics.count
+    trajectories = {name: data_vars[name][1].reshape(n_points, n_ics) for name in result.fields[0]}
+    values = evaluate(  # every initial condition in one block
+        plan_measures(plan), measure_context(plan, horizon), lambda names: [{n: trajectories[n] for n in names}]
     )
+    for measure, output, dims, extra in measure_layout(plan):
+        data_vars[output.name] = (dims, values[output.name].reshape(horizon.shape + extra), measure.attrs(output, plan))
     data_vars.update(worst_over_start_times(plan, data_vars))
     attrs = _global_attrs(plan, result.created, result.device)
     if result.n_simulated is not None:
@@ -189,7 +130,7 @@ def parameter_variables(plan, bisection) -> dict:
     ics = plan.initial_conditions
     param_dims, full = parameter_layout(plan)
     data_vars = dict(_conditions(plan, full, param_dims))
-    horizons = [_settled_horizon(law.name, law.values, spec)[0] for law in plan.laws]
+    horizons = [settled_horizon(law.name, law.values, spec)[0] for law in plan.laws]
     data_vars["settled_by_horizon"] = (
         param_dims,
         full(horizons),
@@ -202,7 +143,8 @@ def parameter_variables(plan, bisection) -> dict:
             full([b[0] for b in bisection], directions),
             {
                 "units": "1",
-                "long_name": "basin radius along the ray: largest homogeneous radius below which every sampled point converges",
+                "long_name": "basin radius along the ray: largest homogeneous radius below which every "
+                "sampled point converges",
                 "bisection_steps": spec.initial_conditions.bisection_steps,
             },
         )
@@ -222,91 +164,27 @@ def parameter_variables(plan, bisection) -> dict:
     return data_vars
 
 
-#: attributes of the derived measures (``measure_variables``)
-MEASURE_ATTRS = {
-    "basin_fraction": {"units": "1", "long_name": "basin fraction: share of initial conditions that converge"},
-    "basin_fraction_lower": {"units": "1", "long_name": "basin fraction, lower end of the 95% Wilson interval"},
-    "basin_fraction_upper": {"units": "1", "long_name": "basin fraction, upper end of the 95% Wilson interval"},
-    "settled_by_horizon_fraction": {"units": "1", "long_name": "share of initial conditions settled by the horizon"},
-    "certified_fraction": {"units": "1", "long_name": "share of checked trajectories certified at dt/2"},
-    "n_sampled": {
-        "units": "1",
-        "long_name": "initial conditions this point ran before its Wilson 95% half-width "
-        "reached measures.basin_halfwidth (or the count ran out)",
-    },
-    "settling_time_quantile": {"units": "s", "long_name": "settling-time quantile over converged initial conditions"},
-    "settling_time_quantile_lower": {
-        "units": "s",
-        "long_name": "settling-time quantile, lower end of its distribution-free "
-        "95% confidence interval (order statistics; NaN: too few converged points)",
-    },
-    "settling_time_quantile_upper": {
-        "units": "s",
-        "long_name": "settling-time quantile, upper end of its distribution-free "
-        "95% confidence interval (order statistics; NaN: too few converged points)",
-    },
-}
-
-#: the measures with a quantile axis
-QUANTILE_MEASURES = ("settling_time_quantile", "settling_time_quantile_lower", "settling_time_quantile_upper")
+def plan_measures(plan) -> tuple:
+    """The measures the sweep of ``plan`` writes (``measures.measures_for``)."""
+    return measures_for(plan.spec, fields_of(plan))
 
 
-def measure_names(plan) -> tuple:
-    names = ["basin_fraction", "basin_fraction_lower", "basin_fraction_upper", "settled_by_horizon_fraction"]
-    if plan.spec.integration.certification is not None:
-        names.append("certified_fraction")
-    if plan.spec.basin_halfwidth:
-        names.append("n_sampled")
-    if len(plan.spec.quantiles):
-        names.extend(QUANTILE_MEASURES)
-    return tuple(names)
+def measure_context(plan, horizon) -> Context:
+    """The measures' context for the parameter points whose ``settled_by_horizon`` is ``horizon``."""
+    horizon = np.asarray(horizon)
+    points = {"settled_by_horizon": horizon.reshape(-1)}
+    return Context(plan.spec, int(horizon.size), plan.initial_conditions.count, fields_of(plan), points)
 
 
-def measure_variables(plan, converged, settling, certified, horizon, sampled=None) -> dict:
-    """The derived measures from per-trajectory arrays (any block of parameter points × every
-    initial condition, initial-condition axes last); ``horizon`` on the same parameter points;
-    ``sampled`` (sequential sampling): which states each point ran."""
+def measure_layout(plan) -> list:
+    """``(measure, output, dims, added shape)`` of every measure output, in order."""
     param_dims, _ = parameter_layout(plan)
-    n_ic = len(plan.initial_conditions.dims)
-    converged = np.asarray(converged).astype(bool)
-    trials = None if sampled is None else np.asarray(sampled).astype(np.int64).sum(axis=tuple(range(-n_ic, 0)))
-    fraction, lower, upper = basin.basin_fraction(converged, n_ic, trials)
-    values = {
-        "basin_fraction": fraction,
-        "basin_fraction_lower": lower,
-        "basin_fraction_upper": upper,
-        "settled_by_horizon_fraction": basin.settled_by_fraction(settling, converged, horizon, n_ic, trials),
-    }
-    if trials is not None:
-        values["n_sampled"] = trials
-    if certified is not None:
-        values["certified_fraction"] = basin.certified_share(certified, n_ic)
-    quantiles = np.asarray(plan.spec.quantiles, float)
-    if len(quantiles):
-        values["settling_time_quantile"] = basin.settling_time_quantiles(settling, converged, quantiles, n_ic)
-        values["settling_time_quantile_lower"], values["settling_time_quantile_upper"] = (
-            basin.settling_time_quantile_intervals(settling, converged, quantiles, n_ic)
-        )
-    return {
-        name: (param_dims + (("quantile",) if name in QUANTILE_MEASURES else ()), value, measure_attrs(plan, name))
-        for name, value in values.items()
-    }
-
-
-def measure_attrs(plan, name: str) -> dict:
-    if name != "settled_by_horizon_fraction":
-        return MEASURE_ATTRS[name]
-    return {**MEASURE_ATTRS[name], "horizon": _horizon_description(plan)}
-
-
-def _horizon_description(plan) -> str:
-    spec = plan.spec
-    descriptions = [_settled_horizon(law.name, law.values, spec)[1] for law in plan.laws]
-    return (
-        "; ".join(f"{law}: {d}" for law, d in zip(spec.laws, descriptions, strict=False))
-        if spec.law_dimension
-        else descriptions[0]
-    )
+    layout = []
+    for measure in plan_measures(plan):
+        sizes = measure.sizes(plan.spec)
+        for output in measure.outputs:
+            layout.append((measure, output, param_dims + output.dims, tuple(sizes[d] for d in output.dims)))
+    return layout
 
 
 def coordinates(plan) -> dict:

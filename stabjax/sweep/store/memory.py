@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..plan.fields import dtype_of, fields_of
+from ... import schema
+from ..plan.fields import fields_of
 from ..plan.sweep_plan import SweepPlan
 from ..run.sink import Sink
 
@@ -15,7 +16,7 @@ class MemorySink(Sink):
     def __init__(self, plan: SweepPlan):
         count = plan.initial_conditions.count
         self.fields = [
-            {name: np.empty((law.n_points, count), dtype=dtype_of(name)) for name in fields_of(plan)}
+            {name: np.empty((law.n_points, count), dtype=schema.dtype_of(name)) for name in fields_of(plan)}
             for law in plan.laws
         ]
 

@@ -5,9 +5,9 @@
 match the sweep's chunks), writes each finished chunk into its region (``runner`` makes every
 chunk a box of the layout), then computes the derived measures block by block, reading back
 the per-trajectory variables: a block of parameter points with all their initial conditions
-when it fits in ``measure_budget`` values, else one point at a time, streaming over its
-initial conditions (exact quantiles by ``order_statistics``). The result is the file the
-in-memory path writes, variable for variable.
+when it fits in ``measure_budget`` values, else one point at a time, its initial conditions in
+as many blocks as the budget needs. The measures (``measures``) run the same code on one block
+or many, so the result is the file the in-memory path writes, variable for variable.
 """
 
 from __future__ import annotations
@@ -15,24 +15,22 @@ from __future__ import annotations
 import numpy as np
 import xarray as xr
 
-from ..measures import basin
-from ..measures.order_statistics import order_statistics, stream_quantiles
-from ..plan.fields import dtype_of, fields_of
+from ... import schema
+from ..measures.base import evaluate
+from ..plan.fields import fields_of
 from ..plan.layout import box_index, box_shape, flat_boxes
 from ..run.sink import Sink
 from .dataset import (
     INITIAL_STATE_ATTRS,
     N_SIMULATED_ATTRS,
-    QUANTILE_MEASURES,
     WORST_OVER_T0,
     _global_attrs,
     coordinates,
-    measure_attrs,
-    measure_names,
-    measure_variables,
+    measure_context,
+    measure_layout,
     parameter_layout,
     parameter_variables,
-    trajectory_attrs,
+    plan_measures,
 )
 
 #: values of one per-trajectory variable that a block of the measure pass may read at once
@@ -73,7 +71,7 @@ class ZarrSink(Sink):
         shape = self.param_shape + self.ic_shape
         chunks = self._zarr_chunks()
         lazy = {
-            name: (dims, da.zeros(shape, dtype=dtype_of(name), chunks=chunks), trajectory_attrs(name))
+            name: (dims, da.zeros(shape, dtype=schema.dtype_of(name), chunks=chunks), schema.field(name).attrs())
             for name in self.fields
         }
         n = ics.n_states
@@ -97,14 +95,12 @@ class ZarrSink(Sink):
                     lazy[name] = (dims_w, da.full(shape_w, np.nan), {"units": units, "long_name": long_name})
         if plan.spec.initial_conditions.refine:
             lazy["n_simulated"] = (self.param_dims, da.zeros(self.param_shape, dtype=np.int64), N_SIMULATED_ATTRS)
-        for name in measure_names(plan):
-            extra = (len(plan.spec.quantiles),) if name in QUANTILE_MEASURES else ()
-            lazy[name] = (
-                self.param_dims + (("quantile",) if extra else ()),
-                da.zeros(self.param_shape, dtype=np.int64)
-                if name == "n_sampled"
-                else da.full(self.param_shape + extra, np.nan),
-                measure_attrs(plan, name),
+        for measure, output, output_dims, extra in measure_layout(plan):
+            fill = np.nan if output.dtype == "float64" else 0
+            lazy[output.name] = (
+                output_dims,
+                da.full(self.param_shape + extra, fill, dtype=output.dtype),
+                measure.attrs(output, plan),
             )
         attrs = _global_attrs(plan, created, device)
         xr.Dataset(lazy, coords=coordinates(plan), attrs=attrs).to_zarr(
@@ -185,16 +181,15 @@ class ZarrSink(Sink):
             self.group["n_simulated"][...] = full(n_simulated)
             self.group.attrs["n_simulated"] = int(sum(int(np.sum(n)) for n in n_simulated))
         horizon = np.asarray(self.group["settled_by_horizon"][...])
+        measures = plan_measures(plan)
+        layout = measure_layout(plan)
         n_ics = plan.initial_conditions.count
-        points = max(1, self.measure_budget // n_ics)
-        for start, stop in flat_boxes(self.param_shape, points):
+        ic_boxes = [box_index(self.ic_shape, a, b) for a, b in flat_boxes(self.ic_shape, self.measure_budget)]
+        for start, stop in flat_boxes(self.param_shape, max(1, self.measure_budget // n_ics)):
             region = box_index(self.param_shape, start, stop)
-            if n_ics <= self.measure_budget:
-                values = self._measures_in_memory(region, horizon[region])
-            else:
-                values = self._measures_streamed(region, horizon[region])
-            for name, value in values.items():
-                self.group[name][region] = value
+            values = evaluate(measures, measure_context(plan, horizon[region]), self._blocks(region, ic_boxes))
+            for _, output, _, extra in layout:
+                self.group[output.name][region] = values[output.name].reshape(box_shape(region) + extra)
         if "t0" in self.param_dims:
             self._worst_over_start_times()
         zarr.consolidate_metadata(self.path)
@@ -216,64 +211,21 @@ class ZarrSink(Sink):
     def _read(self, name, region):
         return np.asarray(self.group[name][region])
 
-    def _measures_in_memory(self, region, horizon) -> dict:
-        certified = self._read("certified", region) if "certified" in self.fields else None
-        sampled = self._read("sampled", region) if "sampled" in self.fields else None
-        found = measure_variables(
-            self.plan, self._read("converged", region), self._read("settling_time", region), certified, horizon, sampled
-        )
-        return {name: value for name, (_, value, _) in found.items()}
+    def _blocks(self, region, ic_boxes):
+        """``blocks(names)`` for ``evaluate``: the fields of the points of ``region``, (points, states)
+        arrays, one per box of ``ic_boxes``; a single box is read once for every pass."""
+        n_points = int(np.prod(box_shape(region), dtype=np.int64))
+        kept = {}
 
-    def _measures_streamed(self, region, horizon) -> dict:
-        """One parameter point (``region`` selects one), its initial conditions read in boxes."""
-        plan = self.plan
-        n_ics = plan.initial_conditions.count
-        ic_boxes = [box_index(self.ic_shape, a, b) for a, b in flat_boxes(self.ic_shape, self.measure_budget)]
-        horizon = float(np.asarray(horizon).reshape(()))
-        converged = settled = checked = certified = 0
-        trials = 0 if "sampled" in self.fields else n_ics
+        def read(name, box):
+            return self._read(name, region + box).reshape(n_points, -1)
 
-        def valid_times():
+        def blocks(names):
+            if len(ic_boxes) == 1:
+                kept.update({n: read(n, ic_boxes[0]) for n in names if n not in kept})
+                yield {n: kept[n] for n in names}
+                return
             for box in ic_boxes:
-                mask = self._read("converged", region + box).astype(bool)
-                yield self._read("settling_time", region + box)[mask]
+                yield {n: read(n, box) for n in names}
 
-        for box in ic_boxes:
-            mask = self._read("converged", region + box).astype(bool)
-            times = self._read("settling_time", region + box)
-            converged += int(mask.sum())
-            settled += int((mask & (times <= horizon)).sum())
-            if "sampled" in self.fields:
-                trials += int(self._read("sampled", region + box).astype(np.int64).sum())
-            if "certified" in self.fields:
-                flags = self._read("certified", region + box)
-                checked += int((flags >= 0).sum())
-                certified += int((flags == 1).sum())
-        lower, upper = basin.wilson_interval(np.int64(converged), trials)
-        shape = box_shape(region)
-        settled_share = (
-            np.int64(settled) / np.int64(trials) if "sampled" in self.fields else np.float64(settled) / n_ics
-        )
-        values = {
-            "basin_fraction": np.int64(converged) / trials,
-            "basin_fraction_lower": lower,
-            "basin_fraction_upper": upper,
-            "settled_by_horizon_fraction": settled_share,
-        }
-        if "sampled" in self.fields:
-            values["n_sampled"] = np.int64(trials)
-        if "certified" in self.fields:
-            with np.errstate(invalid="ignore", divide="ignore"):
-                values["certified_fraction"] = np.int64(certified) / np.int64(checked)
-        out = {name: np.full(shape, value) for name, value in values.items()}
-        quantiles = np.asarray(plan.spec.quantiles, float)
-        if len(quantiles):
-            out["settling_time_quantile"] = stream_quantiles(valid_times, converged, quantiles).reshape(shape + (-1,))
-            low, high = basin.quantile_interval_ranks(converged, quantiles)
-            ranks = [int(r) for r in np.concatenate([low, high]) if 0 <= r < converged]
-            found = order_statistics(valid_times, ranks) if ranks else {}
-            for name, rank in (("settling_time_quantile_lower", low), ("settling_time_quantile_upper", high)):
-                out[name] = np.array(
-                    [found.get(int(r), np.nan) if 0 <= r < converged else np.nan for r in rank]
-                ).reshape(shape + (-1,))
-        return out
+        return blocks
