@@ -109,6 +109,7 @@ def execute(
         if not owners:
             break
         batch, arrays = executor.next_done()
+        _require_fields(batch, arrays, fields)
         checkpoint.save(batch.name, batch.identity, arrays)
         running = owners.pop(batch.name)
         running.computed = True
@@ -117,6 +118,17 @@ def execute(
     result = SweepResult(plan, sink.kept_fields(), bisection, created, device, strategy.n_simulated())
     sink.finish(result)
     return result
+
+
+def _require_fields(batch, arrays, fields) -> None:
+    """A batch simulated elsewhere holds every field this process expects (registered ones included)."""
+    missing = [name for name in fields if name not in arrays]
+    if missing:
+        raise RuntimeError(
+            f"batch {batch.name} came back without the fields {missing}: a field added with "
+            "stabjax.schema.register_field must be registered in every process that simulates "
+            "(on Dask workers: import the module that registers it there)"
+        )
 
 
 def _bisect(plan, law_plan, sink, executor, checkpoint):
