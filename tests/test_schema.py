@@ -160,7 +160,9 @@ def test_bad_declarations_name_the_parameter(extended):
     with pytest.raises(ValueError, match="group"):
         schema.Field("x", "float64", "1", "x", group="sometimes")
     with pytest.raises(ValueError, match="name"):
-        schema.register_field(schema.Field("status", "int8", "1", "again", value=initial_sup_norm))
+        schema.register_field(schema.Field("status", "int8", "1", "again", fill_value=-1, value=initial_sup_norm))
+    with pytest.raises(ValueError, match="fill_value"):
+        schema.Field("flag", "int8", "1", "an int8 field needs an integer fill value")
     with pytest.raises(ValueError, match="outputs"):
         register_measure(SmallestFailing())
     with pytest.raises(ValueError, match="dims"):
