@@ -194,14 +194,20 @@ class Certification(eqx.Module):
     """Re-run trajectories at dt/2 and report whether status and settling time agree.
 
     Args:
-        sample: None (default): every trajectory; n: a seeded random sample of n of them.
+        sample: None (default): every trajectory; n: a seeded random sample of n initial states,
+            the same states at every parameter point (``certify.certified_states``).
         rtol: the settling times at dt and dt/2 agree within this fraction (or half a coarse step).
         seed: the seed of the sample.
+        population, offset: the call's states are the indices ``offset, offset + 1, …`` of a set
+            of ``population`` states that the sample is drawn from (default None: the call's own
+            states), so that calls on parts of one set check the states one call would.
     """
 
     sample: int | None = eqx.field(default=None, converter=_whole, static=True)
     rtol: float = eqx.field(default=DEFAULT_CERTIFY_RTOL, converter=_number, static=True)
     seed: int = eqx.field(default=DEFAULT_SEED, converter=_whole, static=True)
+    population: int | None = eqx.field(default=None, converter=_whole, static=True)
+    offset: int = eqx.field(default=0, converter=_whole, static=True)
 
     def __check_init__(self):
         if self.sample is not None and not _is_count(self.sample, low=1):
@@ -209,6 +215,16 @@ class Certification(eqx.Module):
         _check_positive("rtol", self.rtol)
         if not _is_count(self.seed, low=0):
             raise ValueError(f"seed must be a whole number >= 0, got {self.seed!r}")
+        if self.population is not None and not _is_count(self.population, low=1):
+            raise ValueError(f"population must be None or a positive number of states, got {self.population!r}")
+        if not _is_count(self.offset, low=0):
+            raise ValueError(f"offset must be a whole number >= 0, got {self.offset!r}")
+
+    def for_states(self, offset: int, population: int) -> Certification:
+        """This certification for a call on the states ``offset, …`` of a set of ``population``."""
+        if self.sample is None:
+            return self
+        return Certification(sample=self.sample, rtol=self.rtol, seed=self.seed, population=population, offset=offset)
 
     @classmethod
     def from_keywords(cls, certify=None, certify_rtol=None, seed=None) -> Certification | None:

@@ -9,8 +9,6 @@ from test_sweep_spec import write
 from stabjax import laws, simulate, systems
 from stabjax.sweep import run_sweep
 
-CERTIFIED = ("certified", "settling_time_refined", "status_refined", "floor_refined", "settling_time_error")
-
 
 def test_the_sample_is_a_function_of_the_index_alone():
     from stabjax.simulation.certify import certified_states
@@ -27,11 +25,14 @@ def test_the_sample_is_a_function_of_the_index_alone():
 def test_a_sweeps_certification_does_not_depend_on_chunk_size(tmp_path):
     small = quiet(run_sweep, write(tmp_path, GRID))  # chunk_size = 7, certify = 8
     other = quiet(run_sweep, write(tmp_path, GRID.replace("chunk_size = 7", "chunk_size = 50"), "b.toml"))
-    for name in CERTIFIED:
+    for name in ("certified", "status_refined"):
         np.testing.assert_array_equal(small[name].values, other[name].values, err_msg=name)
-    checked = small["certified"].values >= 0
+    # another chunk size is another compiled shape: XLA's vector loops may round the last digit apart
+    for name in ("settling_time_refined", "floor_refined", "settling_time_error"):
+        np.testing.assert_allclose(small[name].values, other[name].values, rtol=1e-12, atol=0, err_msg=name)
+    checked = (small["certified"].values >= 0).reshape(2, 25)  # (law, k1, x1, x2): two points of 25 states
     # the same 8 of the 25 states at both parameter points
-    assert checked.shape == (2, 25) and np.all(checked.sum(axis=-1) == 8)
+    assert np.all(checked.sum(axis=-1) == 8)
     np.testing.assert_array_equal(checked[0], checked[1])
 
 

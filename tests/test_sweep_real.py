@@ -94,9 +94,11 @@ def test_real_sweep_matches_direct_simulate(grid_sweep):
     # the sweep's chunks of 7 pad and cut differently from one direct call: the same numbers
     np.testing.assert_array_equal(ds["status"].values.reshape(len(k1), -1), direct.status)
     np.testing.assert_allclose(swept, direct.settling_time, rtol=1e-12)
-    # certify = 8 samples 8 per simulate call, i.e. per chunk: chunks of 7 check every trajectory
-    assert np.all(ds["certified"].values >= 0)
-    np.testing.assert_array_equal(ds["certified"].values.reshape(len(k1), -1), direct_certified(law, x0, tol))
+    # certify = 8: the same 8 of the 25 states at both points, whatever the chunks of 7 hold
+    certified = ds["certified"].values.reshape(len(k1), -1)
+    checked = certified >= 0
+    assert np.all(checked.sum(axis=-1) == 8) and np.all(checked == checked[0])
+    np.testing.assert_array_equal(certified[checked], direct_certified(law, x0, tol)[checked])
 
 
 def direct_certified(law, x0, tol):

@@ -1,7 +1,15 @@
-"""Certification: re-run (all or a sample of) the pairs at dt/2 and compare with the run at dt."""
+"""Certification: re-run (all or a sample of) the pairs at dt/2 and compare with the run at dt.
+
+The sample is one of initial states, the same at every parameter point: ``Certification(sample=K)``
+checks K of the N states (seeded, ``certified_states``); a sweep's chunk passes its states' place
+in the sweep (``Certification.for_states``), so the sample is of the sweep's states, not the chunk's.
+"""
 
 from __future__ import annotations
 
+import functools
+
+import jax
 import numpy as np
 
 #: certification also requires settling-time error estimates within this fraction of the time
@@ -13,14 +21,44 @@ CERTIFY_ERROR_RTOL = 0.1
 STEP_ERROR_FACTOR = 3.0
 
 
-def certification_sample(total: int, certify, seed: int) -> np.ndarray:
-    """The pair indices to re-run: all (``certify=True``) or a seeded sample of ``certify`` of them."""
-    if certify is True:
-        return np.arange(total)
-    if not (isinstance(certify, (int, np.integer)) and not isinstance(certify, bool) and certify >= 1):
-        raise ValueError(f"certify must be True, False or a positive sample size, got {certify!r}")
+@functools.lru_cache(maxsize=8)
+def _sample(population: int, size: int, seed: int) -> np.ndarray:
     rng = np.random.default_rng(seed)
-    return np.sort(rng.choice(total, size=min(int(certify), total), replace=False))
+    return np.sort(rng.choice(population, size=size, replace=False))
+
+
+def certified_states(indices, population: int, size: int, seed: int) -> np.ndarray:
+    """Whether each initial-state index in ``indices`` is in the certification sample (bool array).
+
+    Args:
+        indices: initial-state indices (any shape).
+        population: the number of initial states the sample is drawn from.
+        size: the sample size (all states when ``size >= population``).
+        seed: the seed of the PCG64 stream that draws it.
+
+    Returns:
+        A bool array shaped like ``indices``: ``size`` of the indices ``0 … population - 1``,
+        drawn without replacement, a function of the index alone, so any split of the states
+        into chunks (or workers) checks the same ones. Indices outside the population are not checked.
+    """
+    indices = np.asarray(indices)
+    inside = (indices >= 0) & (indices < population)
+    if size >= population:
+        return inside
+    return inside & np.isin(indices, _sample(int(population), int(size), int(seed)))
+
+
+def certification_states(n_states: int, certification) -> np.ndarray:
+    """The initial states of this call to re-run at every parameter point (bool, ``(n_states,)``).
+
+    Every state, or the sampled ones: this call's states are the indices ``offset …`` of the
+    certification's ``population`` (default: just these ``n_states``).
+    """
+    if certification.sample is None:
+        return np.ones(n_states, bool)
+    population = n_states if certification.population is None else certification.population
+    indices = certification.offset + np.arange(n_states)
+    return certified_states(indices, population, certification.sample, certification.seed)
 
 
 def certify_pairs(run, plan, metrics, certification, pair_param, pair_state, dt_values, n_states):
@@ -46,8 +84,16 @@ def certify_pairs(run, plan, metrics, certification, pair_param, pair_state, dt_
     """
     total = pair_param.size
     rtol = certification.rtol
-    chosen = certification_sample(total, certification.certify, certification.seed)
-    refined = run(plan.refined(), pairs=(pair_param[chosen], pair_state[chosen]), report=None)
+    chosen = np.flatnonzero(certification_states(n_states, certification)[pair_state])
+    if chosen.size == 0:
+        nothing = np.full(total, np.nan)
+        return np.full(total, -1, np.int8), nothing, np.full(total, -1, np.int8), nothing.copy(), nothing.copy()
+    # a share of a larger population varies in count from call to call: run it in power-of-two
+    # blocks, so that a sweep's chunks compile few shapes
+    block = chosen.size if certification.population is None else min(total, 1 << (chosen.size - 1).bit_length())
+    padded = np.resize(chosen, block)
+    refined = run(plan.refined(), pairs=(pair_param[padded], pair_state[padded]), report=None)
+    refined = jax.tree.map(lambda field: np.asarray(field)[: chosen.size], refined)
     coarse_time = np.asarray(metrics.settling_time)[chosen]
     coarse_status = np.asarray(metrics.status)[chosen]
     step = np.broadcast_to(np.asarray(dt_values, dtype=float), (total // n_states,)) if np.ndim(dt_values) else None

@@ -104,7 +104,10 @@ def steps_of(plan: SweepPlan) -> tuple[int, int]:
         padded = min(plan.point_block, law_plan.n_points) * plan.ic_block  # what each compiled call runs
         total += len(chunks) * padded * steps
         if certification is not None:
-            checked = padded if certification.sample is None else min(certification.sample, padded)
+            # a sample of K of the sweep's states, at every point: K/N of each chunk on average
+            count = plan.initial_conditions.count
+            share = 1.0 if certification.sample is None else min(1.0, certification.sample / count)
+            checked = int(np.ceil(share * padded))
             total += len(chunks) * checked * 2 * steps  # the dt/2 re-run has twice the steps
     return longest, total
 

@@ -52,7 +52,11 @@ def _run_points(plan, batch, points, states, simulate, extra) -> dict:
     law = LAWS[law_plan.name](**params)
     x0 = pad_rows(states, batch.state_block)
     system = build_system(spec, law_plan.name)
-    result = simulate(system, law, x0, **plan.simulate_kwargs(**extra))
+    options = plan.simulate_kwargs(**extra)
+    if batch.states is None and options.get("certification") is not None:
+        # a sample is of the sweep's states, by index, not of this batch's (padded) rows
+        options["certification"] = options["certification"].for_states(batch.ics.start, plan.initial_conditions.count)
+    result = simulate(system, law, x0, **options)
     out = {}
     for name in simulated_fields(plan):
         try:
