@@ -185,18 +185,23 @@ def settling_estimate(
     return time_at_tol, settling_time, error, spans_switch
 
 
-def classify(carry: SettlingCarry, time_at_tol, chatter_ratio=0.1, decrease_ratio=0.5):
+def classify(carry: SettlingCarry, time_at_tol, chatter_ratio=0.1, decrease_ratio=0.5, floor_ceiling=jnp.inf):
     """The :class:`Status` of a trajectory, as an int8 array (no exceptions inside jit).
 
     CHATTERING: not settled, the peak over the second half of the final window is not below
-    ``decrease_ratio`` times the peak over its first half, and it is below
-    ``chatter_ratio`` times the trajectory's peak: a small floor that no longer decreases,
-    typically the 2-cycle an explicit scheme leaves near a non-Lipschitz origin. Step
-    refinement (``certify``) tells a numerical floor (shrinks with h) from a real one.
+    ``decrease_ratio`` times the peak over its first half, it is below ``chatter_ratio``
+    times the trajectory's peak, and it is at most ``floor_ceiling`` (the ladder's top ball,
+    1000 tol: a floor near tol): a small floor that no longer decreases, typically the
+    2-cycle an explicit scheme leaves near a non-Lipschitz origin. A state that stops farther
+    out is NOT_SETTLED (held away from the origin, not on a floor near it). Step refinement
+    (``certify``) tells a numerical floor (shrinks with h) from a real one.
     """
     settled = jnp.isfinite(time_at_tol)
-    stalled = (carry.window_second >= decrease_ratio * carry.window_first) & (
-        carry.window_second <= chatter_ratio * carry.max_norm
+    floor = carry.window_second
+    stalled = (
+        (floor >= decrease_ratio * carry.window_first)
+        & (floor <= chatter_ratio * carry.max_norm)
+        & (floor <= floor_ceiling)
     )
     status = jnp.where(
         carry.diverged,

@@ -43,7 +43,7 @@ def test_simulate_under_jit_says_what_to_jit_instead():
 
 
 def test_a_stale_lock_says_how_old_it_is_and_how_to_remove_it(tmp_path):
-    spec = write(tmp_path, GRID)
+    spec = write(tmp_path, GRID.replace("certify = 8", "certify = false"))
     out = tmp_path / "out.nc"
 
     def interrupt(computed):
@@ -100,13 +100,19 @@ def test_ctrl_c_while_the_cluster_starts_exits_130_in_one_line(tmp_path):
 
 def test_ctrl_c_during_shutdown_after_a_complete_write_exits_0(tmp_path, monkeypatch):
     distributed = pytest.importorskip("distributed")
-    import stabjax.sweep.distributed as executor
+    import stabjax.sweep.run.distributed as executor
 
     class ClusterInterruptedOnClose:
         def close(self):
             raise KeyboardInterrupt
 
-    client = distributed.Client(processes=False, n_workers=1, threads_per_worker=1, dashboard_address=None)
+    client = distributed.Client(
+        processes=False,
+        n_workers=1,
+        threads_per_worker=1,
+        dashboard_address=None,
+        scheduler_kwargs={"dashboard_address": ":0"},
+    )
     monkeypatch.setattr(executor, "connect", lambda scheduler=None, workers=None: (client, ClusterInterruptedOnClose()))
     spec = write(tmp_path, GRID.replace("certify = 8", "certify = false"))
     out = tmp_path / "o.nc"

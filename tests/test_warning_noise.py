@@ -11,15 +11,14 @@ from test_sweep_spec import write
 
 from stabjax import Status, laws, simulate, systems
 from stabjax import settling as settling_module
-from stabjax.ladder import LEVELS, init_carry, levels_for
 
 TOL = 1e-4
 
 
 def _stuck(floor, max_norm):
     """A carry whose final window sits at ``floor`` (not decreasing) after a peak ``max_norm``."""
-    levels = levels_for(jnp.asarray(TOL))
-    carry = init_carry(jnp.asarray(max_norm), levels)
+    levels = settling_module.levels_for(jnp.asarray(TOL))
+    carry = settling_module.init_carry(jnp.asarray(max_norm), levels)
     carry = carry._replace(window_first=jnp.asarray(floor), window_second=jnp.asarray(floor))
     return carry, levels
 
@@ -34,7 +33,7 @@ def _stuck(floor, max_norm):
 )
 def test_chattering_only_on_a_floor_near_tol(floor, max_norm, expected):
     carry, levels = _stuck(floor, max_norm)
-    assert LEVELS == len(levels)
+    assert settling_module.LEVELS == len(levels)
     status = settling_module.classify(carry, jnp.inf, floor_ceiling=levels[-1])
     assert int(status) == expected
 
@@ -106,5 +105,13 @@ def test_quiet_silences_the_workers_and_the_dashboard_says_nothing(tmp_path):
     run = _stabjax("sweep", str(write(tmp_path, GRID)), "-o", str(tmp_path / "w.zarr"), "--workers", "1", "-q")
     assert run.returncode == 0, run.stderr
     assert run.stderr == "", run.stderr
-    loud = _stabjax("sweep", str(write(tmp_path, GRID)), "-o", str(tmp_path / "x.zarr"), "--workers", "1")
+    import socket
+
+    with socket.socket() as taken:  # 8787, distributed's default HTTP port, held by "another cluster"
+        try:
+            taken.bind(("", 8787))
+            taken.listen()
+        except OSError:
+            pass  # someone else holds it: the same case
+        loud = _stabjax("sweep", str(write(tmp_path, GRID)), "-o", str(tmp_path / "x.zarr"), "--workers", "1")
     assert "8787" not in loud.stderr and "already in use" not in loud.stderr, loud.stderr

@@ -7,11 +7,13 @@ documented (``stabjax.config.configure_defaults``: float64, one CPU device per c
 """
 
 import importlib
+import warnings
 
 import click
 
 from .._version import __version__
 from ..config import configure_defaults
+from ._errors import show_warning_line
 
 #: command name -> module of this package defining ``command``
 COMMANDS = {
@@ -27,6 +29,7 @@ COMMANDS = {
 def main():
     """Batch simulation and gain sweeps of small-time stabilizing feedback laws."""
     configure_defaults()  # float64 and one CPU device per core, before any command builds an array
+    warnings.showwarning = show_warning_line
 
 
 def _register():

@@ -6,7 +6,8 @@ import click
 
 
 def translate_errors(function):
-    """Decorator for CLI commands: ``ValueError``, ``KeyError``, ``OSError``, a missing optional extra → ``click.UsageError`` (exit 2)."""
+    """Decorator for CLI commands: ``ValueError``, ``KeyError``, ``OSError``, a missing optional
+    extra → ``click.UsageError`` (exit 2)."""
 
     @functools.wraps(function)
     def wrapper(*args, **kwargs):
@@ -26,3 +27,18 @@ def translate_errors(function):
             raise click.UsageError(f"{where}: {error.strerror or error}") from None
 
     return wrapper
+
+
+def show_warning_line(message, category, filename, lineno, file=None, line=None):
+    """``warnings.showwarning`` for the command line: ``Warning: message``, one line, no source.
+
+    The file and line of a library warning name stabjax internals, which mean nothing to the
+    user of a command (the spec file and the option are in the message).
+    """
+    import sys
+
+    stream = sys.stderr if file is None else file
+    try:
+        stream.write(f"Warning: {message}\n")
+    except OSError:  # stderr closed: the warning is lost, the command goes on
+        pass

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import signal
 import sys
 import warnings
 from pathlib import Path
@@ -27,6 +28,57 @@ def _check_output_folder(output: Path) -> None:
         raise click.BadParameter(
             f"{output}: cannot write in {folder} ({error.strerror or error})", param_hint="-o/--output"
         ) from None
+
+
+def _start_cluster(connect, scheduler, workers):
+    """``connect(...)``, where Ctrl-C closes what started and exits 130 with one line.
+
+    A terminal's Ctrl-C reaches the whole process group. The local workers are spawned while
+    SIGINT is ignored, so they inherit that (without it each would print a ``KeyboardInterrupt``
+    traceback, and distributed turns the interrupted start into an ``AssertionError``); from
+    then on a Ctrl-C is noted here and acted on once the start has finished or failed. The
+    start runs in a thread because only the main thread may set signal handlers.
+    """
+    import multiprocessing
+    import threading
+
+    outcome, interrupted = {}, []
+
+    def start():
+        try:
+            outcome["started"] = connect(scheduler=scheduler, workers=workers)
+        except BaseException as error:  # raised again below, in the main thread
+            outcome["error"] = error
+
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        thread = threading.Thread(target=start, name="stabjax-cluster-start", daemon=True)
+        thread.start()
+        while thread.is_alive() and workers and len(multiprocessing.active_children()) < workers:
+            thread.join(0.02)  # until every worker process exists (spawned ignoring SIGINT)
+        signal.signal(signal.SIGINT, lambda *_: interrupted.append(True))
+        while thread.is_alive():
+            thread.join(0.1)
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    if interrupted:
+        _shut_down(*outcome.get("started", (None, None)))
+        click.echo("interrupted while the Dask cluster started; nothing was computed", err=True)
+        sys.exit(130)
+    if "error" in outcome:
+        raise outcome["error"]
+    return outcome["started"]
+
+
+def _shut_down(client, cluster) -> bool:
+    """Close the client and the cluster it started; ``False`` when Ctrl-C cut that short."""
+    try:
+        for part in (client, cluster):
+            if part is not None:
+                part.close()
+    except KeyboardInterrupt:
+        return False
+    return True
 
 
 @click.command(context_settings={"help_option_names": ["-h", "--help"]})
@@ -109,7 +161,7 @@ def command(spec, output, quiet, restart, check, overwrite, workers, scheduler):
     if workers is not None or scheduler is not None:
         from ..sweep.run.distributed import connect
 
-        client, cluster = connect(scheduler=scheduler, workers=workers)
+        client, cluster = _start_cluster(connect, scheduler, workers)
         if not quiet:
             threads = client.nthreads()
             click.echo(
@@ -149,15 +201,17 @@ def command(spec, output, quiet, restart, check, overwrite, workers, scheduler):
     except KeyboardInterrupt:
         if bar is not None:
             bar.close()
+        _shut_down(client, cluster)
         click.echo(
             f"\ninterrupted: finished chunks are kept in {partial}/; run the same command again to resume", err=True
         )
         sys.exit(130)
-    finally:
-        if client is not None:
-            client.close()
-        if cluster is not None:
-            cluster.close()
+    except BaseException:
+        _shut_down(client, cluster)
+        raise
+    if not _shut_down(client, cluster):  # Ctrl-C while the cluster stopped: the output is complete
+        click.echo(f"interrupted while the cluster shut down; {output} is complete", err=True)
+        sys.exit(0)
     if bar is not None:
         bar.close()
     if not quiet:

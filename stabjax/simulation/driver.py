@@ -8,9 +8,9 @@ reference), optionally re-run at dt/2 (``certify``). Nothing per step is stored.
 
 from __future__ import annotations
 
-import warnings
 from typing import Callable
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -21,6 +21,7 @@ from ..options import DEFAULT_CHUNK_SIZE, DEFAULT_DTYPE, DEFAULT_METHOD, Certifi
 from ..status import Status
 from ..systems import ControlSystem
 from ..tolerance import DTYPES, default_tolerance, residual_estimate
+from ..user_warning import warn
 from .batch import simulate_batch
 from .certify import certify_pairs
 from .pairs import batch_shape as parameter_batch_shape
@@ -28,6 +29,16 @@ from .pairs import flatten_params, run_pairs, split_params
 from .plan import plan_steps
 from .reference_batch import reference_batch
 from .result import SimulationResult
+
+
+def refuse_tracers(*inputs) -> None:
+    """``simulate`` under ``jax.jit``/``vmap``/``grad``: a clear ``TypeError`` instead of a tracer error."""
+    if any(isinstance(leaf, jax.core.Tracer) for leaf in jax.tree.leaves(inputs)):
+        raise TypeError(
+            "stabjax.simulate is not traceable: it runs its own compiled chunks and returns numpy arrays, "
+            "so call it outside jax.jit/vmap/grad (batch states in x0 and parameters as batch axes instead); "
+            "to jit a closed loop yourself, jit law(t, x) and system.f(x, u)"
+        )
 
 
 def check_inputs(system, law, x0, dtype):
@@ -67,11 +78,23 @@ def warn_unmet_hypotheses(law) -> None:
     failing = [c for c in report.conditions if c.holds is not None and not np.all(np.asarray(c.holds))]
     if failing:
         names = ", ".join(f"{c.name} ({c.label})" for c in failing)
-        warnings.warn(
+        warn(
             f"{law.name}: outside the hypotheses of {report.theorem}: {names}; the run goes on, "
-            "the theorem's claims need not hold here (law.theory() has both sides)",
-            stacklevel=3,
+            "the theorem's claims need not hold here (law.theory() has both sides)"
         )
+
+
+def warn_chattering(count, floors, tol, method_name, certified) -> None:
+    """The CHATTERING trajectories' warning, with the remedies that apply to this run."""
+    remedies = [f"raise tol above {np.max(floors):.3g}", "refine the step"]
+    if method_name != "semi_implicit_euler":
+        remedies.append("use method='semi_implicit_euler'")
+    if not certified:
+        remedies.append("certify to tell a numerical floor from a real one")
+    warn(
+        f"{count} trajectories stalled on a floor above tol = {tol:.3g} (within 1000 tol, largest "
+        f"{np.max(floors):.3g}): " + ", ".join(remedies[:-1]) + f" or {remedies[-1]}"
+    )
 
 
 def simulate(
@@ -123,9 +146,10 @@ def simulate(
             ``law.settling_weights()``; ``"max"``: |x|_inf) and ``blowup`` (|x|_inf beyond it
             counts as divergence).
         certification: a :class:`stabjax.Certification`, or None (default) for none: re-run at
-            dt/2 (every trajectory, or a seeded sample) and report whether status and settling
-            time agree (relative ``rtol``, or within half a coarse step) and both runs' settling
-            time error estimates are within ``CERTIFY_ERROR_RTOL`` (10 %) of the time.
+            dt/2 (every trajectory, or a seeded sample of initial states, the same at every
+            parameter point and drawn by state index: ``certify.certified_states``) and report
+            whether status and settling time agree (relative ``rtol``, or within half a coarse
+            step) and both runs' settling time error estimates are within ``CERTIFY_ERROR_RTOL`` (10 %) of the time.
         dtype: ``"float64"`` or ``"float32"``.
         chunk_size: trajectories per compiled call; memory is bounded by it, independent of
             the number of steps.
@@ -150,6 +174,7 @@ def simulate(
     step = resolve(Step, step, dt=dt, steps_per_half_period=steps_per_half_period, steps=steps)
     settling = resolve(Settling, settling, tol=tol, norm=norm, blowup=blowup)
     certification = resolve(Certification, certification, certify=certify, certify_rtol=certify_rtol, seed=seed)
+    refuse_tracers(system, law, x0)
     stepper = registry.resolve_method(method).for_system(system)
     method_name = stepper.method_name
     norm = settling.norm
@@ -167,10 +192,9 @@ def simulate(
     residual = residual_estimate(law, dt_values, norm)
     tol = default_tolerance(law, dt_values, dtype, norm) if settling.tol is None else settling.tol
     if stepper.fixed_step and tol < residual:
-        warnings.warn(
+        warn(
             f"tol = {tol:.3g} is below the a priori residual (h^(r_i/-κ) per coordinate) = {residual:.3g} that "
-            f"{method_name} leaves near the origin at this step: trajectories may never settle numerically",
-            stacklevel=2,
+            f"{method_name} leaves near the origin at this step: trajectories may never settle numerically"
         )
 
     params = (system, law)
@@ -224,12 +248,12 @@ def simulate(
     status = shaped(metrics.status)
     counts = np.bincount(status.ravel(), minlength=len(Status))
     if stepper.fixed_step and counts[Status.CHATTERING]:
-        stiff_advice = "" if method_name == "semi_implicit_euler" else ", use method='semi_implicit_euler'"
-        warnings.warn(
-            f"{counts[Status.CHATTERING]} trajectories stalled on a floor above tol = {tol:.3g} "
-            f"(largest floor {np.max(shaped(metrics.floor)[status == Status.CHATTERING]):.3g}): raise tol above "
-            f"it, refine the step{stiff_advice}, or certify to tell a numerical floor from a real one",
-            stacklevel=2,
+        warn_chattering(
+            counts[Status.CHATTERING],
+            shaped(metrics.floor)[status == Status.CHATTERING],
+            tol,
+            method_name,
+            certification is not None,
         )
     result = SimulationResult(
         settling_time=shaped(metrics.settling_time),

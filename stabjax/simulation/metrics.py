@@ -110,7 +110,7 @@ def metrics_from_carry(
         tail_exponent=tail_exponent,
     )
     last_at_tol = settling.exit_times(full, levels, step)[settling.TOL_INDEX]
-    status = settling.classify(full, last_at_tol)
+    status = settling.classify(full, last_at_tol, floor_ceiling=levels[-1])
     status = jnp.where(settled_once, jnp.int8(Status.SETTLED), status)
     status = jnp.where(solver_ok, status, jnp.int8(Status.NOT_SETTLED)).astype(jnp.int8)
     converged = status == Status.SETTLED

@@ -7,7 +7,11 @@ saves them in ``OUT.partial/`` and hands them to the sampling strategy and the s
 therefore need stabjax installed but no disk shared with the client. A worker that dies takes
 its running tasks with it and the scheduler reruns them on another worker (tasks are pure
 functions of the spec and the batch), so the result does not depend
-on which worker computed what, nor on how many there were.
+on which worker computed what, nor on how many there were. A batch whose task is lost with its
+worker anyway (a worker without a nanny, killed while the client fetched its result) is
+submitted again under a new key, up to ``RESUBMITS`` times. The warnings a task raised travel
+back with its arrays and are raised again on the client, where the caller's filters (``-q``)
+and format apply.
 
 ``local_cluster(n_workers)`` starts worker processes on this machine with one Dask thread
 each and XLA's CPU thread pool split between them (``cpu_threads_per_worker``).
@@ -16,13 +20,17 @@ each and XLA's CPU thread pool split between them (``cpu_threads_per_worker``).
 from __future__ import annotations
 
 import os
+import warnings
 
+from ...user_warning import warn
 from ..plan.sweep_plan import SweepPlan, plan_sweep
 from ..sampling.strategy import Batch
 from .batch import run_batch
 from .executor import Executor, local_devices
 
 _PLANS: dict = {}  # spec digest -> plan, per worker process
+#: times a batch lost with its worker is submitted again before the sweep fails
+RESUBMITS = 3
 
 
 def _plan_for(spec):
@@ -33,11 +41,25 @@ def _plan_for(spec):
     return _PLANS[digest]
 
 
-def compute_batch(spec, batch: Batch) -> dict:
-    """The task: the arrays of one batch (the same function the in-process executor calls)."""
+def compute_batch(spec, batch: Batch) -> tuple[dict, list]:
+    """The task: ``(the arrays of one batch, the warnings it raised)`` (the arrays the in-process
+    executor computes)."""
     from ...simulation import simulate
 
-    return run_batch(_plan_for(spec), batch, simulate)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        arrays = run_batch(_plan_for(spec), batch, simulate)
+    return arrays, [(str(w.message), w.category) for w in caught]
+
+
+def _lost_with_a_worker(error: BaseException) -> bool:
+    """The task did not fail: its worker (or the connection to it) went away."""
+    from distributed import KilledWorker
+    from distributed.comm import CommClosedError
+
+    return isinstance(error, (KilledWorker, CommClosedError, OSError)) or type(error).__name__.endswith(
+        "CancelledError"
+    )
 
 
 def max_in_flight(client) -> int:
@@ -62,21 +84,33 @@ class DaskExecutor(Executor):
         self.capacity = max_in_flight(client)
         self._prefix = f"stabjax-{plan.spec.digest()[:12]}"
         self._batches = {}
+        self._resubmitted = {}  # batch name -> times submitted again
         self._finished = as_completed()
 
     def submit(self, batch: Batch) -> None:
-        future = self.client.submit(
-            compute_batch, self.plan.spec, batch, key=f"{self._prefix}-{batch.name}", pure=False, retries=2
-        )
+        again = self._resubmitted.get(batch.name, 0)
+        key = f"{self._prefix}-{batch.name}" + (f"-again{again}" if again else "")
+        future = self.client.submit(compute_batch, self.plan.spec, batch, key=key, pure=False, retries=2)
         self._batches[future.key] = batch
         self._finished.add(future)
 
     def next_done(self) -> tuple[Batch, dict]:
-        future = next(self._finished)
-        batch = self._batches.pop(future.key)
-        arrays = future.result()
-        future.release()
-        return batch, arrays
+        while True:
+            future = next(self._finished)
+            batch = self._batches.pop(future.key)
+            try:
+                arrays, raised = future.result()
+            except Exception as error:
+                if not _lost_with_a_worker(error) or self._resubmitted.get(batch.name, 0) >= RESUBMITS:
+                    raise
+                future.release()
+                self._resubmitted[batch.name] = self._resubmitted.get(batch.name, 0) + 1
+                self.submit(batch)
+                continue
+            future.release()
+            for message, category in raised:
+                warn(message, category)
+            return batch, arrays
 
     def description(self) -> str:
         threads = self.client.nthreads()  # worker address -> threads
@@ -99,7 +133,16 @@ def local_cluster(n_workers: int, **options):
     if threads == 1:  # one core per worker: XLA's Eigen thread pool would only oversubscribe it
         flags = f"{flags} --xla_cpu_multi_thread_eigen=false".strip()
     env = {"XLA_FLAGS": flags, "OMP_NUM_THREADS": str(threads)}
-    options = {"processes": True, "threads_per_worker": 1, "dashboard_address": None, "env": env, **options}
+    # no dashboard, and the scheduler's HTTP server (health, metrics) on a free port: by default it
+    # takes 8787 and warns "Port 8787 is already in use" whenever another cluster holds it
+    options = {
+        "processes": True,
+        "threads_per_worker": 1,
+        "dashboard_address": None,
+        "scheduler_kwargs": {"dashboard_address": ":0"},
+        "env": env,
+        **options,
+    }
     return LocalCluster(n_workers=int(n_workers), **options)
 
 

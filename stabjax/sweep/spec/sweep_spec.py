@@ -129,6 +129,10 @@ def load_spec(path) -> Spec:
         text = path.read_text()
     except FileNotFoundError:
         raise SpecError(path, "(file)", "no such file") from None
+    except UnicodeDecodeError as error:  # a binary file given as the spec
+        raise SpecError(
+            path, "(file)", f"not TOML text: not UTF-8 (byte 0x{error.object[error.start]:02x} at offset {error.start})"
+        ) from None
     except OSError as error:
         raise SpecError(path, "(file)", f"cannot be read ({error.strerror})") from None
     try:

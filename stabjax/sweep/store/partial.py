@@ -15,6 +15,7 @@ import hashlib
 import json
 import os
 import socket
+import time
 import warnings
 from pathlib import Path
 
@@ -92,12 +93,7 @@ class PartialDirectory(Checkpoint):
             except FileExistsError:
                 holder = self._holder(lock)
                 if holder is not None and _alive(holder):
-                    raise SpecError(
-                        self.spec.source,
-                        "(output)",
-                        f"a run that another process holds ({holder.get('host')}, pid {holder.get('pid')}): "
-                        f"{self.path} is locked by it; wait for it to finish or write to another output",
-                    ) from None
+                    raise SpecError(self.spec.source, "(output)", locked_message(self.path, lock, holder)) from None
                 lock.unlink(missing_ok=True)  # the lock of a dead process: take it over
                 continue
             with os.fdopen(fd, "w") as handle:
@@ -229,6 +225,22 @@ class PartialDirectory(Checkpoint):
         os.replace(tmp, path)
         self.manifest["chunks"][name] = _file_digest(path)
         _write_json(self.path / MANIFEST, self.manifest)
+
+
+def locked_message(path: Path, lock: Path, holder: dict) -> str:
+    """Who holds ``lock``, since when, and how to tell a live run from a stale lock."""
+    try:
+        age = time.time() - lock.stat().st_mtime
+        since = f", taken {age / 3600:.1f} h ago" if age >= 3600 else f", taken {age / 60:.0f} min ago"
+    except OSError:
+        since = ""
+    host, pid = holder.get("host"), holder.get("pid")
+    where = "on another host" if host != socket.gethostname() else "on this host"
+    return (
+        f"a run that another process holds ({host}, pid {pid}{since}): {path} is locked by it; wait for it to "
+        f"finish or write to another output. If no stabjax sweep runs as pid {pid} on {host} ({where}: the lock "
+        f"of a machine that went away, or a pid now reused by another program), remove {lock} and run again"
+    )
 
 
 def _alive(holder: dict) -> bool:

@@ -12,6 +12,8 @@ or many, so the result is the file the in-memory path writes, variable for varia
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import xarray as xr
 
@@ -192,7 +194,11 @@ class ZarrSink(Sink):
                 self.group[output.name][region] = values[output.name].reshape(box_shape(region) + extra)
         if "t0" in self.param_dims:
             self._worst_over_start_times()
-        zarr.consolidate_metadata(self.path)
+        with warnings.catch_warnings():
+            # zarr 3 says on every consolidation that consolidated metadata is not yet in the v3
+            # spec; the store keeps it (xarray's open_zarr reads it in one go, and warns without it)
+            warnings.filterwarnings("ignore", "Consolidated metadata is currently not part", UserWarning)
+            zarr.consolidate_metadata(self.path)
 
     def _worst_over_start_times(self) -> None:
         axis = self.param_dims.index("t0")
