@@ -127,7 +127,7 @@ def command(
         result = simulate_fn(plant, built, states, method=method, tol=tol, certify=certify, **options)
     status_names = STATUS_NAMES
     names = plant.state_names
-    header = ["#", *(f"{n}(0)" for n in names), *(f"{n}(t1)" for n in names), "|x(t1)|", "status", "settling_time"]
+    header = ["#", *(f"{n}(0)" for n in names), *(f"{n}(t1)" for n in names), "rho_bar(t1)", "status", "settling_time"]
     if certify:
         header.append("certified")
     rows = []
