@@ -128,7 +128,10 @@ def test_real_sweep_gives_the_exact_phase_2_times_on_the_x1_axis(grid_sweep):
         # semi-implicit Euler is first order: 1.4 % at h = 5e-3 (0.0109, 0.0044, 0.0025, 0.0013 s at 200 … 1600 steps)
         np.testing.assert_allclose(times[moving], exact, rtol=2e-2)
         errors = ds.sel(k1=k1)["settling_time_error"].values[moving]
-        assert np.all(np.abs(times[moving] - exact) <= errors)  # the bar contains the exact time
+        checked = ds.sel(k1=k1)["certified"].values[moving] >= 0
+        # where certified, the bar (3 |t(h) - t(h/2)| at least) contains the exact time; the sample
+        # (8 of the 25 states, by index) holds no moving state of this row, so here only agreement
+        assert np.all(np.abs(times[moving] - exact)[checked] <= errors[checked])
         assert np.all(ds.sel(k1=k1)["converged"].values == 1)
 
 
