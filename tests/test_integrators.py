@@ -64,3 +64,44 @@ def test_field_evaluation_counts_and_unknown_method():
         integrators.SemiImplicitEuler(newton_iterations=0)
     with pytest.raises(ValueError, match="method"):
         integrators.resolve_method("leapfrog")
+
+
+def test_every_method_is_a_stepper_with_its_declared_interface():
+    orders = {"euler": 1, "heun": 2, "rk4": 4, "semi_implicit_euler": 1, "reference": 5}
+    for name in integrators.METHOD_NAMES:
+        stepper = integrators.resolve_method(name)
+        assert isinstance(stepper, integrators.AbstractStepper), name
+        assert (stepper.method_name, stepper.order) == (name, orders[name])
+        assert stepper.fixed_step == (name in integrators.FIXED_STEP_METHODS)
+
+
+def test_a_stepper_without_its_interface_cannot_be_built_or_passed():
+    class Nameless(integrators.AbstractStepper):
+        def step(self, field, x, h):
+            return x
+
+        def field_evaluations(self, system):
+            return 0
+
+    with pytest.raises(TypeError, match="method_name"):
+        Nameless()
+
+    class Stepless(integrators.AbstractStepper):
+        method_name = "stepless"
+        order = 1
+
+    with pytest.raises(TypeError, match="step"):
+        Stepless()
+
+    class LooksLikeOne:  # the attribute alone does not make a stepper
+        method_name = "rk4"
+
+    with pytest.raises(ValueError, match="stepper object"):
+        integrators.resolve_method(LooksLikeOne())
+
+
+def test_reference_step_is_one_adaptive_solve():
+    reference = integrators.Reference()
+    final = reference.step(_field, jnp.array([1.0, 0.0]), jnp.asarray(0.5))
+    assert np.allclose(np.asarray(final), [np.cos(0.5), -np.sin(0.5)], rtol=0, atol=1e-9)
+    assert reference.for_system(systems.double_integrator()) is reference

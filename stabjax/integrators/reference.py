@@ -14,6 +14,8 @@ import diffrax
 import equinox as eqx
 import jax.numpy as jnp
 
+from .base import AbstractStepper
+
 DEFAULT_RTOL = 1e-10
 DEFAULT_ATOL = 1e-12
 #: smallest adaptive step, as a fraction of the fixed step h: near the non-Lipschitz origin an
@@ -24,13 +26,17 @@ DTMIN_FRACTION = 1e-3
 DEFAULT_MAX_STEPS = 1_000_000
 #: trajectories per compiled call at most: the reference keeps the whole saved grid per trajectory
 MAX_CHUNK = 256
+#: stages of Tsit5 per internal step (first same as last: six new evaluations per accepted step)
+TSIT5_STAGES = 6
 
 
-class Reference(eqx.Module):
+class Reference(AbstractStepper):
     """diffrax Tsit5 with a PID controller, phase by phase, with its options.
 
     ``simulate(..., method=Reference(rtol=1e-12))``; ``method="reference"`` is
-    ``Reference()`` with the defaults below.
+    ``Reference()`` with the defaults below. As a stepper, :meth:`step` is one adaptive solve
+    over [0, h]; the simulator instead solves each phase interval at once
+    (:meth:`solve_interval`), saving the state on the fixed-step grid.
     """
 
     rtol: float = eqx.field(static=True, default=DEFAULT_RTOL)
@@ -39,7 +45,7 @@ class Reference(eqx.Module):
     max_steps: int = eqx.field(static=True, default=DEFAULT_MAX_STEPS)
 
     method_name = "reference"
-    detail = ""
+    order = 5  # Tsit5's, for smooth fields (the step adapts to meet rtol/atol)
     fixed_step = False
     max_chunk = MAX_CHUNK
 
@@ -51,9 +57,24 @@ class Reference(eqx.Module):
         if not (isinstance(self.max_steps, int) and self.max_steps >= 1):
             raise ValueError(f"Reference: max_steps must be a positive integer, got {self.max_steps!r}")
 
-    def for_system(self, system) -> "Reference":
+    def step(self, field, x, h):
+        """The state after ``h`` of ẋ = ``field(x)`` from ``x``: one adaptive solve over [0, h].
+
+        Args:
+            field: the closed-loop field of the current phase.
+            x: the state, shape (n,).
+            h: the step (the smallest internal step is ``dtmin_fraction`` × h).
+
+        Returns:
+            The state at h, shape (n,) (not finite where the solve failed).
+        """
+        ys, solved = self.solve_interval(field, x, jnp.zeros((), x.dtype), h, 1)
+        return jnp.where(solved, ys[-1], jnp.nan)
+
+    def field_evaluations(self, system) -> int:
+        """Evaluations per internal step (Tsit5); the number of internal steps per step adapts."""
         del system
-        return self
+        return TSIT5_STAGES
 
     def solve_interval(self, field, x_start, t_start, step, n_steps):
         """Solve one phase interval, saving the state at t_start + k·step, k = 1 … n_steps.

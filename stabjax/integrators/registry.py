@@ -39,9 +39,18 @@ def method_class(name: str):
 
 
 def resolve_method(method):
-    """A stepper object: ``method`` itself when it is one, else the default instance of its name."""
+    """A stepper object: ``method`` itself when it is one, else the default instance of its name.
+
+    Args:
+        method: a name in ``METHOD_NAMES`` or an :class:`~stabjax.integrators.AbstractStepper`.
+
+    Returns:
+        The stepper.
+    """
     if isinstance(method, str):
         return method_class(method)()
-    if hasattr(method, "method_name"):
+    from .base import AbstractStepper  # here, not at the top: the table loads without JAX
+
+    if isinstance(method, AbstractStepper):
         return method
     raise ValueError(f"method must be one of {METHOD_NAMES} or a stepper object, got {method!r}")
