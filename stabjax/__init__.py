@@ -15,9 +15,9 @@ from .config import configure
 from .homogeneity import HomogeneityAudit, LawAudit, audit, audit_law
 from .norms import dilate, homogeneous_norm
 from .options import Certification, Horizon, Settling, Step
+from .settling import Status
 from .signed_power import abspow, spow
 from .simulation import SimulationResult, Trajectory, simulate, trajectory
-from .status import Status
 from .theory import TheoryReport, g, g2_bound, h, slider_k4_bound
 
 __all__ = [

@@ -29,7 +29,7 @@ from .norms import NORM_DESCRIPTIONS, NORMS
 DEFAULT_METHOD = "rk4"
 #: the settling norm when none is given: ρ̄ (``defrhobar``) with the law's settling weights
 DEFAULT_NORM = "homogeneous"
-#: the settling tolerance when none is given: None, the rule of ``stabjax.tolerance.default_tolerance``
+#: the settling tolerance when none is given: None, the rule of ``stabjax.settling.default_tolerance``
 DEFAULT_TOL = None
 #: |x|_inf beyond this counts as divergence
 DEFAULT_BLOWUP = 1e6
@@ -158,7 +158,7 @@ class Settling(eqx.Module):
     """When a trajectory has settled, and when it has diverged.
 
     Args:
-        tol: the settling tolerance in the settling norm; None (default): max(``stabjax.tolerance.DEFAULT_TOLS``
+        tol: the settling tolerance in the settling norm; None (default): max(``stabjax.settling.DEFAULT_TOLS``
             for the dtype and norm, 10 × the a priori residual of the step).
         norm: ``"homogeneous"``: ρ̄(x) = Σ|x_i|^{1/r_i} (``defrhobar``) with ``law.settling_weights()``;
             ``"max"``: |x|_inf.

@@ -21,7 +21,7 @@ from collections.abc import Callable
 import equinox as eqx
 import numpy as np
 
-from .status import STATUS_MEANINGS, Status
+from .settling import STATUS_MEANINGS, Status
 
 #: when a field is part of a sweep's chunks: always, with certification on, with sequential sampling
 #: (``measures.basin_halfwidth``), with adaptive refinement (``initial_conditions.refine``)

@@ -60,8 +60,9 @@ def test_lean_ladder_gives_the_step_by_step_exit_times_and_estimates(rng):
         assert np.array_equal(np.asarray(reference.pending), np.asarray(lean.pending))
         exits = np.asarray(settling.exit_times(reference, levels, h))
         assert np.array_equal(exits, np.asarray(settling.exit_times(lean, levels, h)))
+        context = settling.SettlingContext(levels, jnp.asarray(h))
         for a, b in zip(
-            settling.settling_estimate(reference, levels, h), settling.settling_estimate(lean, levels, h), strict=False
+            settling.settling_estimate(reference, context), settling.settling_estimate(lean, context), strict=True
         ):
             assert np.array_equal(np.asarray(a), np.asarray(b))
         assert np.array_equal(

@@ -99,11 +99,17 @@ def reference_settling_time(field, weights, kappa, x0, shrink=1e-3):
     ρ̄ = Σ|x_i|^{1/r_i} has shrunk by ``shrink`` (event), dilate the state back by 1/shrink
     (time scales by shrink^{-κ}), repeat: T = Σ_j shrink^{-κ j} τ_j."""
     r = np.asarray(weights)
-    rho = lambda x: np.sum(np.abs(x) ** (1 / r))
+
+    def rho(x):
+        return np.sum(np.abs(x) ** (1 / r))
+
     x, total, scale = np.asarray(x0, float), 0.0, 1.0
     for _ in range(200):
         target = shrink * rho(x)
-        event = lambda t, y: rho(y) - target
+
+        def event(t, y, target=target):
+            return rho(y) - target
+
         event.terminal, event.direction = True, -1
         sol = solve_ivp(
             lambda t, y: field(y), (0, 1e4), x, method="DOP853", rtol=1e-11, atol=1e-13 * rho(x), events=event
@@ -181,12 +187,14 @@ def test_extrapolation_beyond_the_horizon_is_capped_and_flagged():
     for k in range(1, int(horizon / h) + 1):
         t = k * h
         carry = settling.update_carry(carry, t, jnp.asarray((10.0 - t) ** 5), levels, False, False)
-    time_at_tol, settling_time, error, _ = settling.settling_estimate(carry, levels, jnp.asarray(h), horizon=horizon)
+    time_at_tol, settling_time, error, _ = settling.settling_estimate(
+        carry, settling.SettlingContext(levels, jnp.asarray(h), horizon=horizon)
+    )
     assert float(time_at_tol) == pytest.approx(10 - 10**0.4, abs=h)
     assert float(settling_time) == horizon  # capped
     # where capped, the error estimate says the arrival was not seen (it spans past the horizon)
     assert float(error) > horizon - float(time_at_tol)
-    uncapped = settling.settling_estimate(carry, levels, jnp.asarray(h))[1]
+    uncapped = settling.settling_estimate(carry, settling.SettlingContext(levels, jnp.asarray(h)))[1]
     assert float(uncapped) > horizon
 
 
@@ -235,18 +243,16 @@ def test_the_unicycle_knows_its_tail_exponent_and_the_slider_does_not():
 
 
 def test_a_known_exponent_extrapolates_two_exit_times_exactly():
-    from stabjax.extrapolation import known_exponent_settling_time
-
     arrival, scale, exponent = 3.0, 0.8, 0.35
     levels = 1e-4 * 10.0 ** np.arange(-4, 4)
     times = jnp.asarray(arrival - scale * levels**exponent)
     usable = jnp.asarray([False, False, False, False, True, True, False, False])  # tol and 10 tol only
-    estimate, error, found = known_exponent_settling_time(times, usable, 0.0, exponent)
+    estimate, error, found = settling.known_exponent_settling_time(times, usable, 0.0, exponent)
     assert bool(found)
     assert float(estimate) == pytest.approx(arrival, abs=1e-12)
     # the bar is the spread over p (1 ± 10 %), twice: it covers an exponent 10 % off
-    off, _, _ = known_exponent_settling_time(times, usable, 0.0, 1.1 * exponent)
+    off, _, _ = settling.known_exponent_settling_time(times, usable, 0.0, 1.1 * exponent)
     assert abs(float(off) - arrival) <= float(error)
     assert float(error) < 0.5 * (arrival - float(times[4]))
-    _, _, none = known_exponent_settling_time(times, usable, 0.0, jnp.nan)
+    _, _, none = settling.known_exponent_settling_time(times, usable, 0.0, jnp.nan)
     assert not bool(none)

@@ -9,7 +9,7 @@ import pytest
 import stabjax
 from stabjax import Status, laws, simulate, systems
 from stabjax.laws import UnicycleLaw
-from stabjax.simulation import plan_steps, simulate_batch
+from stabjax.simulation import compile_count, plan_steps
 
 UNICYCLE = dict(T=2.0, nu=0.5, kappa1=-0.5, kappa2=-0.1, l=3.0, k1=10.0, k2=1.0, k3=5.0)
 
@@ -90,12 +90,19 @@ def test_gain_batch_in_one_call_matches_the_exact_times():
 def test_sweeping_T_does_not_recompile():
     system = systems.unicycle_approx()
     x0 = np.array([[0.1, 0.05, -0.05]])
-    before = simulate_batch._cached._cache_size()
+    before = compile_count("simulate_batch")
     for T in ([1.0, 2.0], [3.0, 4.0]):
         law = UnicycleLaw(**{**UNICYCLE, "T": np.array(T)})
         result = simulate(system, law, x0, periods=1, steps_per_half_period=50)
         assert np.allclose(result.dt, np.array(T) / 100)
-    assert simulate_batch._cached._cache_size() - before == 1
+    assert compile_count("simulate_batch") - before == 1
+    # a scalar T is compiled in as a constant: a new value compiles once, a repeated one not again
+    for _ in range(2):
+        simulate(system, UnicycleLaw(**{**UNICYCLE, "T": 5.25}), x0, periods=1, steps_per_half_period=50)
+    assert compile_count("simulate_batch") - before == 2
+    assert compile_count() >= compile_count("simulate_batch")
+    with pytest.raises(ValueError, match="name must be one of"):
+        compile_count("simulate")
 
 
 def test_steps_never_straddle_switching_times():

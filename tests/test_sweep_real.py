@@ -9,8 +9,8 @@ import pytest
 from test_sweep_spec import write
 
 from stabjax import laws, simulate, systems
+from stabjax.settling import default_tolerance
 from stabjax.sweep import run_sweep
-from stabjax.tolerance import default_tolerance
 
 GRID = """
 system = "unicycle"

@@ -11,9 +11,9 @@ import xarray as xr
 from ..integrators.registry import METHOD_NAMES
 from ..laws import default_law
 from ..options import DEFAULT_METHOD
+from ..settling import STATUS_NAMES
 from ..simulation import simulate as simulate_fn
 from ..simulation import trajectory as trajectory_fn
-from ..status import STATUS_NAMES
 from ..systems import resolve_system
 from ._errors import translate_errors
 

@@ -337,7 +337,7 @@ class TwoPhasePeriodicLaw(FeedbackLaw):
         """p in T* − t(ε) ∝ ε^p in the arrival phase, where the law knows it; None (the default) where not.
 
         Used by the settling estimate where the ladder has too few levels for Aitken
-        (``stabjax.extrapolation.known_exponent_settling_time``). A law returns
+        (``stabjax.settling.known_exponent_settling_time``). A law returns
         :meth:`homogeneous_tail_exponent` only where its arrival phase's tail is self-similar: the
         slider's phase 2 is not (measured: 12 of 32 certified with it, 32 of 32 without).
         """

@@ -14,7 +14,7 @@ import numpy as np
 import xarray as xr
 
 from ..laws import LAWS
-from ..status import Status
+from ..settling import Status
 from ..sweep.measures.statistics import wilson_interval
 
 #: status codes of ``stabjax.Status`` as written in the ``status`` variable

@@ -8,7 +8,8 @@
 - ``pairs``: parameter batches, pairs, padded chunks, device sharding;
 - ``certify``: the re-run at dt/2 and the comparison;
 - ``result``: :class:`SimulationResult`, :class:`Trajectory`;
-- ``driver``: :func:`simulate`; ``record``: :func:`trajectory`.
+- ``driver``: :func:`simulate`; ``record``: :func:`trajectory`;
+- ``compiles``: :func:`compile_count`, how many times the compiled batches were compiled.
 
 ``stabjax.simulation.batch.lowered_batch`` is the documented internal entry point to the
 compiled batch (the benchmarks count its instructions).
@@ -16,6 +17,7 @@ compiled batch (the benchmarks count its instructions).
 
 from ..options import DEFAULT_CHUNK_SIZE
 from .batch import lowered_batch, simulate_batch
+from .compiles import compile_count
 from .driver import check_inputs, simulate
 from .plan import StepPlan, plan_steps
 from .record import trajectory
@@ -27,6 +29,7 @@ __all__ = [
     "StepPlan",
     "Trajectory",
     "check_inputs",
+    "compile_count",
     "lowered_batch",
     "plan_steps",
     "simulate",

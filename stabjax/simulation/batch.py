@@ -13,6 +13,8 @@ where they can (``signed_power``); batched parameters (``params``, leaves (B,)) 
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -21,8 +23,18 @@ from .. import settling
 from ..integrators.registry import resolve_method
 from ..norms import settling_norm_of_rows
 from ..options import DEFAULT_METHOD, KEYWORDS, Horizon, Settling, Step, resolve
+from ..settling import LadderCarry, SettlingContext
+from .compiles import count_compilation
 from .fields import phase_fields
-from .metrics import keep_candidate, metrics_from_ladders, no_candidates, window_bounds
+from .metrics import (
+    Candidates,
+    LadderRecords,
+    arrival_phase_of,
+    keep_candidate,
+    metrics_from_ladders,
+    no_candidates,
+    window_bounds,
+)
 from .pairs import split_params
 from .plan import StepPlan, plan_steps
 from .schedule import fixed_steps, run_schedule
@@ -49,6 +61,26 @@ def per_trajectory(fn, params, constants, batch):
     return jax.vmap(lambda p: fn(eqx.combine(p, constants)))(params)
 
 
+class BatchState(NamedTuple):
+    """The loop state of a batched scan; trajectories last.
+
+    Attributes:
+        x: the states as rows, shape (n, B).
+        k: the absolute step counter (``plan.start_step`` at t0), int32.
+        ladder: the settling ladder, leaves (LEVELS, B) or (B,).
+        diverged: whether each trajectory left the finite states or the blow-up bound, (B,).
+        size: the settling norm of ``x`` (a diverged trajectory's is frozen with its state), (B,).
+        candidates: the first-settling candidates kept at period ends within tol.
+    """
+
+    x: jax.Array
+    k: jax.Array
+    ladder: LadderCarry
+    diverged: jax.Array
+    size: jax.Array
+    candidates: Candidates
+
+
 def _rows_step(stepper, system, phase: int, constants):
     """One step of every trajectory on states laid out as rows, shape (n, B).
 
@@ -66,11 +98,25 @@ def _rows_step(stepper, system, phase: int, constants):
 
 @eqx.filter_jit
 def simulate_batch(params, constants, x0, horizon, tol, blowup, plan: StepPlan, stepper, norm: str):
-    """Simulate every pair of a chunk: ``params`` leaves (B,) or ``None``, ``constants`` static, ``x0`` (B, n).
+    """Simulate every (parameter point, initial state) pair of a chunk.
 
-    Returns the :class:`~stabjax.simulation.metrics.Metrics` of each pair, leaves (B, ...).
     Step for step, the results are those of a single-trajectory simulation.
+
+    Args:
+        params: the batched parameters of ``(system, law)``, leaves (B,) (``None`` where constant).
+        constants: the unbatched parameters, static (``pairs.split_params``).
+        x0: the initial states, shape (B, n).
+        horizon: the run's duration (the last step's time from t0 for an autonomous law).
+        tol: the settling tolerance.
+        blowup: |x|_inf beyond this counts as divergence.
+        plan: the static step plan.
+        stepper: a fixed-step :class:`~stabjax.integrators.AbstractStepper`, static.
+        norm: the settling norm's name, static.
+
+    Returns:
+        The :class:`~stabjax.simulation.metrics.Metrics` of each pair, leaves (B, ...).
     """
+    count_compilation("simulate_batch")  # runs when jit traces, i.e. once per compilation
     system, law = eqx.combine(params, constants)  # structure only: leaves (B,) or constants
     dtype = x0.dtype
     batch = x0.shape[0]
@@ -83,37 +129,37 @@ def simulate_batch(params, constants, x0, horizon, tol, blowup, plan: StepPlan, 
     def size(x_rows):
         return settling_norm_of_rows(x_rows, inverse_weights_rows, norm)
 
-    step_functions = tuple(
-        (lambda x, f=_rows_step(stepper, system, phase, constants): f(params, x, steps))
-        for phase in range(len(law.phase_feedbacks()))
-    )
+    def phase_step(phase):
+        rows_step = _rows_step(stepper, system, phase, constants)
+        return lambda x: rows_step(params, x, steps)
 
-    def body(state, phase):
+    step_functions = tuple(phase_step(phase) for phase in range(len(law.phase_feedbacks())))
+
+    def body(state: BatchState, phase):
         # a trajectory whose step leaves the finite states or the blow-up bound is frozen at its
         # last good state; the size the ladder sees is then the frozen state's (carried, not recomputed)
-        x, k, carry, diverged, previous_size, kept = state
-        x_new = step_functions[phase](x)
+        x_new = step_functions[phase](state.x)
         new_size, largest = size(x_new)
-        diverged = diverged | ~jnp.isfinite(largest) | (largest > blowup)
-        x_new = jnp.where(diverged[None, :], x, x_new)
-        new_size = jnp.where(diverged, previous_size, new_size)
-        k = k + 1
+        diverged = state.diverged | ~jnp.isfinite(largest) | (largest > blowup)
+        x_new = jnp.where(diverged[None, :], state.x, x_new)
+        new_size = jnp.where(diverged, state.size, new_size)
+        k = state.k + 1
         carry = settling.update_ladder(
-            carry, k, previous_size, new_size, ladder, (k > first_start) & (k <= second_start), k > second_start
+            state.ladder, k, state.size, new_size, ladder, (k > first_start) & (k <= second_start), k > second_start
         )
-        return (x_new, k, carry, diverged, new_size, kept), None
+        return BatchState(x_new, k, carry, diverged, new_size, state.candidates), None
 
     last_phase = len(step_functions) - 1
 
-    def advance(state, phase, length=plan.steps_per_phase, period_end=True):
+    def advance(state: BatchState, phase, length=plan.steps_per_phase, period_end=True):
         # ``length`` < steps_per_phase: the partial first or last segment of a run from t0 > 0
         state, out = fixed_steps(body, length)(state, phase)
         if plan.periodic:
-            x, k, carry, diverged, size_now, kept = state
-            carry = settling.close_interval(carry, carry.step_above >= k - length, size_now)
-            state = (x, k, carry, diverged, size_now, kept)
+            carry = settling.close_interval(state.ladder, state.ladder.step_above >= state.k - length, state.size)
+            state = state._replace(ladder=carry)
             if phase == last_phase and period_end:  # a period end within tol: a first-settling candidate
-                state = state[:5] + (keep_candidate(state[5], carry, size_now, tol, ~diverged),)
+                kept = keep_candidate(state.candidates, carry, state.size, tol, ~state.diverged)
+                state = state._replace(candidates=kept)
         return state, out
 
     x0_rows = x0.T
@@ -122,52 +168,50 @@ def simulate_batch(params, constants, x0, horizon, tol, blowup, plan: StepPlan, 
     # the step counter k is absolute (k = start_step at t0), so exit times are absolute and the
     # phase intervals [mT/2, (m+1)T/2) of the settling estimate stay where the law switches
     start = jnp.int32(plan.start_step)
-    state = (x0_rows, start, carry0, jnp.zeros(size0.shape, bool), size0, no_candidates(carry0, size0))
-    (x_final_rows, _, carry, diverged, final_size, (candidates, sizes, count)), _ = run_schedule(advance, state, plan)
-    diverged = diverged | ~jnp.isfinite(size0)
+    state = BatchState(
+        x=x0_rows,
+        k=start,
+        ladder=carry0,
+        diverged=jnp.zeros(size0.shape, bool),
+        size=size0,
+        candidates=no_candidates(carry0, size0),
+    )
+    final, _ = run_schedule(advance, state, plan)
 
     def by_trajectory(tree):  # trajectories last -> first: (LEVELS, B) -> (B, LEVELS), (K, LEVELS, B) -> (B, K, LEVELS)
         return jax.tree.map(lambda a: jnp.moveaxis(a, -1, 0), tree)
 
-    interval = steps * plan.steps_per_phase if plan.periodic else None
-    arrival_phase = getattr(law, "arrival_phase", None) if plan.periodic else None
+    records = LadderRecords(
+        ladder=by_trajectory(final.ladder),
+        candidates=Candidates(
+            slots=by_trajectory(final.candidates.slots), sizes=final.candidates.sizes.T, count=final.candidates.count
+        ),
+        diverged=final.diverged | ~jnp.isfinite(size0),
+        final_state=final.x.T,
+        final_size=final.size,
+    )
+    arrival_phase = arrival_phase_of(law, plan)
     # elementwise in the parameters, so the structure's (B,) leaves give it per trajectory
     exponent = law.tail_exponent(norm) if arrival_phase is not None else None
     tail_exponent = None if exponent is None else jnp.broadcast_to(jnp.asarray(exponent, dtype), (batch,))
-
-    def metrics(*args):
-        return metrics_from_ladders(*args, arrival_phase=arrival_phase)
-
-    found = jax.vmap(
-        metrics,
-        in_axes=(
-            0,
-            0,
-            0,
-            0,
-            0,
-            0,
-            0,
-            None,
-            0,
-            0,
-            0 if plan.periodic else None,
-            0 if tail_exponent is not None else None,
-        ),
-    )(
-        by_trajectory(carry),
-        by_trajectory(candidates),
-        sizes.T,
-        count,
-        diverged,
-        x_final_rows.T,
-        final_size,
-        levels,
-        steps,
-        steps * (plan.start_step + plan.total_steps),
-        interval,
-        tail_exponent,
+    context = SettlingContext(
+        levels=levels,
+        step=steps,
+        horizon=steps * (plan.start_step + plan.total_steps),
+        interval=steps * plan.steps_per_phase if plan.periodic else None,
+        tail_exponent=tail_exponent,
+        arrival_phase=arrival_phase,
     )
+    # the ladder is shared, every other array has one row per trajectory
+    context_axes = SettlingContext(
+        levels=None,
+        step=0,
+        horizon=0,
+        interval=None if context.interval is None else 0,
+        tail_exponent=None if tail_exponent is None else 0,
+        arrival_phase=arrival_phase,
+    )
+    found = jax.vmap(metrics_from_ladders, in_axes=(0, context_axes))(records, context)
     if not plan.start_step:
         return found
     origin = steps * plan.start_step  # times from t0

@@ -18,9 +18,8 @@ from ..config import require_x64
 from ..integrators import registry
 from ..laws.base import FeedbackLaw
 from ..options import DEFAULT_CHUNK_SIZE, DEFAULT_DTYPE, DEFAULT_METHOD, Certification, Horizon, Settling, Step, resolve
-from ..status import Status
+from ..settling import DTYPES, Status, default_tolerance, residual_estimate
 from ..systems import ControlSystem
-from ..tolerance import DTYPES, default_tolerance, residual_estimate
 from ..user_warning import warn
 from .batch import simulate_batch
 from .certify import certify_pairs
@@ -140,7 +139,7 @@ def simulate(
             ``"rk4"``, ``"semi_implicit_euler"``, ``"reference"``) or a stepper object
             (``stabjax.integrators.RK4()``, ``Reference(rtol=1e-12)``, …).
         settling: a :class:`stabjax.Settling` (default ``Settling()``): the tolerance ``tol``
-            (None: ``stabjax.tolerance``, float64: 1e-8 in ρ̄, 1e-6 in |x|_inf; float32: 1e-3;
+            (None: ``stabjax.settling.default_tolerance``, float64: 1e-8 in ρ̄, 1e-6 in |x|_inf; float32: 1e-3;
             raised to 10x the a priori residual estimate when that is larger), the ``norm``
             (``"homogeneous"``: ρ̄(x) = Σ|x_i|^{1/r_i} (``defrhobar``) with
             ``law.settling_weights()``; ``"max"``: |x|_inf) and ``blowup`` (|x|_inf beyond it

@@ -22,27 +22,53 @@ import jax
 import jax.numpy as jnp
 
 from .. import schema, settling
-from ..status import Status
+from ..laws import TwoPhasePeriodicLaw
+from ..settling import LadderCarry, SettlingCarry, SettlingContext, Status
 
 #: period ends within tol whose carries are kept as candidates for the first settling
 SETTLING_CANDIDATES = 4
 
 
-def no_candidates(carry, size):
-    """``(slots, norms, count)`` with nothing kept; slots have a leading axis of ``SETTLING_CANDIDATES``."""
+class Candidates(NamedTuple):
+    """The first-settling candidates of a trajectory (or a batch): carries kept at period ends within tol.
+
+    Attributes:
+        slots: a carry (:class:`~stabjax.settling.LadderCarry` or ``SettlingCarry``) whose leaves
+            have a leading axis of ``SETTLING_CANDIDATES`` slots.
+        sizes: the settling norm at each kept period end, shape (SETTLING_CANDIDATES, ...).
+        count: how many slots are filled (int32).
+    """
+
+    slots: LadderCarry | SettlingCarry
+    sizes: jax.Array
+    count: jax.Array
+
+
+def no_candidates(carry, size) -> Candidates:
+    """:class:`Candidates` with nothing kept, slots shaped like ``carry`` and ``size``."""
     slots = jax.tree.map(lambda a: jnp.zeros((SETTLING_CANDIDATES,) + jnp.shape(a), jnp.result_type(a)), carry)
-    return (
-        slots,
-        jnp.zeros((SETTLING_CANDIDATES,) + jnp.shape(size), jnp.result_type(size)),
-        jnp.zeros(jnp.shape(size), jnp.int32),
+    return Candidates(
+        slots=slots,
+        sizes=jnp.zeros((SETTLING_CANDIDATES,) + jnp.shape(size), jnp.result_type(size)),
+        count=jnp.zeros(jnp.shape(size), jnp.int32),
     )
 
 
-def keep_candidate(kept, carry, size, tol, eligible=True):
+def keep_candidate(kept: Candidates, carry, size, tol, eligible=True) -> Candidates:
     """At a period end: where ``size`` is within tol (and ``eligible``), copy ``carry`` into the next free slot.
 
     Works for one trajectory (``size`` a scalar) and for a batch laid out with the
     trajectories last (``size`` (B,), carry leaves (..., B)).
+
+    Args:
+        kept: the candidates so far.
+        carry: the carry at this period end.
+        size: the settling norm at this period end.
+        tol: the settling tolerance.
+        eligible: whether the trajectory may keep a candidate here (e.g. not diverged).
+
+    Returns:
+        The updated :class:`Candidates`.
     """
     slots, sizes, count = kept
     newly = (size <= tol) & (count < SETTLING_CANDIDATES) & eligible
@@ -54,17 +80,35 @@ def keep_candidate(kept, carry, size, tol, eligible=True):
         mask = slot.reshape(slot.shape[:1] + (1,) * (jnp.ndim(now) - jnp.ndim(size)) + slot.shape[1:])
         return jnp.where(mask, now[None], stored)
 
-    return jax.tree.map(put, slots, carry), jnp.where(slot, size, sizes), count + newly.astype(jnp.int32)
+    return Candidates(
+        slots=jax.tree.map(put, slots, carry),
+        sizes=jnp.where(slot, size, sizes),
+        count=count + newly.astype(jnp.int32),
+    )
 
 
-def choose_first_settling(candidates, sizes, count, levels, floor):
+def choose_first_settling(candidates: Candidates, levels, floor):
     """The first candidate at the deepest level or on the floor: ``(carry, its norm, found)`` (module docstring)."""
+    sizes = candidates.sizes
     deepest_level = levels[0]
-    at_rest = (jnp.arange(SETTLING_CANDIDATES) < count) & (
+    at_rest = (jnp.arange(SETTLING_CANDIDATES) < candidates.count) & (
         sizes <= jnp.maximum(deepest_level, settling.FLOOR_MARGIN * floor)
     )
     pick = jnp.argmax(at_rest)
-    return jax.tree.map(lambda slots: slots[pick], candidates), sizes[pick], jnp.any(at_rest)
+    return jax.tree.map(lambda slots: slots[pick], candidates.slots), sizes[pick], jnp.any(at_rest)
+
+
+def arrival_phase_of(law, plan) -> int | None:
+    """The phase in which a periodic law arrives at the origin (``TwoPhasePeriodicLaw.arrival_phase``).
+
+    Args:
+        law: the feedback law (its structure: batched leaves are fine).
+        plan: the step plan.
+
+    Returns:
+        The 0-based phase, or ``None`` for a law run with one phase.
+    """
+    return law.arrival_phase if plan.periodic and isinstance(law, TwoPhasePeriodicLaw) else None
 
 
 #: the metrics of one trajectory (a batch of them after ``vmap``): the ``in_batch`` fields of ``stabjax.schema``
@@ -72,43 +116,38 @@ Metrics = NamedTuple("Metrics", [(f.name, jnp.ndarray) for f in schema.batch_fie
 
 
 def metrics_from_carry(
-    full,
+    full: SettlingCarry,
     x_final,
     final_size,
-    levels,
-    step,
-    horizon,
-    solver_ok=True,
-    first=None,
+    context: SettlingContext,
+    *,
+    first: SettlingCarry | None = None,
     settled_once=False,
-    interval=None,
-    arrival_phase=None,
-    tail_exponent=None,
+    solver_ok=True,
 ) -> Metrics:
     """Settling estimate, status, flags and the metrics of one trajectory (fixed-step and reference paths).
 
-    ``first``: the first-settling :class:`~stabjax.settling.SettlingCarry` (``None``: the full
-    one), used where ``settled_once``. ``interval``: the phase interval length (T/2) of a
-    periodic law, ``None`` for an autonomous one; ``arrival_phase``: the law's phase in which
-    the state arrives at the origin (``TwoPhasePeriodicLaw.arrival_phase``), ``tail_exponent`` its
-    ``tail_exponent()`` (see :func:`~stabjax.settling.settling_estimate`). ``solver_ok = False`` (a reference solve
-    that failed) makes the trajectory NOT_SETTLED.
+    Args:
+        full: the trajectory's carry over the whole run.
+        x_final: its final state, shape (n,).
+        final_size: its settling norm at the end.
+        context: the ladder, step, horizon and the law's phase structure
+            (:class:`~stabjax.settling.SettlingContext`).
+        first: the first-settling carry (``None``: the full one), used where ``settled_once``.
+        settled_once: whether a first settling was found (periodic laws).
+        solver_ok: ``False`` (a reference solve that failed) makes the trajectory NOT_SETTLED.
+
+    Returns:
+        The trajectory's :class:`Metrics`.
     """
+    levels, step = context.levels, context.step
     if first is None:
         first = full
     # the floor is the scheme's, measured over the final window of the whole run
     first = first._replace(window_first=full.window_first, window_second=full.window_second)
     settled_once = jnp.asarray(settled_once) & ~full.diverged
     carry = jax.tree.map(lambda a, b: jnp.where(settled_once, a, b), first, full)
-    first_at_tol, settling_time, error, spans_switch = settling.settling_estimate(
-        carry,
-        levels,
-        step,
-        horizon=horizon,
-        interval=interval,
-        arrival_phase=arrival_phase,
-        tail_exponent=tail_exponent,
-    )
+    first_at_tol, settling_time, error, spans_switch = settling.settling_estimate(carry, context)
     last_at_tol = settling.exit_times(full, levels, step)[settling.TOL_INDEX]
     status = settling.classify(full, last_at_tol, floor_ceiling=levels[-1])
     status = jnp.where(settled_once, jnp.int8(Status.SETTLED), status)
@@ -129,41 +168,40 @@ def metrics_from_carry(
     )
 
 
-def metrics_from_ladders(
-    ladder,
-    candidates,
-    sizes,
-    count,
-    diverged,
-    x_final,
-    final_size,
-    levels,
-    step,
-    horizon,
-    interval,
-    tail_exponent=None,
-    arrival_phase=None,
-) -> Metrics:
+class LadderRecords(NamedTuple):
+    """What a batched scan leaves of one trajectory (a batch of them, trajectories first).
+
+    Attributes:
+        ladder: the lean carry over the whole run.
+        candidates: the first-settling candidates (lean carries).
+        diverged: whether the trajectory left the finite states or the blow-up bound.
+        final_state: the state at the end, shape (n,).
+        final_size: its settling norm.
+    """
+
+    ladder: LadderCarry
+    candidates: Candidates
+    diverged: jax.Array
+    final_state: jax.Array
+    final_size: jax.Array
+
+
+def metrics_from_ladders(records: LadderRecords, context: SettlingContext) -> Metrics:
     """The metrics of one trajectory from the lean ladders a batched scan carries.
 
-    ``candidates``: :class:`~stabjax.settling.LadderCarry` with a leading axis of
-    ``SETTLING_CANDIDATES`` slots, ``sizes`` their norms, ``count`` how many are filled.
+    Args:
+        records: the trajectory's :class:`LadderRecords`.
+        context: the ladder, step, horizon and the law's phase structure.
+
+    Returns:
+        The trajectory's :class:`Metrics`.
     """
-    full = settling.settling_carry(ladder, final_size, levels, step, diverged)
-    chosen, chosen_size, settled_once = choose_first_settling(candidates, sizes, count, levels, full.window_second)
-    first = settling.settling_carry(chosen, chosen_size, levels, step, diverged)
+    levels, step = context.levels, context.step
+    full = settling.settling_carry(records.ladder, records.final_size, levels, step, records.diverged)
+    chosen, chosen_size, settled_once = choose_first_settling(records.candidates, levels, full.window_second)
+    first = settling.settling_carry(chosen, chosen_size, levels, step, records.diverged)
     return metrics_from_carry(
-        full,
-        x_final,
-        final_size,
-        levels,
-        step,
-        horizon,
-        first=first,
-        settled_once=settled_once,
-        interval=interval,
-        arrival_phase=arrival_phase,
-        tail_exponent=tail_exponent,
+        full, records.final_state, records.final_size, context, first=first, settled_once=settled_once
     )
 
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any, NamedTuple
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -19,13 +21,41 @@ def batch_shape(params) -> tuple:
         ) from error
 
 
-def split_params(params, shape, dtype):
+class SplitParams(NamedTuple):
+    """Parameters split for the compiled batch (:func:`split_params`).
+
+    Attributes:
+        batched: the batched leaves, flattened to (P,) (``None`` where ``constants`` holds the leaf).
+        constants: the unbatched leaves as Python numbers (``None`` where ``batched`` holds it).
+        size: P, the number of parameter points.
+    """
+
+    batched: Any
+    constants: Any
+    size: int
+
+
+class FlatParams(NamedTuple):
+    """Every numeric leaf broadcast to the batch shape and flattened (:func:`flatten_params`)."""
+
+    params: Any
+    size: int
+
+
+def split_params(params, shape, dtype) -> SplitParams:
     """Split the parameters into batched leaves, flattened to (P,), and constants.
 
     Unbatched (shape ()) leaves become Python numbers (rounded to ``dtype``), so that jit
     treats them as static: the laws' exponents are then known at trace time and the signed
-    powers specialise (sqrt, multiplies, see ``signed_power``). Returns
-    ``(batched, constants, P)``, two pytrees with ``None`` where the other holds the leaf.
+    powers specialise (sqrt, multiplies, see ``signed_power``).
+
+    Args:
+        params: the pytree ``(system, law)``.
+        shape: the parameters' broadcast batch shape (:func:`batch_shape`).
+        dtype: the float dtype of the run.
+
+    Returns:
+        :class:`SplitParams`: two pytrees with ``None`` where the other holds the leaf, and P.
     """
     batched, constants = eqx.partition(params, lambda leaf: eqx.is_array(leaf) and jnp.ndim(leaf) > 0)
 
@@ -36,11 +66,20 @@ def split_params(params, shape, dtype):
         return array.item()
 
     batched_flat, size = flatten_params(batched, shape, dtype)
-    return batched_flat, jax.tree.map(constant, constants), size
+    return SplitParams(batched_flat, jax.tree.map(constant, constants), size)
 
 
-def flatten_params(params, shape, dtype):
-    """Broadcast every numeric leaf to the batch shape and flatten it to (P,); returns ``(params, P)``."""
+def flatten_params(params, shape, dtype) -> FlatParams:
+    """Broadcast every numeric leaf to the batch shape and flatten it to (P,).
+
+    Args:
+        params: a pytree of parameters.
+        shape: the batch shape to broadcast to.
+        dtype: the float dtype of the run (floating leaves are cast to it).
+
+    Returns:
+        :class:`FlatParams`: the flattened pytree and P.
+    """
     size = int(np.prod(shape, dtype=int))
 
     def flat(leaf):
@@ -49,7 +88,7 @@ def flatten_params(params, shape, dtype):
             array = array.astype(dtype)
         return jnp.broadcast_to(array, shape).reshape(size)
 
-    return jax.tree.map(flat, params), size
+    return FlatParams(jax.tree.map(flat, params), size)
 
 
 def device_sharding():
@@ -66,6 +105,18 @@ def run_pairs(chunk_fn, params_flat, x0, pair_param, pair_state, chunk_size, pro
 
     The last chunk is padded so that every call has the same shape (one compilation), and
     chunks are sharded over the local devices when there are several.
+
+    Args:
+        chunk_fn: ``chunk_fn(params, states)`` -> a pytree of arrays with a leading pair axis.
+        params_flat: the parameter pytree, leaves (P,).
+        x0: the initial states, shape (N, n).
+        pair_param: each pair's parameter point index, shape (pairs,).
+        pair_state: each pair's initial state index, shape (pairs,).
+        chunk_size: pairs per call (rounded to a multiple of the device count).
+        progress: ``progress(done, total)`` after each chunk, or ``None``.
+
+    Returns:
+        ``chunk_fn``'s pytree over all pairs, as numpy arrays.
     """
     sharding, n_devices = device_sharding()
     chunk_size = max(n_devices, (chunk_size // n_devices) * n_devices)
@@ -76,12 +127,12 @@ def run_pairs(chunk_fn, params_flat, x0, pair_param, pair_state, chunk_size, pro
         stop = min(start + chunk_size, total)
         index = np.arange(start, start + chunk_size) % total  # pad with wrapped pairs
         p_idx, s_idx = pair_param[index], pair_state[index]
-        chunk_params = jax.tree.map(lambda leaf: leaf[p_idx], params_flat)
+        chunk_params = jax.tree.map(lambda leaf, rows=p_idx: leaf[rows], params_flat)
         chunk_states = x0[s_idx]
         if sharding is not None:
             chunk_params, chunk_states = jax.device_put((chunk_params, chunk_states), sharding)
         result = chunk_fn(chunk_params, chunk_states)
-        outputs.append(jax.tree.map(lambda a: np.asarray(a)[: stop - start], result))
+        outputs.append(jax.tree.map(lambda a, kept=stop - start: np.asarray(a)[:kept], result))
         if progress is not None:
             progress(stop, total)
     return jax.tree.map(lambda *parts: np.concatenate(parts, 0), *outputs)

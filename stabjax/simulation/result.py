@@ -9,7 +9,7 @@ import numpy as np
 
 from .. import schema, settling
 from ..options import Settling, start_time_attrs
-from ..status import Status
+from ..settling import Status
 
 
 class _ResultMethods:

@@ -14,8 +14,8 @@ import numpy as np
 
 from ...config import configure_defaults
 from ...laws import LAWS
+from ...settling import default_tolerance
 from ...simulation import plan_steps
-from ...tolerance import default_tolerance
 from ..spec.sweep_spec import START_TIME, Spec, SpecError, build_system
 from .initial_conditions import InitialConditions, from_spec
 from .layout import flat_boxes

@@ -35,8 +35,8 @@ from ...options import (
     Settling,
     Step,
 )
+from ...settling import DTYPES
 from ...systems import SYSTEMS, default_system_name, resolve_system, written_for
-from ...tolerance import DTYPES
 from .checker import Checker, SpecError, parse_values
 from .ic_spec import InitialConditionsSpec, parse_initial_conditions
 from .names import law_provenance, resolve_name

@@ -5,8 +5,8 @@ default, or |x|_inf). For each level ε of a geometric ladder
 ε_j = tol · 10^j (j = -BELOW_TOL … LEVELS_ABOVE-1, tol itself at index ``TOL_INDEX``) the
 simulator keeps the last step above ε, so that the *exit time* t(ε), after which the
 trajectory stays in the ε-ball until t1, is interpolated within that step (inf if still
-outside at t1, 0 if never outside). ``stabjax.extrapolation`` takes the exit times to ε → 0,
-``stabjax.settling`` chooses the levels and phase interval it may use.
+outside at t1, 0 if never outside). ``_extrapolation`` takes the exit times to ε → 0,
+``_estimate`` chooses the levels and phase interval it may use.
 """
 
 from __future__ import annotations

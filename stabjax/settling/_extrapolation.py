@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
-from .ladder import LEVEL_RATIO, TOL_INDEX
+from ._ladder import LEVEL_RATIO, TOL_INDEX
 
 #: the error estimate is this times the disagreement of two neighbouring Aitken estimates
 ERROR_SAFETY = 2.0

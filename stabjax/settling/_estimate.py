@@ -1,46 +1,23 @@
 """The settling time of one trajectory from its ladder records, and its status.
 
-The ladder (``stabjax.ladder``) reaches below tol: the classification (settled or not) uses
-tol, but the extrapolation (``stabjax.extrapolation``) uses the lowest consecutive levels that
+The ladder (``_ladder``) reaches below tol: the classification (settled or not) uses
+tol, but the extrapolation (``_extrapolation``) uses the lowest consecutive levels that
 lie well above the residual floor the integrator leaves (``FLOOR_MARGIN`` times the peak norm
 over the final window) and above rounding, and whose exit times are at least ``GAP_STEPS``
 steps apart (a level crossed within a few steps of the next one says more about the step than
 the tail). Deeper levels leave a shorter tail to extrapolate. For the periodic laws only the
 levels exited in the phase interval of the final descent are used (:func:`settling_estimate`).
-The ladder's and the extrapolation's names are re-exported here.
 """
 
 from __future__ import annotations
 
+import equinox as eqx
+import jax
 import jax.numpy as jnp
 
-from .extrapolation import (  # noqa: F401  (re-exported)
-    ERROR_SAFETY,
-    MAX_EXPONENT,
-    MIN_EXPONENT,
-    at_least,
-    decay_exponent,
-    extrapolated_settling_time,
-    known_exponent_settling_time,
-)
-from .ladder import (  # noqa: F401  (re-exported)
-    BELOW_TOL,
-    LEVEL_RATIO,
-    LEVELS,
-    LEVELS_ABOVE,
-    TOL_INDEX,
-    LadderCarry,
-    SettlingCarry,
-    close_interval,
-    exit_times,
-    init_carry,
-    init_ladder,
-    levels_for,
-    settling_carry,
-    update_carry,
-    update_ladder,
-)
-from .status import Status
+from ._extrapolation import at_least, decay_exponent, extrapolated_settling_time, known_exponent_settling_time
+from ._ladder import TOL_INDEX, SettlingCarry, exit_times
+from ._status import Status
 
 #: a level takes part in the extrapolation only if it is this many times above the floor
 FLOOR_MARGIN = 100.0
@@ -86,25 +63,43 @@ def tail_interval_levels(carry: SettlingCarry, usable, h, interval):
     return usable & (index == index[deepest]), index[deepest].astype(jnp.int32)
 
 
-def settling_estimate(
-    carry: SettlingCarry,
-    levels,
-    h,
-    passes=2,
-    horizon=None,
-    interval=None,
-    arrival_phase=None,
-    n_phases=2,
-    tail_exponent=None,
-):
-    """(time at tol, extrapolated settling time, its error estimate, tail spans a switch).
+class SettlingContext(eqx.Module):
+    """What the settling estimate of a trajectory needs besides its carry.
 
-    Periodic laws (``interval``: the length T/2 of their phase intervals; ``None`` for
-    autonomous laws) arrive at the origin in their ``arrival_phase`` (phase 2 of the paper's
-    laws: phase 1 steers the underactuated part and leaves x1 to phase 2). The extrapolation
-    uses only the levels exited within the interval of the final descent
-    (:func:`tail_interval_levels`). The time is not extrapolated across a switch; instead
-    the flag is set and:
+    Under ``vmap`` the array fields may carry a batch axis (``in_axes`` is then a
+    ``SettlingContext`` of axes, ``None`` for the shared ones, e.g. ``levels``).
+
+    Attributes:
+        levels: the ladder ``levels_for(tol)``, shape (LEVELS,).
+        step: the fixed step h.
+        horizon: the end of the run, measured like the exit times; a settling time beyond it is
+            capped there with the excess added to its error (``None``: no cap).
+        interval: the length T/2 of a periodic law's phase intervals (``None``: autonomous law,
+            one phase).
+        tail_exponent: the law's known tail exponent p (``TwoPhasePeriodicLaw.tail_exponent``;
+            ``None``: not known, NaN for a trajectory: not known there).
+        arrival_phase: the (0-based) phase in which a periodic law arrives at the origin
+            (``TwoPhasePeriodicLaw.arrival_phase``; ``None``: not declared). Static.
+        n_phases: phases per period. Static.
+    """
+
+    levels: jax.Array
+    step: jax.Array
+    horizon: jax.Array | None = None
+    interval: jax.Array | None = None
+    tail_exponent: jax.Array | None = None
+    arrival_phase: int | None = eqx.field(static=True, default=None)
+    n_phases: int = eqx.field(static=True, default=2)
+
+
+def settling_estimate(carry: SettlingCarry, context: SettlingContext, passes: int = 2):
+    """The settling time of one trajectory, extrapolated from its ladder records.
+
+    Periodic laws (``context.interval`` set) arrive at the origin in their ``arrival_phase``
+    (phase 2 of the paper's laws: phase 1 steers the underactuated part and leaves x1 to
+    phase 2). The extrapolation uses only the levels exited within the interval of the final
+    descent (:func:`tail_interval_levels`). The time is not extrapolated across a switch;
+    instead the flag is set and:
 
     - the final descent ended in another phase (the remaining coordinates contribute less
       than the deepest usable level, so their arrival leaves no trace on the ladder): the
@@ -113,13 +108,24 @@ def settling_estimate(
     - a single level was exited in the tail's interval: that exit, its error the time the
       tail has spent in the interval.
 
-    ``tail_exponent`` (periodic laws that know it: ``tail_exponent()``) replaces those fallbacks
-    where there is no window of agreeing Aitken estimates, the deepest pair of levels above
-    ``KNOWN_FLOOR_MARGIN`` × floor lies in the arrival phase, and the floor is at least a decade
-    below tol: a floor nearer tol may be a residual that is not at the origin (the unicycle below
-    the theorem's k3 bound ends phase 1 with x3 ≈ 9e-3, ρ̄ = 0.97 tol), whose x1 arrival must not
-    pass for the state's.
+    ``context.tail_exponent`` replaces those fallbacks where there is no window of agreeing
+    Aitken estimates, the deepest pair of levels above ``KNOWN_FLOOR_MARGIN`` × floor lies in
+    the arrival phase, and the floor is at least a decade below tol: a floor nearer tol may be
+    a residual that is not at the origin (the unicycle below the theorem's k3 bound ends phase
+    1 with x3 ≈ 9e-3, ρ̄ = 0.97 tol), whose x1 arrival must not pass for the state's.
+
+    Args:
+        carry: the trajectory's :class:`SettlingCarry`.
+        context: the ladder, step, horizon and the law's phase structure.
+        passes: interpolation passes within the crossing step; after the first, the norm is
+            interpolated as n^p with the measured decay exponent p.
+
+    Returns:
+        ``(time at tol, settling time, its error estimate, tail spans a switch)``.
     """
+    levels, h, horizon = context.levels, context.step, context.horizon
+    interval, arrival_phase, n_phases = context.interval, context.arrival_phase, context.n_phases
+    tail_exponent = context.tail_exponent
     times = exit_times(carry, levels, h)
     time_at_tol = times[TOL_INDEX]
     usable, tail_index = tail_interval_levels(carry, usable_levels(carry, levels) & jnp.isfinite(times), h, interval)

@@ -11,8 +11,7 @@ import numpy as np
 
 #: default settling tolerance by dtype and norm. In ρ̄ it is lower than in |x|_inf: ρ̄ raises
 #: the coordinates of weight r < 1 to 1/r > 1, so the same number is a larger ball (for di_g1 at
-#: κ = -0.25 a ρ̄ tolerance of 1e-6 allows |x2| ≤ 3e-5, and the spiral's staircase ladder then gave
-#: settling times 1.3 % off the DOP853 reference; at 1e-8 they are within 0.1 %).
+#: κ = -0.25 a ρ̄ tolerance of 1e-6 allows |x2| ≤ 3e-5; the measured effect: docs/numerics.md).
 #: The homogeneous norm is the default norm because an explicit scheme's residual is
 #: c_i h^{r_i/(-κ)} in coordinate i (READING.md), i.e. about h^{1/(-κ)} in ρ̄ for every
 #: coordinate: one tolerance sits above all of them, whereas in the max-norm the coordinates
