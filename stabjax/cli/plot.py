@@ -6,6 +6,7 @@ import os
 
 import click
 
+from ..output_files import check_output, is_stabjax_figure
 from ._errors import translate_errors
 
 
@@ -35,8 +36,11 @@ def open_dataset(path):
 @click.option("-y", "y", default=None, help="Quantity on the y axis (basin and fraction).")
 @click.option("-o", "--output", required=True, type=click.Path(dir_okay=False), help="Output file: .png, .pdf or .svg.")
 @click.option("--dpi", default=150, show_default=True, type=click.IntRange(30, 1200))
+@click.option(
+    "--overwrite", is_flag=True, help="Replace the output file if it exists and stabjax wrote it (never another file)."
+)
 @translate_errors
-def command(result, kind, selection, x, y, output, dpi):
+def command(result, kind, selection, x, y, output, dpi, overwrite):
     """Draw the sweep result RESULT (NetCDF or Zarr) into a PNG, PDF or SVG file."""
     from .. import plots
     from ..plots._data import parse_selection
@@ -44,6 +48,8 @@ def command(result, kind, selection, x, y, output, dpi):
     if os.path.splitext(output)[1].lower() not in plots._style.FORMATS:
         raise click.BadParameter("extension must be .png, .pdf or .svg", param_hint="-o/--output")
     sel = parse_selection(selection)
+    replace = "stabjax" if overwrite else "never"
+    check_output(output, overwrite, is_stabjax_figure, "figure")  # before any work
     ds = open_dataset(result)
     kind = kind or plots.choose_kind(ds)
     options = {}
@@ -54,5 +60,5 @@ def command(result, kind, selection, x, y, output, dpi):
     else:
         options.update(x=x, y=y)
     fig = plots.plot(ds, kind, sel=sel, **options)
-    plots.save_figure(fig, output, dpi=dpi)
+    plots.save_figure(fig, output, dpi=dpi, replace=replace)
     click.echo(f"{kind} plot of {result} -> {output}")

@@ -8,9 +8,11 @@ import click
 import numpy as np
 import xarray as xr
 
+from .._version import __version__
 from ..integrators.registry import METHOD_NAMES
 from ..laws import default_law
 from ..options import DEFAULT_METHOD
+from ..output_files import check_output, is_stabjax_dataset, write_netcdf
 from ..settling import STATUS_NAMES
 from ..simulation import simulate as simulate_fn
 from ..simulation import trajectory as trajectory_fn
@@ -76,6 +78,11 @@ def _parse_state(text, n):
     help="Also write the trajectories (states, controls) to this NetCDF file.",
 )
 @click.option("--save-every", type=int, default=1, show_default=True, help="Trajectory: keep every k-th step.")
+@click.option(
+    "--overwrite",
+    is_flag=True,
+    help="Replace the --trajectory file if it exists and stabjax wrote it (never another file).",
+)
 @translate_errors
 def command(
     law,
@@ -92,6 +99,7 @@ def command(
     certify,
     trajectory_path,
     save_every,
+    overwrite,
 ):
     """Simulate LAW from the initial states given with --x0 and print a table.
 
@@ -105,6 +113,7 @@ def command(
         raise click.BadParameter(f"a positive whole number of steps, got {save_every}", param_hint="--save-every")
     if trajectory_path:
         _check_writable(trajectory_path)
+        check_output(trajectory_path, overwrite, is_stabjax_dataset, "trajectory file")
     built = default_law(law, **dict(_parse_param(p) for p in params))
     try:
         plant = resolve_system(built, system)
@@ -156,7 +165,7 @@ def command(
         if method == "reference":
             raise click.UsageError("--trajectory needs a fixed-step method")
         traj = trajectory_fn(plant, built, states, method=method, save_every=save_every, **options)
-        _write_trajectory(traj, plant, built, trajectory_path)
+        _write_trajectory(traj, plant, built, trajectory_path, overwrite)
         click.echo(f"wrote {trajectory_path}")
 
 
@@ -172,7 +181,7 @@ def _check_writable(path):
         )
 
 
-def _write_trajectory(traj, plant, law, path):
+def _write_trajectory(traj, plant, law, path, overwrite):
     dataset = xr.Dataset(
         {
             "x": (("trajectory", "time", "state"), traj.x, {"long_name": "state", "units": "1"}),
@@ -190,6 +199,7 @@ def _write_trajectory(traj, plant, law, path):
             "method": traj.method,
             "dt": traj.dt,
             "parameters": str({k: float(np.asarray(v)) for k, v in law.parameters.items()}),
+            "stabjax_version": __version__,
         },
     )
-    dataset.to_netcdf(path, engine="h5netcdf")
+    write_netcdf(dataset, path, overwrite=overwrite, is_ours=is_stabjax_dataset, what="trajectory file")

@@ -5,8 +5,14 @@ started and, per finished chunk, the SHA-256 of its file. Each chunk file (``.np
 a temporary name, synced, then renamed) also records its own identity. A rerun loads a chunk
 only when its checksum and identity match; a truncated, bit-flipped or foreign chunk (a file
 copied over another) is recomputed with a warning naming it, the others are kept. A lock file
-(``lock``: host and process id) keeps two runs from writing the same directory; the lock of a
-process that no longer exists on this host is taken over.
+(``lock``: host and process id) keeps two runs from writing the same directory, from the first
+chunk until the output is in place; the lock of a process that no longer exists on this host is
+taken over.
+
+A directory is stabjax's only when its manifest says so (``written_by`` and the fields stabjax
+writes; or a lock alone, a run that is starting). ``--restart`` takes the lock like any run, then
+removes what stabjax wrote there (the chunk files the manifest lists, their temporary files, the
+manifest), never a foreign file; a directory that still holds one is left, with a warning naming it.
 """
 
 from __future__ import annotations
@@ -14,6 +20,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import re
 import socket
 import time
 import warnings
@@ -22,12 +29,21 @@ from pathlib import Path
 import numpy as np
 
 from ..._version import __version__
+from ...output_files import OutputExistsError
 from ..run.checkpoint import Checkpoint, now
 from ..spec.checker import SpecError
 
 MANIFEST = "manifest.json"
 LOCK = "lock"
-FORMAT_VERSION = 3  # 2: reexcited, tail_spans_switch; chunk checksums and identities; 3: box chunks, encoded fields
+FORMAT_VERSION = (
+    4  # 2: reexcited, tail_spans_switch; checksums, identities; 3: box chunks, encoded fields; 4: written_by
+)
+#: the manifest's ownership marker; format 3 manifests (before the marker) are recognised by their fields
+WRITTEN_BY = "stabjax partial results"
+_UNMARKED_FORMATS = (3,)
+_MANIFEST_FIELDS = {"format": int, "spec_digest": str, "source_digest": str, "created": str, "chunks": dict}
+#: a chunk name (``L0_00012``, ``L1_bisect_003``, ``L0_P00004_batch00002``): a file name, never a path
+_CHUNK_NAME = re.compile(r"[A-Za-z0-9_-]+")
 _IDENTITY = "_chunk_identity"
 
 
@@ -55,6 +71,47 @@ def _file_digest(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
+class DamagedManifest(ValueError):
+    """``manifest.json`` cannot be read: what stabjax wrote there can no longer be told from what it did not."""
+
+
+def foreign_reason(path) -> str | None:
+    """Why the existing directory ``path`` is not a stabjax partial-results directory (``None``: it is,
+    or it is empty, or absent); :class:`DamagedManifest` when its manifest cannot be read."""
+    path = Path(path)
+    if path.is_symlink():
+        return "it is a symbolic link"
+    if not path.exists():
+        return None
+    if not path.is_dir():
+        return "it is not a folder"
+    names = {p.name for p in path.iterdir()}
+    if not names:
+        return None
+    if MANIFEST not in names:
+        if LOCK in names and names <= {LOCK, MANIFEST + ".tmp"} and PartialDirectory._holder(path / LOCK):
+            return None  # a run that is starting: its lock, before its manifest
+        return "no manifest.json"
+    try:
+        manifest = json.loads((path / MANIFEST).read_text())
+    except (OSError, ValueError) as error:
+        raise DamagedManifest(str(error)) from None
+    return _manifest_problem(manifest)
+
+
+def _manifest_problem(manifest) -> str | None:
+    if not isinstance(manifest, dict):
+        return "its manifest.json is not a JSON object"
+    if manifest.get("written_by") != WRITTEN_BY and manifest.get("format") not in _UNMARKED_FORMATS:
+        return "its manifest.json does not say stabjax wrote it"
+    for key, kind in _MANIFEST_FIELDS.items():
+        if not isinstance(manifest.get(key), kind):
+            return f"its manifest.json has no {key} of the kind stabjax writes"
+    if not all(isinstance(n, str) and _CHUNK_NAME.fullmatch(n) for n in manifest["chunks"]):
+        return "its manifest.json lists chunks that are not stabjax chunk names"
+    return None
+
+
 def _write_json(path: Path, content: dict) -> None:
     tmp = path.with_name(path.name + ".tmp")
     with open(tmp, "w") as handle:
@@ -67,13 +124,40 @@ def _write_json(path: Path, content: dict) -> None:
 class PartialDirectory(Checkpoint):
     """An open, locked ``OUT.partial/``: load and save chunks, release the lock when done."""
 
-    def __init__(self, path, spec):
+    def __init__(self, path, spec, restart: bool = False):
+        """Open (or create) the directory ``path`` for ``spec`` and take its lock.
+
+        Args:
+            path: the directory (``OUT.partial``).
+            spec: the sweep's ``Spec`` (its digest is checked against the manifest's).
+            restart: discard the unfinished run found there (only the files stabjax wrote), under the lock.
+
+        Raises:
+            OutputExistsError: ``path`` exists and is not stabjax's (nothing is touched).
+            SpecError: another live run holds the lock, or the run there cannot be resumed.
+        """
         self.path = Path(path)
         self.spec = spec
+        try:
+            reason = foreign_reason(self.path)
+        except DamagedManifest as error:
+            raise SpecError(
+                spec.source,
+                "(resume)",
+                f"a readable {self.path / MANIFEST} (it is damaged: {error}); stabjax cannot tell which files "
+                f"in {self.path} it wrote: look at them and remove the folder yourself, or write to another output",
+            ) from None
+        if reason is not None:
+            raise OutputExistsError(
+                f"{self.path} exists and is not a stabjax partial-results directory ({reason}); stabjax "
+                "never removes what it did not write: choose another output"
+            )
         self.created_here = not self.path.exists()
         self.path.mkdir(parents=True, exist_ok=True)
         self._lock()
         try:
+            if restart:
+                self._remove_own_files()
             self.manifest = self._open_manifest()
         except BaseException:
             self.release()
@@ -125,6 +209,49 @@ class PartialDirectory(Checkpoint):
         if exc_type is not None and exc_type is not KeyboardInterrupt:
             self._discard_if_empty()
 
+    def _remove_own_files(self) -> list:
+        """Remove the chunk files the manifest lists, their temporary files and the manifest (never
+        the lock: it is held); returns the names of the other files, left where they are."""
+        manifest_path = self.path / MANIFEST
+        try:
+            listed = json.loads(manifest_path.read_text()).get("chunks", {})
+        except (OSError, ValueError, AttributeError):
+            listed = {}
+        for name in listed:
+            for file in (f"{name}.npz", f"{name}.npz.tmp"):
+                (self.path / file).unlink(missing_ok=True)
+        for file in (MANIFEST, MANIFEST + ".tmp"):
+            (self.path / file).unlink(missing_ok=True)
+        self.manifest = {"chunks": {}}
+        left = sorted(p.name for p in self.path.iterdir() if p.name != LOCK)
+        if left:
+            warnings.warn(
+                f"{self.path}: kept {', '.join(left)}: not written by stabjax (not in its manifest), so not "
+                "removed; the folder stays",
+                stacklevel=4,
+            )
+        return left
+
+    def remove(self) -> None:
+        """The output is in place: remove what stabjax wrote here, the lock last, and the folder if empty."""
+        left = self._remove_own_files()
+        self.release()
+        if not left:
+            try:
+                self.path.rmdir()
+            except OSError:  # a file appeared after the listing: it stays, and so does the folder
+                pass
+
+    def finished_bytes(self) -> dict:
+        """Size in bytes of each finished chunk's file, by chunk name."""
+        sizes = {}
+        for name in self.manifest["chunks"]:
+            try:
+                sizes[name] = (self.path / f"{name}.npz").stat().st_size
+            except OSError:
+                continue
+        return sizes
+
     def _discard_if_empty(self):
         """A run that failed before its first chunk leaves nothing behind (only what it created)."""
         if not self.created_here or self.manifest_or_none() is None or self.manifest["chunks"]:
@@ -175,6 +302,7 @@ class PartialDirectory(Checkpoint):
             manifest.setdefault("chunks", {})
             return manifest
         manifest = {
+            "written_by": WRITTEN_BY,
             "format": FORMAT_VERSION,
             "spec_digest": spec.digest(),
             "spec_file": spec.source,

@@ -34,7 +34,12 @@ from .dataset import (
     parameter_variables,
     plan_measures,
 )
+from .files import mark_complete
 
+#: the value of a status or certification cell that no chunk has written (the "not checked" -1 of
+#: ``certified`` and ``status_refined``, the "not sampled" -1 of ``sampling.sequential``)
+NOT_COMPUTED = -1
+NOT_COMPUTED_FIELDS = ("status", "status_refined", "certified")
 #: values of one per-trajectory variable that a block of the measure pass may read at once
 MEASURE_BUDGET = 2**22
 
@@ -105,8 +110,10 @@ class ZarrSink(Sink):
                 measure.attrs(output, plan),
             )
         attrs = _global_attrs(plan, created, device)
+        # cells no chunk has written read as "not computed" (-1), not as a status or a check
+        not_computed = {name: {"fill_value": NOT_COMPUTED} for name in NOT_COMPUTED_FIELDS if name in lazy}
         xr.Dataset(lazy, coords=coordinates(plan), attrs=attrs).to_zarr(
-            self.path, mode="w", compute=False, consolidated=False
+            self.path, mode="w", compute=False, consolidated=False, encoding=not_computed
         )
         small = parameter_variables(plan, None)
         # every to_zarr call writes the group's attributes: each one carries them
@@ -194,6 +201,7 @@ class ZarrSink(Sink):
                 self.group[output.name][region] = values[output.name].reshape(box_shape(region) + extra)
         if "t0" in self.param_dims:
             self._worst_over_start_times()
+        mark_complete(self.group)  # last: a store without it is refused by open_result
         with warnings.catch_warnings():
             # zarr 3 says on every consolidation that consolidated metadata is not yet in the v3
             # spec; the store keeps it (xarray's open_zarr reads it in one go, and warns without it)
