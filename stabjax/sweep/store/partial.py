@@ -5,8 +5,8 @@ started and, per finished chunk, the SHA-256 of its file. Each chunk file (``.np
 a temporary name, synced, then renamed) also records its own identity. A rerun loads a chunk
 only when its checksum and identity match; a truncated, bit-flipped or foreign chunk (a file
 copied over another) is recomputed with a warning naming it, the others are kept. A lock file
-(``lock``: host and process id) keeps two runs from writing the same directory, from the first
-chunk until the output is in place; the lock of a process that no longer exists on this host is
+(``lock``: host and process id) keeps two runs from writing the same directory, from a run's
+start until its output is in place; the lock of a process that no longer exists on this host is
 taken over.
 
 A directory is stabjax's only when its manifest says so (``written_by`` and the fields stabjax
@@ -35,9 +35,8 @@ from ..spec.checker import SpecError
 
 MANIFEST = "manifest.json"
 LOCK = "lock"
-FORMAT_VERSION = (
-    4  # 2: reexcited, tail_spans_switch; checksums, identities; 3: box chunks, encoded fields; 4: written_by
-)
+# 2: reexcited, tail_spans_switch; checksums, identities; 3: box chunks, encoded fields; 4: written_by
+FORMAT_VERSION = 4
 #: the manifest's ownership marker; format 3 manifests (before the marker) are recognised by their fields
 WRITTEN_BY = "stabjax partial results"
 _UNMARKED_FORMATS = (3,)
@@ -205,21 +204,30 @@ class PartialDirectory(Checkpoint):
         return self
 
     def __exit__(self, exc_type, *exc):
+        discard = exc_type is not None and exc_type is not KeyboardInterrupt and self._nothing_finished()
+        if discard:  # a run that failed before its first chunk leaves nothing behind (only what it created)
+            (self.path / MANIFEST).unlink(missing_ok=True)
         self.release()
-        if exc_type is not None and exc_type is not KeyboardInterrupt:
-            self._discard_if_empty()
+        if discard:
+            try:
+                self.path.rmdir()  # only if empty: never remove files stabjax did not write
+            except OSError:
+                pass
 
     def _remove_own_files(self) -> list:
-        """Remove the chunk files the manifest lists, their temporary files and the manifest (never
-        the lock: it is held); returns the names of the other files, left where they are."""
+        """Remove the chunk files the manifest lists, the temporary files of chunks being saved, and the
+        manifest (never the lock: it is held); returns the names of the other files, left where they are."""
         manifest_path = self.path / MANIFEST
         try:
             listed = json.loads(manifest_path.read_text()).get("chunks", {})
         except (OSError, ValueError, AttributeError):
             listed = {}
         for name in listed:
-            for file in (f"{name}.npz", f"{name}.npz.tmp"):
-                (self.path / file).unlink(missing_ok=True)
+            if _CHUNK_NAME.fullmatch(str(name)):
+                (self.path / f"{name}.npz").unlink(missing_ok=True)
+        for path in self.path.iterdir():  # a save interrupted between its write and its rename
+            if path.name.endswith(".npz.tmp") and _CHUNK_NAME.fullmatch(path.name[: -len(".npz.tmp")]):
+                path.unlink(missing_ok=True)
         for file in (MANIFEST, MANIFEST + ".tmp"):
             (self.path / file).unlink(missing_ok=True)
         self.manifest = {"chunks": {}}
@@ -252,16 +260,8 @@ class PartialDirectory(Checkpoint):
                 continue
         return sizes
 
-    def _discard_if_empty(self):
-        """A run that failed before its first chunk leaves nothing behind (only what it created)."""
-        if not self.created_here or self.manifest_or_none() is None or self.manifest["chunks"]:
-            return
-        for name in (MANIFEST, LOCK):
-            (self.path / name).unlink(missing_ok=True)
-        try:
-            self.path.rmdir()  # only if empty: never remove files stabjax did not write
-        except OSError:
-            pass
+    def _nothing_finished(self) -> bool:
+        return self.created_here and self.manifest_or_none() is not None and not self.manifest["chunks"]
 
     def manifest_or_none(self):
         return getattr(self, "manifest", None)
