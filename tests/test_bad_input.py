@@ -179,7 +179,7 @@ def test_a_full_disk_is_refused_before_the_first_chunk(tmp_path, monkeypatch):
     # HDF5 segfaulted on a real full disk in the final write: stabjax checks the space first
     from collections import namedtuple
 
-    import stabjax.sweep.store.files as dataset_module
+    import stabjax.output_files as dataset_module
 
     usage = namedtuple("usage", "total used free")
     monkeypatch.setattr(dataset_module.shutil, "disk_usage", lambda folder: usage(2**30, 2**30 - 4096, 4096))
@@ -187,7 +187,7 @@ def test_a_full_disk_is_refused_before_the_first_chunk(tmp_path, monkeypatch):
     out = tmp_path / "full.nc"
     result = CliRunner().invoke(main, ["sweep", str(spec), "-o", str(out), "-q"])
     assert result.exit_code == 2, result.output
-    assert str(out) in result.output and "not enough disk space" in result.output and "MiB" in result.output
+    assert str(out) in result.output and "not enough disk space" in result.output and "KiB free" in result.output
     assert not out.exists() and not (tmp_path / "full.nc.partial").exists()
     assert "Traceback" not in result.output
     monkeypatch.undo()
