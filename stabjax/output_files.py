@@ -147,11 +147,23 @@ def write_netcdf(dataset, path, *, overwrite: bool, is_ours, what: str) -> Path:
     with ``OSError`` and the temporary file is removed.
     """
     check_output(path, overwrite, is_ours, what)
-    image = memoryview(dataset.to_netcdf(engine="h5netcdf")).cast("B")
+    image = _netcdf_image(dataset)
     require_disk_space(path, image.nbytes + DISK_MARGIN, f"the {what} ({_size(image.nbytes)})")
     return write_output(
         path, lambda written: write_bytes_synced(written, image), overwrite=overwrite, is_ours=is_ours, what=what
     )
+
+
+def _netcdf_image(dataset) -> memoryview:
+    """The NetCDF-4 bytes of ``dataset``, encoded in memory."""
+    try:
+        import dask
+    except ModuleNotFoundError:
+        return memoryview(dataset.to_netcdf(engine="h5netcdf")).cast("B")
+    # with a Dask client active, xarray would take a cluster-wide lock named after the file, which an
+    # in-memory image has not: the arrays are in memory already, so encode them in this thread
+    with dask.config.set(scheduler="synchronous"):
+        return memoryview(dataset.to_netcdf(engine="h5netcdf")).cast("B")
 
 
 # -- recognising what stabjax wrote ---------------------------------------------------------------------
