@@ -36,10 +36,6 @@ from .dataset import (
 )
 from .files import mark_complete
 
-#: the value of a status or certification cell that no chunk has written (the "not checked" -1 of
-#: ``certified`` and ``status_refined``, the "not sampled" -1 of ``sampling.sequential``)
-NOT_COMPUTED = -1
-NOT_COMPUTED_FIELDS = ("status", "status_refined", "certified")
 #: values of one per-trajectory variable that a block of the measure pass may read at once
 MEASURE_BUDGET = 2**22
 
@@ -110,8 +106,13 @@ class ZarrSink(Sink):
                 measure.attrs(output, plan),
             )
         attrs = _global_attrs(plan, created, device)
-        # cells no chunk has written read as "not computed" (-1), not as a status or a check
-        not_computed = {name: {"fill_value": NOT_COMPUTED} for name in NOT_COMPUTED_FIELDS if name in lazy}
+        # an integer cell no chunk has written reads as its field's fill value (status, certified: -1,
+        # "not computed"), not as a status or a check
+        not_computed = {
+            name: {"fill_value": int(schema.field(name).fill_value)}
+            for name in self.fields
+            if np.dtype(schema.dtype_of(name)).kind == "i"
+        }
         xr.Dataset(lazy, coords=coordinates(plan), attrs=attrs).to_zarr(
             self.path, mode="w", compute=False, consolidated=False, encoding=not_computed
         )
