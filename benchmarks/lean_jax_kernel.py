@@ -20,8 +20,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-jax.config.update("jax_enable_x64", True)
 from benchmarks.workload import Workload
+
+jax.config.update("jax_enable_x64", True)
 
 w = Workload(n_trajectories=int(sys.argv[1]) if len(sys.argv) > 1 else 4096)
 e = dict(w.exponents)

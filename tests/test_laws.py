@@ -208,8 +208,8 @@ def test_jit_and_vmap_over_states_equal_unbatched(name, rng):
     times = [0.1, 0.9 * float(law.period)] if law.period is not None else [0.0]
     for t in times:
         reference = np.stack([np.asarray(law(t, x[i])) for i in range(len(x))])
-        np.testing.assert_allclose(jax.jit(lambda lw, z: lw(t, z))(law, x), reference, rtol=1e-13)
-        np.testing.assert_allclose(jax.vmap(lambda z: law(t, z))(jnp.asarray(x)), reference, rtol=1e-13)
+        np.testing.assert_allclose(jax.jit(lambda lw, z, t=t: lw(t, z))(law, x), reference, rtol=1e-13)
+        np.testing.assert_allclose(jax.vmap(lambda z, t=t: law(t, z))(jnp.asarray(x)), reference, rtol=1e-13)
 
 
 def test_vmap_over_a_gain_with_replace(rng):

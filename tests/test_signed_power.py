@@ -123,8 +123,8 @@ def test_constant_exponents_match_the_formula_and_the_traced_path(rng, a):
     np.testing.assert_allclose(abspow(x, a), expected_abspow, rtol=rtol, atol=0)
     traced = jnp.asarray(a)
     for f in (spow, abspow):
-        constant_slope = jax.vmap(jax.grad(lambda y: f(y, a)))(jnp.asarray(x))
-        traced_slope = jax.vmap(jax.grad(lambda y: f(y, traced)))(jnp.asarray(x))
+        constant_slope = jax.vmap(jax.grad(lambda y, f=f: f(y, a)))(jnp.asarray(x))
+        traced_slope = jax.vmap(jax.grad(lambda y, f=f: f(y, traced)))(jnp.asarray(x))
         np.testing.assert_allclose(constant_slope, traced_slope, rtol=1e-13, atol=0)
     slope = np.abs(np.where(nonzero, x, 1.0)) ** (a - 1)
     np.testing.assert_allclose(

@@ -56,7 +56,7 @@ def make_fields(workload: Workload):
     k1, k2, k3 = workload.k1, workload.k2, workload.k3
 
     def phase_1(t, y, args):
-        x1, x2, x3 = y[0], y[1], y[2]
+        _, x2, x3 = y[0], y[1], y[2]
         u1 = jnp.abs(x2) ** e["u1_phase1"]  # u1_FTS_unicycle_1
         x3_bar = -k2 * _spow(x2, e["x3_bar"])
         u2 = -k3 * _spow(_spow(x3, e["l"]) - _spow(x3_bar, e["l"]), e["u2"])  # unicycle-u-2-0-T/2

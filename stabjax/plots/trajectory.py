@@ -54,7 +54,7 @@ def trajectory_plot(
     for ax in state_axes[1:] + control_axes + [norm_ax]:
         ax.sharex(state_axes[0])
     colours = [f"C{i % 10}" for i in range(n_ic)]
-    for (label, trajectory), style in zip(trajectories.items(), _LINESTYLES * 4, strict=False):
+    for trajectory, style in zip(trajectories.values(), _LINESTYLES * 4, strict=False):
         t = np.asarray(trajectory.t)
         x, u = np.asarray(trajectory.x), np.asarray(trajectory.u)
         rho = np.maximum(homogeneous_norm(weights, x), NORM_FLOOR)
