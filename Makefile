@@ -16,7 +16,7 @@ $(STAMP): pyproject.toml
 
 run: $(STAMP)
 	$(BIN)/stabjax sweep sweeps/unicycle_paper.toml -o results/unicycle_paper.nc --overwrite
-	$(BIN)/stabjax plot results/unicycle_paper.nc -o results/unicycle_paper.png
+	$(BIN)/stabjax plot results/unicycle_paper.nc -o results/unicycle_paper.png --overwrite
 	@echo "wrote results/unicycle_paper.nc and results/unicycle_paper.png"
 
 test: $(STAMP)
