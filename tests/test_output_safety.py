@@ -15,6 +15,7 @@ import pytest
 import xarray as xr
 from _sweep_fakes import fake_simulate
 from click.testing import CliRunner
+from test_sweep_cli import TINY as CLI_TINY
 from test_sweep_spec import GOOD, write
 
 import stabjax
@@ -26,27 +27,8 @@ from stabjax.sweep.store import partial as partial_module
 SMALL_CHUNKS = GOOD.replace("periods = 1", "periods = 1\nchunk_size = 10")
 
 #: ẋ = -k{x}^{1/2}: a sweep of 3 points x 40 states, 4 chunks
-TINY = """
-title = "tiny integrator sweep"
-system = "integrator"
-law = "integrator_power"
-[parameters]
-kappa = -0.5
-[sweep]
-k = [0.5, 1.0, 2.0]
-[initial_conditions]
-kind = "box"
-low = [-1.0]
-high = [1.0]
-count = 40
-seed = 7
-[integration]
-method = "rk4"
-dt = 0.005
-t1 = 3.0
-tol = 1e-3
-chunk_size = 30
-"""
+# the command-line test spec in chunks of 30, so that a sweep has several chunks to lose or keep
+TINY = CLI_TINY.replace("tol = 1e-3\n", "tol = 1e-3\nchunk_size = 30\n")
 
 SIMULATE = ["simulate", "integrator_power", "--x0", "0.5", "--t1", "2", "--dt", "0.01"]
 FIXED_TIME = "2026-01-01T00:00:00+00:00"
