@@ -109,7 +109,7 @@ def test_every_stored_field_is_a_variable_with_the_table_attributes(outputs):
                 k: np.asarray(v).tolist() for k, v in attrs.items()
             }, name
     assert "final_state" not in netcdf  # not stored: one value per state component
-    assert netcdf["status"].attrs["flag_meanings"] == "settled not_settled chattering diverged"
+    assert netcdf["status"].attrs["flag_meanings"] == "settled not_settled chattering diverged in_tol boundary"
 
 
 def test_one_block_and_many_blocks_agree_bit_for_bit(rng):

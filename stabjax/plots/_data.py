@@ -18,7 +18,7 @@ from ..settling import Status
 from ..sweep.measures.statistics import wilson_interval
 
 #: status codes of ``stabjax.Status`` as written in the ``status`` variable
-SETTLED, NOT_SETTLED, CHATTERING, DIVERGED = (int(status) for status in Status)
+SETTLED, NOT_SETTLED, CHATTERING, DIVERGED, IN_TOL, BOUNDARY = (int(status) for status in Status)
 
 PARAMETER_SYMBOLS = {
     "kappa": "κ",
