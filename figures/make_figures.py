@@ -1,7 +1,9 @@
 """Regenerate every figure: ``python figures/make_figures.py [--force] [--only STEM ...]``.
 
 1. The paper's planned unicycle figure (``figures/paper_unicycle.py``) → ``figures/paper_unicycle.png``.
-2. For every spec ``sweeps/STEM.toml``: run the sweep with ``stabjax.sweep`` into
+2. The unicycle's excess over s + T from s = T/2 (``figures/unicycle_t0_excess.py``, Definition
+   ``epsilontoujours``) → ``figures/unicycle_t0_excess.png``.
+3. For every spec ``sweeps/STEM.toml``: run the sweep with ``stabjax.sweep`` into
    ``results/STEM.nc`` (kept and reused unless ``--force``), then draw it into
    ``figures/STEM.png`` with the plot kind chosen from the dataset's dimensions
    (``stabjax.plots.choose_kind``); a grid of initial states with swept parameters also
@@ -77,13 +79,17 @@ def _label(value) -> str:
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--force", action="store_true", help="re-run sweeps whose results exist")
-    parser.add_argument("--only", nargs="*", default=None, help="spec stems (or 'paper') to make")
+    parser.add_argument("--only", nargs="*", default=None, help="spec stems (or 'paper', 'unicycle_t0_excess') to make")
     args = parser.parse_args(argv)
     wanted = set(args.only) if args.only else None
     if wanted is None or "paper" in wanted:
         import paper_unicycle
 
         paper_unicycle.main(["paper_unicycle", str(ROOT / "figures" / "paper_unicycle.png")])
+    if wanted is None or "unicycle_t0_excess" in wanted:
+        import unicycle_t0_excess
+
+        unicycle_t0_excess.main(["unicycle_t0_excess", str(ROOT / "figures" / "unicycle_t0_excess.png")])
     for spec in sorted((ROOT / "sweeps").glob("*.toml")):
         if wanted is not None and spec.stem not in wanted:
             continue

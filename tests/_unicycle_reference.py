@@ -92,3 +92,69 @@ def sliding_settling_times(params: dict, x0, *, reach_time: float = 0.05, h: flo
     x1_half = x[:, 0] + s ** (exponent + 1) / (rate * (exponent + 1))
     arrival = T / 2 + np.abs(x1_half) ** (-kappa1) / (-kappa1 * k1)
     return np.where(reach_time + s / rate < T / 2, arrival, np.inf)
+
+
+def _phase_1_rk4(x, n_steps, h, params, approx):
+    """``n_steps`` RK4 steps of phase 1; returns the state and the first time (from the start of the
+    steps) at which (x2, x3) is at the origin: |x2| + |x3|^{1/r3} below 1e-30 (RK4's floor at h = 1e-4
+    is ~1e-38 there, a state of ρ̄ = 1e-6 is 24 decades above)."""
+    r3 = 1 + params["kappa2"] - params["nu"]
+    reached = np.full(len(x), np.nan)
+    for i in range(n_steps):
+        x = _rk4(x, h, params, 0, approx)
+        new = np.isnan(reached) & (np.abs(x[:, 1]) + np.abs(x[:, 2]) ** (1 / r3) <= 1e-30)
+        reached[new] = (i + 1) * h
+    return x, reached
+
+
+def _phase_2_exact(x, duration, params, approx):
+    """Phase 2 (``cl2_unicycle-simp1``, or ``unicyclexcossin`` with u2 = 0) solved exactly over
+    ``duration``: x3 is frozen, |x1|^{-κ1} falls at the rate -κ1 k1 c (c = cos x3, or 1 on the
+    approximation) until x1 = 0, and x2 moves by Δx1 tan x3 (Δx1 x3): ẋ2/ẋ1 is constant.
+    Returns the new state and the x1 arrival time from the start (inf if x1 does not arrive)."""
+    kappa1, k1 = params["kappa1"], params["k1"]
+    x1, x2, x3 = x[:, 0], x[:, 1], x[:, 2]
+    c = 1.0 if approx else np.cos(x3)
+    slope = x3 if approx else np.tan(x3)
+    s = np.abs(x1) ** (-kappa1)
+    needed = s / (-kappa1 * k1 * c)
+    s_end = np.maximum(s - (-kappa1 * k1 * c) * duration, 0.0)
+    x1_end = np.sign(x1) * s_end ** (1 / -kappa1)
+    out = np.stack([x1_end, x2 + (x1_end - x1) * slope, x3], -1)
+    return out, np.where(needed <= duration, needed, np.inf)
+
+
+def arrival_times(params: dict, x0, *, t0: float, h: float, periods: int = 3, approx=False):
+    """True arrival times at the origin from the start time ``t0`` (absolute times; inf if none in
+    ``periods`` periods), and the start of the phase 2 in which x1 arrives.
+
+    Phase by phase, independent of stabjax: RK4 at step ``h`` for phase 1 (x1 does not feed back:
+    ẋ1 = |x2|^ν cos x3 is a quadrature) and the exact solution of phase 2. The arrival is the x1
+    arrival in the first phase 2 that begins with (x2, x3) at the origin (after it nothing moves: the
+    next phase 1 starts at x = 0, ``0toujours``), or the time (x2, x3) reached it in phase 1 if x1 was
+    already 0. ``t0`` and the phase ends must lie on the step grid.
+    """
+    x = np.array(x0, dtype=float)
+    half = params["T"] / 2
+    arrival = np.full(len(x), np.inf)
+    phase_2_start = np.full(len(x), np.nan)
+    t = float(t0)
+    while t < t0 + periods * params["T"] - 1e-12:
+        k = int(np.floor(t / half + 1e-9))
+        end = (k + 1) * half
+        if k % 2 == 0:  # phase 1 on [kT, kT + T/2]
+            n_steps = int(round((end - t) / h))
+            assert abs(n_steps * h - (end - t)) < 1e-9 * half, "t0 and the phase ends must lie on the step grid"
+            x, reached = _phase_1_rk4(x, n_steps, h, params, approx)
+            done = np.isinf(arrival) & (x[:, 0] == 0) & np.isfinite(reached)
+            arrival[done] = t + reached[done]
+        else:
+            r3 = 1 + params["kappa2"] - params["nu"]
+            at_zero = np.abs(x[:, 1]) + np.abs(x[:, 2]) ** (1 / r3) <= 1e-30
+            x, needed = _phase_2_exact(x, end - t, params, approx)
+            done = np.isinf(arrival) & at_zero & np.isfinite(needed)
+            arrival[done] = t + needed[done]
+            phase_2_start[done] = t
+            x[done, 1:] = 0.0  # below 1e-30: the exact solution is at the origin; RK4's floor is not carried on
+        t = end
+    return arrival, phase_2_start

@@ -85,3 +85,85 @@ def test_rk4_agrees_with_reference_on_the_unicycle(rng):
     assert np.array_equal(fixed.status, reference.status)
     both = np.isfinite(fixed.settling_time) & np.isfinite(reference.settling_time)
     assert np.allclose(fixed.settling_time[both], reference.settling_time[both], rtol=1e-2)
+
+
+# Definition epsilontoujours from the start time s = T/2, at the paper's figure gains (docs/numerics.md,
+# "Paper claims: findings"): the arrival is 3T/2 + δ > s + T, δ = |Δx1|^{-κ1}/(-κ1 k1) ∝ ε^{-κ1(ν-κ2)}
+PAPER_FIGURE = dict(T=2.0, nu=0.5, kappa1=-0.5, kappa2=-0.1, l=3.0, k1=10.0, k2=5.0, k3=5.0)
+EXCESS_EXPONENT = -PAPER_FIGURE["kappa1"] * (PAPER_FIGURE["nu"] - PAPER_FIGURE["kappa2"])  # 0.3
+
+
+def _on_rho_spheres(radii, n, seed=7):
+    """Dilations Λ_r(ε) (deflambdar) of the same n directions of ρ̄ = 1, r the phase-1 weights."""
+    p = PAPER_FIGURE
+    r = np.array([p["nu"] - p["kappa2"], 1.0, 1 + p["kappa2"] - p["nu"]])
+    d = np.random.default_rng(seed).normal(size=(n, 3))
+    d = d / np.sum(np.abs(d) ** (1 / r), -1, keepdims=True) ** r
+    return np.concatenate([d * eps**r for eps in radii])
+
+
+@pytest.fixture(scope="module")
+def from_half_period():
+    from _unicycle_reference import arrival_times
+
+    radii, n = (1e-3, 1e-5), 4
+    x0 = _on_rho_spheres(radii, n)
+    s, T = 1.0, PAPER_FIGURE["T"]
+    # two reference steps: RK4 for phase 1, phase 2 exact (tests/_unicycle_reference.py)
+    coarse, fine = (arrival_times(PAPER_FIGURE, x0, t0=s, h=h, periods=2)[0] for h in (4e-4, 2e-4))
+    with pytest.warns(UserWarning, match="k3_bound"):  # k3 = 5 < h(l, κ2, ν, k2) = 202.4: outside the theorem
+        result = simulate(
+            systems.unicycle(),
+            laws.unicycle(**PAPER_FIGURE),
+            x0,
+            periods=2,
+            t0=s,
+            steps_per_half_period=4000,
+            method="rk4",
+        )
+    return radii, n, s + T, coarse, fine, result
+
+
+def test_from_half_period_a_small_state_arrives_after_s_plus_T(from_half_period):
+    radii, n, deadline, coarse, fine, result = from_half_period
+    excess = fine - deadline
+    # every state arrives in the phase 2 after the next phase 1, δ > 0 (1.7e-3 … 1.6e-2 s measured),
+    # far above the reference's step dependence (|δ(h) − δ(h/2)| ≤ 6e-8 s measured)
+    assert np.all((excess > 1e-3) & (excess < 0.05)), excess
+    assert np.allclose(coarse, fine, rtol=0, atol=1e-6)
+    # stabjax from t0 = T/2 says the same: settled, after s + T, its bar around the reference
+    assert np.all(result.status == 0), result.status
+    stabjax_excess = np.asarray(result.settling_time) - PAPER_FIGURE["T"]
+    assert np.all(np.abs(stabjax_excess - excess) <= np.asarray(result.settling_time_error))
+    assert np.all(np.abs(stabjax_excess - excess) < 1e-4)  # measured ≤ 4e-5 (h = 2.5e-4)
+
+
+def test_the_excess_shrinks_at_the_homogeneous_exponent(from_half_period):
+    radii, n, deadline, _, fine, result = from_half_period
+    excess = (fine - deadline).reshape(len(radii), n)
+    slopes = np.log10(excess[0] / excess[1]) / np.log10(radii[0] / radii[1])
+    # -κ1(ν-κ2) = 0.3 exactly on the approximation; measured 0.2996 - 0.2998 on the real unicycle
+    assert np.allclose(slopes, EXCESS_EXPONENT, atol=0.005), slopes
+    stabjax_excess = (np.asarray(result.settling_time) - PAPER_FIGURE["T"]).reshape(len(radii), n)
+    stabjax_slopes = np.log10(stabjax_excess[0] / stabjax_excess[1]) / np.log10(radii[0] / radii[1])
+    assert np.allclose(stabjax_slopes, EXCESS_EXPONENT, atol=0.005), stabjax_slopes
+
+
+@pytest.mark.slow
+def test_excess_exponent_fit_over_three_decades():
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "figures"))
+    import unicycle_t0_excess as excess
+
+    radii = 10.0 ** np.arange(-3.0, -6.01, -0.5)
+    _, rows = excess.measure(start_times=(0.0, 1.0, 1.5), radii=radii)
+    for s, row in rows.items():
+        for name in ("reference", "stabjax"):
+            mean, half, _ = excess.fit_exponent(radii, excess.tail_of(PAPER_FIGURE, row[name]))
+            # measured 0.2997 - 0.3000, half-widths ≤ 3e-4
+            assert abs(mean - EXCESS_EXPONENT) < 0.005 and half < 0.002, (s, name, mean, half)
+        holds = row["reference"] <= s + PAPER_FIGURE["T"]
+        # the claim fails for every state from T/2 and holds for every one from 0 and 3T/4
+        assert not holds.any() if s == 1.0 else holds.all(), (s, holds.mean())
