@@ -5,6 +5,8 @@ PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
+# test processes (pytest-xdist); a module's tests stay in one process, so its fixtures are built once
+TEST_PROCESSES ?= 2
 
 .PHONY: run test test-all lint figures bench clean
 
@@ -20,14 +22,14 @@ run: $(STAMP)
 	@echo "wrote results/unicycle_paper.nc and results/unicycle_paper.png"
 
 test: $(STAMP)
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest -n $(TEST_PROCESSES) --dist loadfile
 
 lint: $(STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 
 test-all: $(STAMP)
-	$(BIN)/python -m pytest -m ''
+	$(BIN)/python -m pytest -n $(TEST_PROCESSES) --dist loadfile -m ''
 
 figures: $(STAMP)
 	$(BIN)/python figures/make_figures.py

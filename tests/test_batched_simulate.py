@@ -5,8 +5,10 @@
 step-by-step ladder. They must give the same numbers.
 """
 
+import functools
 import warnings
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -26,49 +28,45 @@ def _norm_sequences(rng, count=64, steps=300):
     return (start * np.exp(-decay * t) * wiggle + floor).T  # (count, steps + 1)
 
 
+@functools.partial(jax.jit, static_argnums=(2, 3, 4))
 def _step_by_step(norms, levels, h, first_start, second_start):
-    carry = settling.init_carry(jnp.asarray(norms[0]), levels)
-    for k in range(1, norms.shape[0]):
-        carry = settling.update_carry(
-            carry, k * h, jnp.asarray(norms[k]), levels, (k > first_start) & (k <= second_start), k > second_start
-        )
-    return carry
+    def step(k, carry):
+        window = ((k > first_start) & (k <= second_start), k > second_start)
+        return settling.update_carry(carry, k * h, norms[k], levels, *window)
+
+    return jax.lax.fori_loop(1, norms.shape[0], step, settling.init_carry(norms[0], levels))
 
 
+@functools.partial(jax.jit, static_argnums=(2, 3, 4))
 def _lean(norms, levels, h, first_start, second_start):
-    ladder = settling.init_ladder(jnp.asarray(norms[0]), levels)
-    for k in range(1, norms.shape[0]):
-        ladder = settling.update_ladder(
-            ladder,
-            jnp.int32(k),
-            jnp.asarray(norms[k - 1]),
-            jnp.asarray(norms[k]),
-            levels,
-            (k > first_start) & (k <= second_start),
-            k > second_start,
-        )
-    return settling.settling_carry(ladder, jnp.asarray(norms[-1]), levels, jnp.asarray(h), jnp.asarray(False))
+    def step(k, ladder):
+        window = ((k > first_start) & (k <= second_start), k > second_start)
+        return settling.update_ladder(ladder, k, norms[k - 1], norms[k], levels, *window)
+
+    ladder = jax.lax.fori_loop(1, norms.shape[0], step, settling.init_ladder(norms[0], levels))
+    return settling.settling_carry(ladder, norms[-1], levels, jnp.asarray(h), jnp.asarray(False))
+
+
+@jax.jit
+def _outcome(carry, levels, h):
+    """Exit times, settling estimate and status of a carry, in one compiled call."""
+    exits = settling.exit_times(carry, levels, h)
+    estimate = settling.settling_estimate(carry, settling.SettlingContext(levels, h))
+    return exits, estimate, settling.classify(carry, exits[settling.TOL_INDEX])
 
 
 def test_lean_ladder_gives_the_step_by_step_exit_times_and_estimates(rng):
     h, tol = 1e-2, 1e-5
     levels = settling.levels_for(jnp.asarray(tol))
     for history in _norm_sequences(rng):
+        history = jnp.asarray(history)
         reference = _step_by_step(history, levels, h, 200, 250)
         lean = _lean(history, levels, h, 200, 250)
         assert np.array_equal(np.asarray(reference.ever_above), np.asarray(lean.ever_above))
         assert np.array_equal(np.asarray(reference.pending), np.asarray(lean.pending))
-        exits = np.asarray(settling.exit_times(reference, levels, h))
-        assert np.array_equal(exits, np.asarray(settling.exit_times(lean, levels, h)))
-        context = settling.SettlingContext(levels, jnp.asarray(h))
-        for a, b in zip(
-            settling.settling_estimate(reference, context), settling.settling_estimate(lean, context), strict=True
-        ):
+        expected, got = _outcome(reference, levels, jnp.asarray(h)), _outcome(lean, levels, jnp.asarray(h))
+        for a, b in zip(jax.tree.leaves(expected), jax.tree.leaves(got), strict=True):
             assert np.array_equal(np.asarray(a), np.asarray(b))
-        assert np.array_equal(
-            np.asarray(settling.classify(reference, exits[settling.TOL_INDEX])),
-            np.asarray(settling.classify(lean, exits[settling.TOL_INDEX])),
-        )
 
 
 @pytest.mark.parametrize("method", ["rk4", "semi_implicit_euler"])

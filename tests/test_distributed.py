@@ -105,6 +105,7 @@ def test_cli_workers_and_scheduler(tmp_path, reference, client):
     assert "Traceback" not in nobody.output and not (tmp_path / "y.nc.partial").exists()
 
 
+@pytest.mark.slow  # 19 s; workers keep the uniform, killed-worker, resume and CLI cases by default
 def test_a_refined_sweep_on_workers_writes_the_in_process_file(tmp_path, client):
     """Through the CLI (``--scheduler``): each parameter point's levels are tasks, two points at once."""
     from test_sweep_layout import SLICE_TWO_POINTS
@@ -120,6 +121,7 @@ def test_a_refined_sweep_on_workers_writes_the_in_process_file(tmp_path, client)
     assert_same_result(in_process, on_workers)
 
 
+@pytest.mark.slow  # 8 s; as the refined one
 def test_a_sequential_sweep_on_workers_writes_the_in_process_file(tmp_path, client):
     from test_sequential import SEQUENTIAL
 

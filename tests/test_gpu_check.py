@@ -6,12 +6,14 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
 from test_sweep_cli import TINY
 from test_sweep_spec import write
 
 ROOT = Path(__file__).resolve().parent.parent
 
 
+@pytest.mark.slow  # 31 s: the benchmark script end to end; the device run is its real use
 def test_gpu_check_script_runs_here_and_reports_both_precisions(tmp_path):
     spec = write(tmp_path, TINY)
     out = tmp_path / "check"

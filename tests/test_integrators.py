@@ -42,10 +42,15 @@ def test_semi_implicit_euler_first_order_and_contracts_without_cycle():
         return -jnp.sign(y) * jnp.abs(y) ** (1 / 3)
 
     implicit = integrators.SemiImplicitEuler((0,))
-    y_implicit = y_explicit = jnp.array([1.0])
-    for _ in range(400):
-        y_implicit = implicit(field, y_implicit, 0.01)
-        y_explicit = integrators.euler(field, y_explicit, 0.01)
+
+    @jax.jit
+    def both(y0):  # one compiled loop, not 400 eager Newton solves
+        def step(_, pair):
+            return implicit(field, pair[0], 0.01), integrators.euler(field, pair[1], 0.01)
+
+        return jax.lax.fori_loop(0, 400, step, (y0, y0))
+
+    y_implicit, y_explicit = both(jnp.array([1.0]))
     # Euler's 2-cycle of ẏ = -{y}^β has amplitude (h/2)^{1/(1-β)} (READING.md)
     assert abs(float(y_explicit[0])) == pytest.approx((0.01 / 2) ** 1.5, rel=1e-6)
     assert abs(float(y_implicit[0])) < 1e-12

@@ -195,7 +195,14 @@ SIMULATIONS = {
 }
 
 
-@pytest.mark.parametrize("case", sorted(SIMULATIONS))
+#: 17 s and 9 s: in the slow set; the paper figure and the DI laws stay in the default run
+SLOW_SIMULATIONS = ("slider variant", "unicycle stiff")
+
+
+@pytest.mark.parametrize(
+    "case",
+    [pytest.param(case, marks=pytest.mark.slow) if case in SLOW_SIMULATIONS else case for case in sorted(SIMULATIONS)],
+)
 def test_simulations_agree_with_bisection(case):
     law, system, box, options = SIMULATIONS[case]
     x0 = np.random.default_rng(2).uniform(-box, box, (32, system.n_states))

@@ -178,6 +178,7 @@ def test_a_start_inside_phase_2_measures_the_floor_after_the_last_switch():
     assert np.mean(result.certified[result.converged] == 1) >= 0.95
 
 
+@pytest.mark.slow  # 23 s; the t0 path stays in the default run (t0 dimension, start inside phase 2)
 def test_a_start_late_in_phase_1_uses_the_laws_tail_exponent():
     # from t0 = 0.25, phase 1 has 0.75 s to settle (x2, x3) and leaves x3 ~ 1e-4; in phase 2 only x1
     # moves, and the ladder sees two or three levels of its descent above the floor: too few for

@@ -98,6 +98,7 @@ def test_command_line_warnings_are_one_line_without_source_and_quiet_silences_th
     assert silent.returncode == 0 and silent.stderr == "", silent.stderr
 
 
+@pytest.mark.slow  # 53 s: two cluster start-ups; -q in-process stays in the default run
 def test_quiet_silences_the_workers_and_the_dashboard_says_nothing(tmp_path):
     pytest.importorskip("distributed")
     from test_sweep_real import GRID
