@@ -25,8 +25,8 @@ import equinox as eqx
 
 from .norms import NORM_DESCRIPTIONS, NORMS
 
-#: the integration method when none is given (a name of ``stabjax.integrators.METHOD_NAMES``)
-DEFAULT_METHOD = "rk4"
+#: the integration method when none is given: ``"auto"``, the law chooses (``stabjax.integrators.registry.auto_method``)
+DEFAULT_METHOD = "auto"
 #: the settling norm when none is given: ρ̄ (``defrhobar``) with the law's settling weights
 DEFAULT_NORM = "homogeneous"
 #: the settling tolerance when none is given: None, the rule of ``stabjax.settling.default_tolerance``
@@ -158,8 +158,9 @@ class Settling(eqx.Module):
     """When a trajectory has settled, and when it has diverged.
 
     Args:
-        tol: the settling tolerance in the settling norm; None (default): max(``stabjax.settling.DEFAULT_TOLS``
-            for the dtype and norm, 10 × the a priori residual of the step).
+        tol: the settling tolerance in the settling norm; None (default): ``stabjax.settling.default_tolerance``,
+            ``DEFAULT_TOLS`` for the dtype and norm, raised to 10 × the a priori residual of the step
+            where the scheme leaves an explicit floor.
         norm: ``"homogeneous"``: ρ̄(x) = Σ|x_i|^{1/r_i} (``defrhobar``) with ``law.settling_weights()``;
             ``"max"``: |x|_inf.
         blowup: |x|_inf beyond this counts as divergence.

@@ -88,8 +88,8 @@ def test_divergence_freezes_at_the_last_state_within_the_bound(rng):
     law = laws.integrator_power(kappa=-0.5, k=-1.0)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # tol below the a priori residual, on purpose
-        result = simulate(systems.integrator(), law, x0, t1=4.0, dt=1e-2, blowup=1.5, tol=1e-3)
-    path = trajectory(systems.integrator(), law, x0, t1=4.0, dt=1e-2, blowup=1.5)
+        result = simulate(systems.integrator(), law, x0, t1=4.0, dt=1e-2, blowup=1.5, tol=1e-3, method="rk4")
+    path = trajectory(systems.integrator(), law, x0, t1=4.0, dt=1e-2, blowup=1.5, method="rk4")
     assert np.all(result.status == Status.DIVERGED)
     assert np.all(np.abs(result.final_state) <= 1.5)
     assert np.array_equal(result.final_state, path.x[:, -1])

@@ -28,6 +28,8 @@ def test_simulate_table_and_trajectory(tmp_path):
             "0.001",
             "--tol",
             "1e-4",
+            "--method",
+            "rk4",
             "--trajectory",
             str(out),
             "--save-every",

@@ -197,7 +197,10 @@ def test_simulate_and_audit_name_them_by_import_path(my_laws):
     )
     assert simulated.exit_code == 0, simulated.output
     row = simulated.output.strip().splitlines()[-1].split()
-    assert row[-2] == "settled" and float(row[-1]) == pytest.approx(0.5, rel=2e-3)  # T = 0.25^{1/2}/1
+    # T = 0.25^{1/2}/1; method "auto" takes semi-implicit Euler ({x}^{1/2} is not Lipschitz at 0), first
+    # order at the arrival: measured 0.506, 6 h late, inside its error bar of 0.008
+    assert "semi_implicit_euler (auto)" in simulated.output
+    assert row[-2] == "settled" and float(row[-1]) == pytest.approx(0.5, abs=0.01)
     audited = CliRunner().invoke(
         main, ["audit", "my_laws:PowerLaw", "my_laws:GainTwoIntegrator", "-p", "kappa=-0.5", "-p", "k=1"]
     )

@@ -184,7 +184,9 @@ def test_defaults_come_from_the_options_module(tmp_path):
         assert inspect.signature(function).parameters["method"].default is options.DEFAULT_METHOD
     result = stabjax.simulate(systems.integrator(), laws.integrator_power(kappa=-0.5, k=1.0), [[0.5]], t1=4.0, dt=0.01)
     attrs = result.attrs()
-    assert (attrs["method"], attrs["dtype"]) == (options.DEFAULT_METHOD, options.DEFAULT_DTYPE)
+    # the default method "auto": the law chooses, and the attributes say what it took and that it chose
+    assert options.DEFAULT_METHOD == "auto" and attrs["dtype"] == options.DEFAULT_DTYPE
+    assert attrs["method"] == "semi_implicit_euler" and attrs["method_choice"].startswith("auto: semi_implicit_euler")
     assert attrs["norm"] == NORM_DESCRIPTIONS[options.DEFAULT_NORM]
     # no entry point writes a default of its own (``method="rk4"``, ``get("blowup", 1e6)``): options.py does
     default = re.compile(r'[=,(]\s*("rk4"|1e6|16384|"homogeneous"|0\.01)\s*[,)\n]')

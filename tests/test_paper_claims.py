@@ -18,7 +18,9 @@ def test_di_settling_time_scales_with_dilation(name, rng):
     lam = 0.3
     x0_dilated = np.asarray(dilate((1.0, 1 + kappa), lam, x0))
     assert np.allclose(x0_dilated, x0 * lam ** np.array([1.0, 1 + kappa]))  # deflambdar
-    result = simulate(systems.double_integrator(), law, np.concatenate([x0, x0_dilated]), t1=10.0, dt=1e-3)
+    result = simulate(
+        systems.double_integrator(), law, np.concatenate([x0, x0_dilated]), t1=10.0, dt=1e-3, method="rk4"
+    )
     base, dilated = result.settling_time[:3], result.settling_time[3:]
     # T(Λ_r(λ, x0)) = λ^{-κ} T(x0): within the two error bars, and 1e-4 relative
     # (measured gaps: 1e-6 for di_g2, 2e-5 for di_desingularized)

@@ -68,7 +68,7 @@ def outputs(extended, tmp_path_factory):
 
 def test_a_registered_field_is_an_attribute_of_the_result(extended):
     x0 = np.array([[0.5], [-2.0], [1.0]])
-    result = simulate(systems.integrator(), laws.integrator_power(k=1.0, kappa=-0.5), x0, t1=4.0, dt=0.01)
+    result = simulate(systems.integrator(), laws.integrator_power(k=1.0, kappa=-0.5), x0, t1=4.0, dt=0.01, method="rk4")
     np.testing.assert_array_equal(result.initial_sup_norm, [0.5, 2.0, 1.0])
     assert result.to_dict()["initial_sup_norm"] is result.initial_sup_norm
     # ẋ = -{x}^{1/2}: T(x0) = 2 sqrt|x0|, the built-in fields unchanged beside it

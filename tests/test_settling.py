@@ -18,7 +18,7 @@ def test_scalar_law_exact_settling_time(a, k):
     x0 = np.array([[1.0], [-0.3], [2.5]])
     exact = np.abs(x0[:, 0]) ** (1 - a) / (k * (1 - a))  # READING.md, scalar check
     law = laws.integrator_power(kappa=a - 1, k=k)
-    result = simulate(systems.integrator(), law, x0, t1=float(np.ceil(1.5 * exact.max())), dt=1e-3)
+    result = simulate(systems.integrator(), law, x0, t1=float(np.ceil(1.5 * exact.max())), dt=1e-3, method="rk4")
     assert np.all(result.converged)
     error = np.abs(result.settling_time - exact)
     assert np.all(error <= 1e-6 * exact), error / exact
@@ -31,7 +31,7 @@ def test_near_zero_degree_tail_bias_is_removed_and_error_is_honest():
     a, k = 0.95, 1.0
     x0 = np.array([[1.0], [0.5], [-2.0]])
     exact = np.abs(x0[:, 0]) ** (1 - a) / (k * (1 - a))
-    result = simulate(systems.integrator(), laws.integrator_power(kappa=a - 1, k=k), x0, t1=32.0, dt=2e-3)
+    result = simulate(systems.integrator(), laws.integrator_power(kappa=a - 1, k=k), x0, t1=32.0, dt=2e-3, method="rk4")
     tail = exact - result.settling_time_at_tol
     assert np.allclose(tail, result.tol ** (1 - a) / (k * (1 - a)), rtol=1e-3)  # the bias is real
     error = np.abs(result.settling_time - exact)
@@ -48,7 +48,7 @@ def test_near_zero_degree_double_integrator_error_bars_are_honest():
     # κ = -0.05 on di_g2 (monotone): compare with the same law at h/2 and the exact scaling
     law = laws.di_g2(kappa=-0.05, k1=1.0, k2=3.0)
     x0 = np.array([[1.0, 0.0], [0.5 ** (1 / 1), 0.0]])  # dilation λ = 0.5 of the first state (r1 = 1)
-    result = simulate(systems.double_integrator(), law, x0, t1=40.0, dt=2e-3)
+    result = simulate(systems.double_integrator(), law, x0, t1=40.0, dt=2e-3, method="rk4")
     assert np.all(result.converged)
     # T(Λ(λ,x)) = λ^{-κ} T(x) (homogeneity): the extrapolated times obey it, the at-tol ones do not
     # here the ladder is far from geometric (error bars of 1-20%): check the bars are honest
@@ -128,7 +128,12 @@ def _check_against_reference(name, x0):
     field = _di_fields()[name](**params)
     reference = np.array([reference_settling_time(field, (1.0, 1 + kappa), kappa, x) for x in x0])
     result = simulate(
-        systems.double_integrator(), laws.LAWS[name](**params), x0, t1=float(np.ceil(1.5 * reference.max())), dt=1e-3
+        systems.double_integrator(),
+        laws.LAWS[name](**params),
+        x0,
+        t1=float(np.ceil(1.5 * reference.max())),
+        dt=1e-3,
+        method="rk4",
     )
     relative = np.abs(result.settling_time - reference) / reference
     assert np.all(relative < 5e-3), relative
@@ -151,7 +156,7 @@ def test_di_modified_against_diffrax_reference():
     params = DEFAULT_PARAMETERS["di_modified"]
     law, system = laws.di_modified(**params), systems.modified_double_integrator(params["nu"])
     x0 = np.array([[1.0, 0.0], [0.3, 1.0], [-0.5, 0.8]])
-    fixed = simulate(system, law, x0, t1=8.0, dt=1e-3)
+    fixed = simulate(system, law, x0, t1=8.0, dt=1e-3, method="rk4")
     reference = simulate(system, law, x0, t1=8.0, dt=1e-3, method="reference")
     relative = np.abs(fixed.settling_time - reference.settling_time) / reference.settling_time
     assert np.all(relative < 5e-3), relative
@@ -209,7 +214,7 @@ def test_di_modified_one_state_against_diffrax_reference():
     params = DEFAULT_PARAMETERS["di_modified"]
     law, system = laws.di_modified(**params), systems.modified_double_integrator(params["nu"])
     x0 = np.array([[0.3, 1.0]])
-    fixed = simulate(system, law, x0, t1=8.0, dt=1e-3)
+    fixed = simulate(system, law, x0, t1=8.0, dt=1e-3, method="rk4")
     reference = simulate(system, law, x0, t1=8.0, dt=1e-3, method="reference")
     relative = np.abs(fixed.settling_time - reference.settling_time) / reference.settling_time
     assert np.all(fixed.converged) and np.all(relative < 5e-3), relative

@@ -55,7 +55,7 @@ def test_cli_round_trip_and_agreement_with_simulate(tmp_path):
     assert ds["basin_fraction"].values == pytest.approx(ds["converged"].values.mean(-1))
     # the same points simulated directly
     law = stabjax.laws.integrator_power(kappa=-0.5, k=ds.k.values)
-    direct = stabjax.simulate(stabjax.systems.integrator(), law, x0, t1=3.0, dt=0.005, tol=1e-3)
+    direct = stabjax.simulate(stabjax.systems.integrator(), law, x0, t1=3.0, dt=0.005, tol=1e-3, method="rk4")
     # kappa is a compile-time constant in the direct call (a scalar) but traced in the sweep (a batch
     # axis): the powers are evaluated differently (sqrt against exp(a log)), so equal to rounding
     np.testing.assert_allclose(ds["settling_time"].values, direct.settling_time, rtol=1e-12)
@@ -93,7 +93,7 @@ def test_spec_norm_reaches_the_simulator(tmp_path):
     ds = open_result(out)
     assert ds.attrs["norm"] == "max_i |x_i|"
     law = stabjax.laws.di_g2(kappa=-0.25, k1=1.0, k2=ds.k2.values)
-    kwargs = dict(t1=6.0, dt=0.01, tol=1e-3)
+    kwargs = dict(t1=6.0, dt=0.01, tol=1e-3, method="rk4")
     x0 = ds["initial_state"].values
     direct = {
         norm: stabjax.simulate(stabjax.systems.double_integrator(), law, x0, norm=norm, **kwargs)

@@ -9,7 +9,7 @@ import numpy as np
 import xarray as xr
 
 from .._version import __version__
-from ..integrators.registry import METHOD_NAMES
+from ..integrators.registry import AUTO, METHOD_CHOICES
 from ..laws import default_law
 from ..options import DEFAULT_METHOD
 from ..output_files import check_output, is_stabjax_dataset, write_netcdf
@@ -62,7 +62,12 @@ def _parse_state(text, n):
 @click.option("--steps-per-half-period", type=int, default=None, help="Steps per half period (periodic laws).")
 @click.option("--dt", type=float, default=None, help="Step size (autonomous laws).")
 @click.option("--steps", type=int, default=None, help="Total number of steps.")
-@click.option("--method", default=DEFAULT_METHOD, show_default=True, help=" | ".join(METHOD_NAMES))
+@click.option(
+    "--method",
+    default=DEFAULT_METHOD,
+    show_default=True,
+    help=" | ".join(METHOD_CHOICES) + " (auto: the law chooses, semi_implicit_euler for non-Lipschitz controls)",
+)
 @click.option(
     "--tol",
     type=float,
@@ -153,8 +158,9 @@ def command(
             row.append({1: "yes", 0: "NO", -1: "-"}[int(result.certified[i])])
         rows.append(row)
     widths = [max(len(r[j]) for r in [header, *rows]) for j in range(len(header))]
+    chosen = f"{result.method} (auto)" if method == AUTO else result.method
     click.echo(
-        f"{built.name} on {plant.name}, {method}, dt = {float(np.max(result.dt)):.4g} s, "
+        f"{built.name} on {plant.name}, {chosen}, dt = {float(np.max(result.dt)):.4g} s, "
         f"horizon {float(np.max(result.t1)):.4g} s, tol = {result.tol:.3g}"
     )
     for r in [header, *rows]:

@@ -62,6 +62,13 @@ class AbstractStepper(eqx.Module):
             The number of field evaluations (or their equivalent) per step.
         """
 
+    def leaves_explicit_floor(self, system) -> bool:
+        """Whether the scheme leaves an explicit scheme's 2-cycle near the origin on ``system``, of the
+        a priori size h^{r_i/(-κ)} that the default tolerance stays above
+        (``stabjax.settling.default_tolerance``); True unless a subclass says otherwise."""
+        del system
+        return True
+
     def for_system(self, system) -> "AbstractStepper":
         """This stepper configured for ``system``; the stepper itself unless a subclass needs more."""
         del system

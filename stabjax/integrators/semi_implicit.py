@@ -125,6 +125,12 @@ class SemiImplicitEuler(AbstractStepper):
         pairs = system.actuated if self.components == "actuated" else system.implicit_pairs
         return SemiImplicitEuler(tuple(int(j) for j, _ in pairs), self.solver, self.newton_iterations, self.components)
 
+    def leaves_explicit_floor(self, system) -> bool:
+        """True while a component of ``system.implicit_pairs`` is explicit (the unicycle's x2 with
+        ``components="actuated"``): its 2-cycle is then the floor; none where all are implicit."""
+        implicit = set(self.for_system(system).implicit_components)
+        return not {int(j) for j, _ in system.implicit_pairs} <= implicit
+
     def _component(self, field, y, x_old_j, j, h):
         if self.solver == "power_gap":
             declared = getattr(field, "actuated_form", None)

@@ -119,6 +119,10 @@ class FeedbackLaw(eqx.Module):
     #: the theorem promises settling within this many periods T (periodic laws); ``None``:
     #: no promised horizon (measures then use the simulation horizon)
     promised_periods = None
+    #: whether some control is sign-like or non-Lipschitz at the origin, so that an explicit scheme
+    #: chatters there and ``method="auto"`` takes the semi-implicit one; ``None``: a phase of negative
+    #: homogeneity degree says so (:meth:`has_non_lipschitz_controls`)
+    non_lipschitz = None
 
     def __init_subclass__(cls, **kwargs):
         super().__init_subclass__(**kwargs)
@@ -187,6 +191,14 @@ class FeedbackLaw(eqx.Module):
         floor a max-norm would magnify); for autonomous laws, the closed loop's weights.
         """
         return self.homogeneity()[0].weights
+
+    def has_non_lipschitz_controls(self) -> bool:
+        """The class's ``non_lipschitz`` flag where it sets one, else whether some phase has degree κ < 0
+        (at any parameter point of a batch): its controls are then non-Lipschitz at the origin."""
+        if type(self).non_lipschitz is not None:
+            return bool(type(self).non_lipschitz)
+        degrees = [concrete(phase.degree) for phase in self.homogeneity()]
+        return any(degree is not None and bool(np.any(degree < 0)) for degree in degrees)
 
     @property
     def degree(self):

@@ -1,8 +1,11 @@
 """Settling tolerances: the defaults by dtype and norm, and the a priori residual of a step.
 
 The one rule every entry point uses (``simulate``, the sweep runner): without an explicit
-``tol``, ``default_tolerance`` = max(default for the dtype and norm, 10 × the a priori
-residual that an explicit scheme leaves near the origin at the step).
+``tol``, ``default_tolerance`` = the default for the dtype and norm, raised to 10 × the a priori
+residual where the scheme leaves an explicit scheme's 2-cycle near the origin at the step. The
+semi-implicit scheme implicit in every component that carries a non-Lipschitz control leaves
+none: its floors at the default steps lie at 1e-16 or below in ρ̄ (``docs/numerics.md``,
+"Defaults"), so the default itself is above them.
 """
 
 from __future__ import annotations
@@ -46,6 +49,22 @@ def residual_estimate(law, dt, norm: str = "homogeneous") -> float:
     return float(sum(c ** (1.0 / w) for c, w in zip(per_coordinate, settle, strict=False)))
 
 
-def default_tolerance(law, dt, dtype: str = "float64", norm: str = "homogeneous") -> float:
-    """max(``DEFAULT_TOLS[dtype][norm]``, ``RESIDUAL_FACTOR`` × :func:`residual_estimate`)."""
+def default_tolerance(law, dt, dtype: str = "float64", norm: str = "homogeneous", explicit_floor: bool = True) -> float:
+    """The settling tolerance when none is given: above the floor the scheme leaves at step ``dt``.
+
+    Args:
+        law: the law (its homogeneity gives the residual's exponents).
+        dt: the step (an array: its largest value counts).
+        dtype: ``"float64"`` or ``"float32"``.
+        norm: the settling norm.
+        explicit_floor: whether the scheme leaves an explicit 2-cycle near the origin
+            (``stepper.leaves_explicit_floor(system)``: explicit schemes, and the semi-implicit one
+            with an explicit component such as the unicycle's x2 under ``components="actuated"``).
+
+    Returns:
+        max(``DEFAULT_TOLS[dtype][norm]``, ``RESIDUAL_FACTOR`` × :func:`residual_estimate`) with an
+        explicit floor, else ``DEFAULT_TOLS[dtype][norm]``.
+    """
+    if not explicit_floor:
+        return DEFAULT_TOLS[dtype][norm]
     return max(DEFAULT_TOLS[dtype][norm], RESIDUAL_FACTOR * residual_estimate(law, dt, norm))

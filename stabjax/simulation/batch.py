@@ -236,7 +236,7 @@ def lowered_batch(system, law, x0, *, horizon=None, step=None, method=DEFAULT_ME
     step = resolve(Step, step, **groups[Step])
     settling = resolve(Settling, settling, **groups[Settling])
     tol = 1e-6 if settling.tol is None else settling.tol
-    stepper = resolve_method(method).for_system(system)
+    stepper = resolve_method(method, law).for_system(system)
     plan, _, t1 = plan_steps(law, horizon, step)
     x0 = jnp.asarray(x0)
     params, constants, _ = split_params((system, law), (), x0.dtype)

@@ -135,12 +135,16 @@ def simulate(
             an autonomous law does not depend on it).
         step: a :class:`stabjax.Step`: ``dt``, ``steps_per_half_period`` or ``steps``; periodic
             laws count steps per half period so that no step straddles kT or kT + T/2.
-        method: a name in ``stabjax.integrators.METHOD_NAMES`` (``"euler"``, ``"heun"``,
-            ``"rk4"``, ``"semi_implicit_euler"``, ``"reference"``) or a stepper object
+        method: ``"auto"`` (default: the law chooses, the semi-implicit scheme for sign-like or
+            non-Lipschitz controls, RK4 otherwise; ``result.method`` says which and
+            ``attrs()["method_choice"]`` that it was chosen), a name in
+            ``stabjax.integrators.METHOD_NAMES`` (``"euler"``, ``"heun"``, ``"rk4"``,
+            ``"semi_implicit_euler"``, ``"reference"``) or a stepper object
             (``stabjax.integrators.RK4()``, ``Reference(rtol=1e-12)``, …).
         settling: a :class:`stabjax.Settling` (default ``Settling()``): the tolerance ``tol``
             (None: ``stabjax.settling.default_tolerance``, float64: 1e-8 in ρ̄, 1e-6 in |x|_inf; float32: 1e-3;
-            raised to 10x the a priori residual estimate when that is larger), the ``norm``
+            raised to 10x the a priori residual estimate when that is larger and the scheme leaves an
+            explicit 2-cycle floor, ``stepper.leaves_explicit_floor(system)``), the ``norm``
             (``"homogeneous"``: ρ̄(x) = Σ|x_i|^{1/r_i} (``defrhobar``) with
             ``law.settling_weights()``; ``"max"``: |x|_inf) and ``blowup`` (|x|_inf beyond it
             counts as divergence).
@@ -174,8 +178,9 @@ def simulate(
     settling = resolve(Settling, settling, tol=tol, norm=norm, blowup=blowup)
     certification = resolve(Certification, certification, certify=certify, certify_rtol=certify_rtol, seed=seed)
     refuse_tracers(system, law, x0)
-    stepper = registry.resolve_method(method).for_system(system)
+    stepper = registry.resolve_method(method, law).for_system(system)
     method_name = stepper.method_name
+    method_choice = registry.auto_choice(law) if isinstance(method, str) and method == registry.AUTO else ""
     norm = settling.norm
     x0 = check_inputs(system, law, x0, dtype)
     if not (isinstance(chunk_size, int) and chunk_size >= 1):
@@ -189,8 +194,9 @@ def simulate(
             "use a fixed-step method for other start times"
         )
     residual = residual_estimate(law, dt_values, norm)
-    tol = default_tolerance(law, dt_values, dtype, norm) if settling.tol is None else settling.tol
-    if stepper.fixed_step and tol < residual:
+    explicit_floor = stepper.leaves_explicit_floor(system)
+    tol = default_tolerance(law, dt_values, dtype, norm, explicit_floor) if settling.tol is None else settling.tol
+    if stepper.fixed_step and explicit_floor and tol < residual:
         warn(
             f"tol = {tol:.3g} is below the a priori residual (h^(r_i/-κ) per coordinate) = {residual:.3g} that "
             f"{method_name} leaves near the origin at this step: trajectories may never settle numerically"
@@ -282,5 +288,6 @@ def simulate(
         batch_shape=shape,
         t0=t0,
         method_detail=stepper.detail,
+        method_choice=method_choice,
     )
     return result.with_registered_fields(x0)

@@ -72,7 +72,8 @@ def trajectory(
         horizon: a :class:`stabjax.Horizon` from t0 = 0.
         step: a :class:`stabjax.Step`.
         save_every: keep every ``save_every``-th step.
-        method: a fixed-step method (``stabjax.integrators.FIXED_STEP_METHODS``) or stepper object.
+        method: ``"auto"`` (default: the law chooses, as in :func:`~stabjax.simulate`), a fixed-step
+            method (``stabjax.integrators.FIXED_STEP_METHODS``) or stepper object.
         settling: a :class:`stabjax.Settling`; only its ``blowup`` applies: a trajectory beyond it
             (or not finite) is frozen at its last state within it.
         t1, periods, dt, steps_per_half_period, steps, blowup: the plain keywords (the thin layer
@@ -86,8 +87,8 @@ def trajectory(
     step = resolve(Step, step, dt=dt, steps_per_half_period=steps_per_half_period, steps=steps)
     settling = resolve(Settling, settling, blowup=blowup)
     if isinstance(method, str):
-        registry.check_method(method, registry.FIXED_STEP_METHODS)
-    stepper = registry.resolve_method(method).for_system(system)
+        registry.check_method(method, (registry.AUTO, *registry.FIXED_STEP_METHODS))
+    stepper = registry.resolve_method(method, law).for_system(system)
     if not stepper.fixed_step:
         raise ValueError(f"trajectory method must be one of {registry.FIXED_STEP_METHODS}, got {method!r}")
     if not (isinstance(save_every, int) and save_every >= 1):

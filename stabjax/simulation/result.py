@@ -41,6 +41,8 @@ class _ResultMethods:
         }
         if self.method_detail:
             attrs["method_detail"] = self.method_detail
+        if self.method_choice:
+            attrs["method_choice"] = self.method_choice
         if self.steps_per_half_period is not None:
             attrs["steps_per_half_period"] = self.steps_per_half_period
         attrs.update(start_time_attrs(self.t0))
@@ -95,6 +97,7 @@ _SETTINGS = (
     ("batch_shape", tuple),
     ("t0", float, dataclasses.field(default=0.0)),  # start time; settling times are durations from it
     ("method_detail", str, dataclasses.field(default="")),  # what the method does beyond its name
+    ("method_choice", str, dataclasses.field(default="")),  # method="auto": what the law chose and why
     ("extensions", dict, dataclasses.field(default_factory=dict)),  # registered fields by name
 )
 

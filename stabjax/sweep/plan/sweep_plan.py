@@ -13,6 +13,7 @@ import dataclasses
 import numpy as np
 
 from ...config import configure_defaults
+from ...integrators.registry import AUTO, auto_choice, resolve_method
 from ...laws import LAWS
 from ...settling import default_tolerance
 from ...simulation import plan_steps
@@ -85,6 +86,23 @@ class SweepPlan:
     def n_points(self) -> int:
         return sum(law.n_points for law in self.laws)
 
+    def method_attrs(self) -> dict:
+        """Results-file attributes of the method: the spec's, or with ``"auto"`` what each law took and why."""
+        integration = self.spec.integration
+        if integration.method != AUTO:
+            semi_implicit = integration.method == "semi_implicit_euler"
+            return {
+                "method": integration.method,
+                **({"implicit_components": integration.implicit} if semi_implicit else {}),
+            }
+        laws = [LAWS[plan.name](**plan.values) for plan in self.laws]
+        steppers = [resolve_method(AUTO, law) for law in laws]
+        attrs = {"method": ", ".join(dict.fromkeys(stepper.method_name for stepper in steppers))}
+        components = [stepper.components for stepper in steppers if hasattr(stepper, "components")]
+        if components:
+            attrs["implicit_components"] = ", ".join(dict.fromkeys(components))
+        return {**attrs, "method_choice": "; ".join(dict.fromkeys(auto_choice(law) for law in laws))}
+
 
 def plan_sweep(spec: Spec, streaming: bool = False) -> SweepPlan:
     """Lay out the parameter points, the initial conditions and the chunks.
@@ -140,10 +158,14 @@ def _tolerance(spec, law_plans) -> float:
     if integration.settling.tol is not None:
         return integration.settling.tol
     tolerances = []
+    method = integration.simulate_kwargs()["method"]
     for plan in law_plans:
         law = LAWS[plan.name](**plan.values)
         _, dt_values, _ = plan_steps(law, integration.horizon, integration.step)
-        tolerances.append(default_tolerance(law, dt_values, integration.dtype, integration.settling.norm))
+        explicit_floor = resolve_method(method, law).leaves_explicit_floor(build_system(spec, plan.name))
+        tolerances.append(
+            default_tolerance(law, dt_values, integration.dtype, integration.settling.norm, explicit_floor)
+        )
     return float(max(tolerances))
 
 

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from ...config import configure_defaults
-from ...integrators.registry import METHOD_NAMES
+from ...integrators.registry import METHOD_CHOICES
 from ...laws import LAWS
 from ...norms import NORMS
 from ...options import (
@@ -280,7 +280,7 @@ def _parse_integration(check, table) -> IntegrationSpec:
     if len(horizon_keys) != 1:
         check.fail(key, f"exactly one of periods, t1; got {horizon_keys or 'none'}")
     method = table.get("method", DEFAULT_METHOD)
-    check.choice(f"{key}.method", method, METHOD_NAMES)
+    check.choice(f"{key}.method", method, METHOD_CHOICES)
     implicit = table.get("implicit", "actuated")
     check.choice(f"{key}.implicit", implicit, IMPLICIT_CHOICES)
     if "implicit" in table and method != "semi_implicit_euler":

@@ -290,14 +290,14 @@ def _global_attrs(plan, created: str, device: str) -> dict:
         "diffrax_version": _version("diffrax"),
         "device": device,
         "created": created,
-        "method": integration.method,
-        **({"implicit_components": integration.implicit} if integration.method == "semi_implicit_euler" else {}),
+        **plan.method_attrs(),
         **integration.horizon.attrs(),
         **integration.step.attrs(),
         **integration.settling.with_tol(plan.tol).attrs(),
         "tol_rule": "given in the spec"
         if integration.settling.tol is not None
-        else "auto: max(default, 10 x a priori residual h^(r_i/-kappa)) over the sweep",
+        else "auto: the default, raised to 10 x the a priori residual h^(r_i/-kappa) where the scheme leaves "
+        "an explicit floor, max over the sweep",
         "dtype": integration.dtype,
         **certification_attrs(integration.certification),
         "ic_kind": "samples" if ics.kind == "samples" else ics.kind,
