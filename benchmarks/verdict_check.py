@@ -177,10 +177,11 @@ def check_point(name, n_states, method="auto", implicit=None):
     contained = np.where(finite, inside, ~arrivals)
     confirmed = arrivals == finite
     d = decided
+    n = int(d.sum())
     gap = np.abs(t - reference)[d & finite & arrivals]
     return {
         "point": name,
-        "method": f"{result.method} ({result.method_detail.split(',')[0]})"
+        "method": f"{result.method} ({result.method_detail.split(', by')[0]})"
         if result.method == "semi_implicit_euler"
         else result.method,
         "tol": result.tol,
@@ -191,6 +192,9 @@ def check_point(name, n_states, method="auto", implicit=None):
         "contained %": 100 * float(contained[d].mean()),
         "verdicts confirmed": f"{int((confirmed & d & arrivals).sum())} / {int((d & arrivals).sum())}",
         "certified": f"{int(np.sum(result.certified[arrivals] == 1))} / {int(arrivals.sum())}",
+        # the evidence of the implicit-components choice: certified times that the reference confirms
+        "certified and contained": f"{int(np.sum((result.certified == 1) & contained & d & arrivals))} / {n}",
+        "within 0.5 %": f"{int(np.sum(np.abs(t - reference)[d & finite] <= 5e-3 * reference[d & finite]))} / {n}",
         "median |t - ref|": float(np.median(gap)) if gap.size else float("nan"),
         "median bar": float(np.median(e[arrivals])) if arrivals.any() else float("nan"),
         "wall s": wall,

@@ -96,3 +96,38 @@ def test_defaults_at_the_paper_point_give_times_within_their_bars(paper_defaults
     assert np.all(np.abs(result.settling_time - reference) <= result.settling_time_error)
     assert np.all(result.certified == 1)
     assert np.all(result.settling_time_error < 0.02)
+
+
+SPEC = """
+system = "integrator"
+law = "integrator_power"
+[parameters]
+kappa = -0.5
+[sweep]
+k = [1.0, 2.0]
+[initial_conditions]
+kind = "box"
+low = [-1.0]
+high = [1.0]
+count = 4
+[integration]
+dt = 0.01
+t1 = 4.0
+"""
+
+
+def test_a_spec_without_method_lets_the_law_choose(tmp_path):
+    from stabjax.sweep import load_spec, plan_sweep
+
+    path = tmp_path / "spec.toml"
+    path.write_text(SPEC)
+    plan = plan_sweep(load_spec(path))
+    assert plan.spec.integration.method == "auto"
+    attrs = plan.method_attrs()
+    assert attrs["method"] == "semi_implicit_euler" and attrs["implicit_components"] == "declared"
+    assert attrs["method_choice"].startswith("auto: semi_implicit_euler")
+    # the scheme leaves no explicit 2-cycle on ẋ = u: the dtype's default, not rk4's 10 h^2 = 1e-3
+    assert plan.tol == 1e-8
+    path.write_text(SPEC + 'method = "rk4"\n')
+    named = plan_sweep(load_spec(path))
+    assert named.method_attrs() == {"method": "rk4"} and named.tol == pytest.approx(1e-3)

@@ -14,6 +14,7 @@ import numpy as np
 
 from ...config import configure_defaults
 from ...integrators.registry import AUTO, auto_choice, resolve_method
+from ...integrators.semi_implicit import SemiImplicitEuler
 from ...laws import LAWS
 from ...settling import default_tolerance
 from ...simulation import plan_steps
@@ -98,7 +99,7 @@ class SweepPlan:
         laws = [LAWS[plan.name](**plan.values) for plan in self.laws]
         steppers = [resolve_method(AUTO, law) for law in laws]
         attrs = {"method": ", ".join(dict.fromkeys(stepper.method_name for stepper in steppers))}
-        components = [stepper.components for stepper in steppers if hasattr(stepper, "components")]
+        components = [stepper.components for stepper in steppers if isinstance(stepper, SemiImplicitEuler)]
         if components:
             attrs["implicit_components"] = ", ".join(dict.fromkeys(components))
         return {**attrs, "method_choice": "; ".join(dict.fromkeys(auto_choice(law) for law in laws))}
