@@ -62,14 +62,22 @@ def _phase_1_field(x, p, approx):
     return np.stack([u1 * np.cos(x3), u1 * np.sin(x3), u2], -1)  # unicyclexcossin
 
 
+#: the last steps of a phase 1 over which RK4's amplitude is taken (a 2-cycle's, or a descent's)
+WINDOW = 16
+
+
 def _rk4_phase_1(x, h, p, approx, steps):
-    for _ in range(steps):
+    """(state, its largest |x_i| over the last ``WINDOW`` steps) after ``steps`` RK4 steps of phase 1."""
+    amplitude = np.zeros_like(x)
+    for step in range(steps):
         k_1 = _phase_1_field(x, p, approx)
         k_2 = _phase_1_field(x + 0.5 * h * k_1, p, approx)
         k_3 = _phase_1_field(x + 0.5 * h * k_2, p, approx)
         k_4 = _phase_1_field(x + h * k_3, p, approx)
         x = x + (h / 6) * (k_1 + 2 * k_2 + 2 * k_3 + k_4)
-    return x
+        if step >= steps - WINDOW:
+            amplitude = np.maximum(amplitude, np.abs(x))
+    return x, amplitude
 
 
 def _exact_phase_2(x, p, approx):
@@ -91,9 +99,10 @@ def paper_reference(p, x0, *, periods, steps_per_half_period, depth, approx=Fals
     """Arrival times at two steps (``steps_per_half_period`` and twice as many; inf: none by the horizon).
 
     RK4 through phase 1 at both steps, phase 2 exact. What RK4 leaves of (x2, x3) at the end of a phase 1
-    is told apart from a residual of the true trajectory by the step: a component that shrinks by more
-    than half when the step halves is RK4's floor (its x2 2-cycle and the x3 = x̄3(x2) it sets, order 5
-    and 1.5 in h at κ2 = −0.2) and is set to 0 at both steps; one that does not is the trajectory's own
+    is told apart from a residual of the true trajectory by the step: a component whose largest value
+    over the last ``WINDOW`` steps shrinks by more than half when the step halves is RK4's floor (its x2
+    2-cycle and the x3 = x̄3(x2) it sets, order 5 and 1.5 in h at κ2 = −0.2) and is set to 0 at both
+    steps; one that does not is the trajectory's own
     (a phase 1 that ended with x2 still sliding) and is kept. The arrival is then the first phase 2 in
     which x1 arrives and after which ρ̄ (``defrhobar``) is below ``depth``.
     """
@@ -102,11 +111,12 @@ def paper_reference(p, x0, *, periods, steps_per_half_period, depth, approx=Fals
     runs = [np.array(x0, dtype=float), np.array(x0, dtype=float)]
     arrival = [np.full(len(x0), np.inf), np.full(len(x0), np.inf)]
     for period in range(periods):
+        amplitudes = [None, None]
         for i, factor in enumerate((1, 2)):
             n = factor * steps_per_half_period
-            runs[i] = _rk4_phase_1(runs[i], T / 2 / n, p, approx, n)
-        coarse, fine = runs
-        floor = np.abs(fine[:, 1:]) < 0.5 * np.abs(coarse[:, 1:])
+            runs[i], amplitudes[i] = _rk4_phase_1(runs[i], T / 2 / n, p, approx, n)
+        # over the last steps a 2-cycle's amplitude shrinks with the step, a descent's does not
+        floor = amplitudes[1][:, 1:] < 0.5 * amplitudes[0][:, 1:]
         for i in range(2):
             runs[i][:, 1:] = np.where(floor, 0.0, runs[i][:, 1:])
             runs[i], duration, arrives = _exact_phase_2(runs[i], p, approx)
