@@ -41,6 +41,10 @@ DEFAULT_CHUNK_SIZE = 16384
 DEFAULT_CERTIFY_RTOL = 0.01
 #: certification: seed of the random sample of trajectories re-run at dt/2
 DEFAULT_SEED = 0
+#: certification: the finest step a trajectory is re-run at is dt/2**levels (``Certification.levels``)
+DEFAULT_CERTIFY_LEVELS = 3
+#: the most levels a certification may ask for (dt/2**6: 64 times the steps)
+MAX_CERTIFY_LEVELS = 6
 
 
 def _number(value):
@@ -87,11 +91,14 @@ class Horizon(eqx.Module):
         t1: the end time (autonomous laws: the duration; periodic laws: a multiple of T/2 and later than t0).
         periods: the duration in periods T of a periodic law (a multiple of 1/2), counted from t0.
         t0: the start time (default 0), on the step grid; settling times are durations from it.
+        max_periods: periodic laws: the trajectories still descending near tol at the horizon are run on
+            to this many periods from t0 (a multiple of 1/2, at least the horizon; None: no continuation).
     """
 
     t1: float | None = eqx.field(default=None, converter=_number, static=True)
     periods: float | None = eqx.field(default=None, converter=_number, static=True)
     t0: float = eqx.field(default=0.0, converter=_number, static=True)
+    max_periods: float | None = eqx.field(default=None, converter=_number, static=True)
 
     def __check_init__(self):
         if self.t1 is not None and self.periods is not None:
@@ -102,6 +109,12 @@ class Horizon(eqx.Module):
         _check_positive("periods", self.periods)
         if not (isinstance(self.t0, float) and math.isfinite(self.t0) and self.t0 >= 0):
             raise ValueError(f"t0 must be a finite time >= 0, got {self.t0}")
+        if self.max_periods is not None:
+            _check_positive("max_periods", self.max_periods)
+            if 2 * self.max_periods != int(2 * self.max_periods):
+                raise ValueError(f"max_periods must be a multiple of 1/2 (whole half periods), got {self.max_periods}")
+            if self.periods is not None and self.max_periods < self.periods:
+                raise ValueError(f"max_periods = {self.max_periods:g} must be at least periods = {self.periods:g}")
 
     @classmethod
     def from_keywords(cls, t1=None, periods=None, t0=None) -> Horizon | None:
@@ -117,7 +130,8 @@ class Horizon(eqx.Module):
     def attrs(self) -> dict:
         """Results-file attributes."""
         horizon = f"{self.periods:g} periods" if self.periods is not None else f"t1 = {self.t1:g} s"
-        return {"horizon": horizon, **start_time_attrs(self.t0)}
+        continued = {} if self.max_periods is None else {"max_periods": self.max_periods}
+        return {"horizon": horizon, **continued, **start_time_attrs(self.t0)}
 
 
 class Step(eqx.Module):
@@ -192,13 +206,15 @@ class Settling(eqx.Module):
 
 
 class Certification(eqx.Module):
-    """Re-run trajectories at dt/2 and report whether status and settling time agree.
+    """Re-run trajectories at dt/2, and those that disagree at dt/4, dt/8, …, and report whether they agree.
 
     Args:
         sample: None (default): every trajectory; n: a seeded random sample of n initial states,
             the same states at every parameter point (``certify.certified_states``).
-        rtol: the settling times at dt and dt/2 agree within this fraction (or half a coarse step).
+        rtol: the settling times of a pair of runs agree within this fraction (or half the coarser step).
         seed: the seed of the sample.
+        levels: the finest re-run is at dt/2**levels: a trajectory whose pair (dt/2**(L-1), dt/2**L)
+            does not agree is re-run at dt/2**(L+1) while L < levels (1: the dt/2 run alone).
         population, offset: the call's states are the indices ``offset, offset + 1, …`` of a set
             of ``population`` states that the sample is drawn from (default None: the call's own
             states), so that calls on parts of one set check the states one call would.
@@ -209,6 +225,7 @@ class Certification(eqx.Module):
     seed: int = eqx.field(default=DEFAULT_SEED, converter=_whole, static=True)
     population: int | None = eqx.field(default=None, converter=_whole, static=True)
     offset: int = eqx.field(default=0, converter=_whole, static=True)
+    levels: int = eqx.field(default=DEFAULT_CERTIFY_LEVELS, converter=_whole, static=True)
 
     def __check_init__(self):
         if self.sample is not None and not _is_count(self.sample, low=1):
@@ -220,21 +237,23 @@ class Certification(eqx.Module):
             raise ValueError(f"population must be None or a positive number of states, got {self.population!r}")
         if not _is_count(self.offset, low=0):
             raise ValueError(f"offset must be a whole number >= 0, got {self.offset!r}")
+        if not (_is_count(self.levels, low=1) and self.levels <= MAX_CERTIFY_LEVELS):
+            raise ValueError(f"levels must be a whole number from 1 to {MAX_CERTIFY_LEVELS}, got {self.levels!r}")
 
     def for_states(self, offset: int, population: int) -> Certification:
         """This certification for a call on the states ``offset, …`` of a set of ``population``."""
         if self.sample is None:
             return self
-        return Certification(sample=self.sample, rtol=self.rtol, seed=self.seed, population=population, offset=offset)
+        return dataclasses.replace(self, population=population, offset=offset)
 
     @classmethod
-    def from_keywords(cls, certify=None, certify_rtol=None, seed=None) -> Certification | None:
+    def from_keywords(cls, certify=None, certify_rtol=None, seed=None, certify_levels=None) -> Certification | None:
         """``certify=True``: every trajectory; an int: a sample of that many; False or None: no certification."""
         if certify is None or certify is False:
             return None
         if not (certify is True or _is_count(_whole(certify), low=1)):
             raise ValueError(f"certify must be True, False or a positive sample size, got {certify!r}")
-        given = {"rtol": certify_rtol, "seed": seed}
+        given = {"rtol": certify_rtol, "seed": seed, "levels": certify_levels}
         sample = None if certify is True else _whole(certify)
         return cls(sample=sample, **{name: value for name, value in given.items() if value is not None})
 
@@ -245,7 +264,7 @@ class Certification(eqx.Module):
 
     def attrs(self) -> dict:
         """Results-file attributes."""
-        return {"certify": json.dumps(self.certify)}
+        return {"certify": json.dumps(self.certify), "certify_levels": self.levels}
 
 
 def certification_attrs(certification: Certification | None) -> dict:

@@ -132,6 +132,20 @@ _BUILTIN = (
         "last exit time from the tolerance ball: settled from then until the horizon",
         in_batch=True,
     ),
+    Field(
+        "settling_time_lower",
+        "float64",
+        "s",
+        "lower end of an interval that contains the true arrival time: t - error (SETTLED), the smaller "
+        "candidate less its bar (BOUNDARY), the entry into tol for good (IN_TOL); NaN elsewhere",
+    ),
+    Field(
+        "settling_time_upper",
+        "float64",
+        "s",
+        "upper end of that interval: t + error (SETTLED), the larger candidate plus its bar (BOUNDARY); "
+        "NaN elsewhere (IN_TOL: not arrived by the horizon)",
+    ),
     Field("converged", "int8", "1", "settled within tolerance by the horizon", fill_value=0),
     Field("status", "int8", "1", "trajectory status", fill_value=-1, in_batch=True, flags=True),
     Field("final_state", "float64", "1", "state x(t1) at the horizon", in_batch=True, stored=False),
@@ -189,6 +203,33 @@ _BUILTIN = (
         "chattering floor at half the step (NaN: not checked): a floor that does not shrink "
         "at dt/2 is the law's residual, not the step's",
         group="certification",
+    ),
+    Field(
+        "certify_level",
+        "int8",
+        "1",
+        "certified by the pair of runs at dt/2**(L-1) and dt/2**L: L (0: checked, agreed at no level; "
+        "-1: not checked); the refined fields and the settling time come from that pair",
+        group="certification",
+        fill_value=-1,
+    ),
+    Field(
+        "settling_time_alternative",
+        "float64",
+        "s",
+        "BOUNDARY: the other candidate arrival time (the finer run of the finest pair, whose settling "
+        "period differs; NaN elsewhere)",
+        group="certification",
+    ),
+    Field(
+        "certify_cause",
+        "int8",
+        "1",
+        "why certification failed at the finest pair: 0 certified, 1 status differs, 2 settling period flips, "
+        "3 finer time outside the coarser interval, 4 error bar wider than 10 % and the step allowance "
+        "(-1: not checked)",
+        group="certification",
+        fill_value=-1,
     ),
     Field(
         "refinement_level",

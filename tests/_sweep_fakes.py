@@ -27,5 +27,10 @@ def fake_simulate(system, law, x0, **kwargs):
         certified=converged.astype(np.int8),
         settling_time_refined=np.where(converged, product, np.inf),
         status_refined=status,
+        certify_level=converged.astype(np.int8),
+        certify_cause=np.zeros(product.shape, np.int8),
+        settling_time_alternative=np.full(product.shape, np.nan),
+        settling_time_lower=np.where(converged, 0.99 * product, np.nan),
+        settling_time_upper=np.where(converged, 1.01 * product, np.nan),
     )
     return types.SimpleNamespace(**fields)

@@ -11,7 +11,7 @@ import xarray as xr
 from .._version import __version__
 from ..integrators.registry import AUTO, METHOD_CHOICES
 from ..laws import default_law
-from ..options import DEFAULT_METHOD
+from ..options import DEFAULT_CERTIFY_LEVELS, DEFAULT_METHOD, MAX_CERTIFY_LEVELS, Certification
 from ..output_files import check_output, is_stabjax_dataset, write_netcdf
 from ..settling import STATUS_NAMES
 from ..simulation import simulate as simulate_fn
@@ -76,6 +76,13 @@ def _parse_state(text, n):
 )
 @click.option("--certify", is_flag=True, help="Re-run at dt/2 and report whether results agree.")
 @click.option(
+    "--certify-levels",
+    type=click.IntRange(1, MAX_CERTIFY_LEVELS),
+    default=DEFAULT_CERTIFY_LEVELS,
+    show_default=True,
+    help="With --certify: re-run the trajectories dt/2 does not certify at dt/4, … down to dt/2**LEVELS.",
+)
+@click.option(
     "--trajectory",
     "trajectory_path",
     type=click.Path(),
@@ -102,6 +109,7 @@ def command(
     method,
     tol,
     certify,
+    certify_levels,
     trajectory_path,
     save_every,
     overwrite,
@@ -138,7 +146,8 @@ def command(
     options = {k: v for k, v in {**horizon, **step}.items() if v is not None}
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        result = simulate_fn(plant, built, states, method=method, tol=tol, certify=certify, **options)
+        certification = Certification(levels=certify_levels) if certify else None
+        result = simulate_fn(plant, built, states, method=method, tol=tol, certification=certification, **options)
     status_names = STATUS_NAMES
     names = plant.state_names
     header = ["#", *(f"{n}(0)" for n in names), *(f"{n}(t1)" for n in names), "rho_bar(t1)", "status", "settling_time"]

@@ -1,4 +1,7 @@
-"""Certification: re-run (all or a sample of) the pairs at dt/2 and compare with the run at dt.
+"""Certification: which pairs are checked, and when two runs of a trajectory at steps h and h/2 agree.
+
+The runs and their escalation to finer steps are ``escalation``'s; this module holds the sample
+and the rule that compares one coarse run with the finer one.
 
 The sample is one of initial states, the same at every parameter point: ``Certification(sample=K)``
 checks K of the N states (seeded, ``certified_states``); a sweep's chunk passes its states' place
@@ -8,8 +11,8 @@ in the sweep (``Certification.for_states``), so the sample is of the sweep's sta
 from __future__ import annotations
 
 import functools
+from typing import NamedTuple
 
-import jax
 import numpy as np
 
 #: certification also requires settling-time error estimates within this fraction of the time
@@ -19,6 +22,15 @@ CERTIFY_ERROR_RTOL = 0.1
 #: origin the observed order of settling times is about 1 for every method (RK4 included: 0.98 at
 #: the paper's unicycle point), so 3 leaves room for an order down to 0.6
 STEP_ERROR_FACTOR = 3.0
+#: an arrival within a few tens of steps has an honest bar of a few steps (the periodic laws' ladder
+#: gives 3 h, ``settling.PERIODIC_STEP_ERROR``): error estimates up to this many coarse steps pass
+#: the narrowness test whatever ``CERTIFY_ERROR_RTOL`` of the time is
+ALLOWANCE_STEPS = 4.0
+#: two settled runs whose times differ by more than this share of the period T arrive in different
+#: periods (the settling period flips: T(x0) jumps by T across the boundaries of the refined map)
+FLIP_SHARE = 0.25
+#: why a checked pair was not certified (``certify_cause``): the first that applies, in this order
+CAUSES = ("certified", "status differs", "settling period flips", "time outside the coarser interval", "wide bar")
 
 
 @functools.lru_cache(maxsize=8)
@@ -61,64 +73,57 @@ def certification_states(n_states: int, certification) -> np.ndarray:
     return certified_states(indices, population, certification.sample, certification.seed)
 
 
-def certify_pairs(run, plan, metrics, certification, pair_param, pair_state, dt_values, n_states):
-    """Re-run the chosen pairs at dt/2.
+class PairComparison(NamedTuple):
+    """How a coarse run (step h) and the finer one (h/2) of the same pairs compare (arrays per pair).
+
+    Attributes:
+        agree: the pair is certified by these two runs (same status; where settled, the finer
+            time inside the coarser run's interval and both error estimates narrow).
+        flips: both settled, in different periods of a periodic law (gap > ``FLIP_SHARE`` T).
+        step_error: ``STEP_ERROR_FACTOR`` |t(h) - t(h/2)| where both settled, else NaN.
+        cause: the index in :data:`CAUSES` of why the pair did not agree (0: it did), int8.
+    """
+
+    agree: np.ndarray
+    flips: np.ndarray
+    step_error: np.ndarray
+    cause: np.ndarray
+
+
+def compare_runs(coarse, fine, h, rtol, period=None) -> PairComparison:
+    """Compare the metrics of the same pairs at step ``h`` (``coarse``) and ``h/2`` (``fine``).
 
     Args:
-        run: ``run(plan, pairs=(pair_param, pair_state), report=None)`` -> the metrics of those pairs.
-        plan: the coarse run's :class:`~stabjax.simulation.plan.StepPlan` (refined here to dt/2).
-        metrics: the coarse run's metrics of every pair.
-        certification: a :class:`stabjax.Certification` (which pairs, ``rtol``, ``seed``).
-        pair_param, pair_state: each pair's parameter point and initial state.
-        dt_values: the step (an array over the parameter points, or a float).
-        n_states: initial states per parameter point.
+        coarse, fine: metrics (``settling_time``, ``settling_time_error``, ``status``), arrays per pair.
+        h: the coarse step, per pair or a float.
+        rtol: the relative agreement the certification asks for.
+        period: the law's period T per pair (or a float), None for an autonomous law.
 
     Returns:
-        ``(certified, refined time, refined status, refined floor, step error)``.
-
-    A pair is certified when both runs have the same status and, where both settled, their
-    settling times agree (relative ``rtol``, or within half a coarse step) and both error
-    estimates are within ``CERTIFY_ERROR_RTOL`` of the time (or half a step). Unchecked
-    pairs get -1 / NaN. ``step error`` is ``STEP_ERROR_FACTOR`` |t(h) - t(h/2)| where both
-    runs settled (NaN elsewhere): the part of the coarse time's error the ladder cannot see.
+        A :class:`PairComparison`. Honesty: the finer time lies inside the coarser run's interval
+        t(h) ± max(its error estimate, ``rtol`` t, h/2). Narrowness: both error estimates within
+        ``CERTIFY_ERROR_RTOL`` of the time or within ``ALLOWANCE_STEPS`` coarse steps. Agreement in
+        time alone would not do: where the ladder could not extrapolate (error estimate as large as
+        the tail) both runs report nearly the same exit time, and the shared bias goes unseen (di_g2
+        at h = 0.25: 3.06 s at h and h/2, 4.10 s in truth, error estimate 0.81 s).
     """
-    total = pair_param.size
-    rtol = certification.rtol
-    chosen = np.flatnonzero(certification_states(n_states, certification)[pair_state])
-    if chosen.size == 0:
-        nothing = np.full(total, np.nan)
-        return np.full(total, -1, np.int8), nothing, np.full(total, -1, np.int8), nothing.copy(), nothing.copy()
-    # a share of a larger population varies in count from call to call: run it in power-of-two
-    # blocks, so that a sweep's chunks compile few shapes
-    block = chosen.size if certification.population is None else min(total, 1 << (chosen.size - 1).bit_length())
-    padded = np.resize(chosen, block)
-    refined = run(plan.refined(), pairs=(pair_param[padded], pair_state[padded]), report=None)
-    refined = jax.tree.map(lambda field: np.asarray(field)[: chosen.size], refined)
-    coarse_time = np.asarray(metrics.settling_time)[chosen]
-    coarse_status = np.asarray(metrics.status)[chosen]
-    step = np.broadcast_to(np.asarray(dt_values, dtype=float), (total // n_states,)) if np.ndim(dt_values) else None
-    h = step[pair_param[chosen]] if step is not None else float(dt_values)
-    same_status = coarse_status == refined.status
-    both_settled = np.isfinite(coarse_time) & np.isfinite(refined.settling_time)
-    time_gap = np.full(coarse_time.shape, np.inf)  # inf - inf would warn where neither settled
-    np.subtract(coarse_time, refined.settling_time, out=time_gap, where=both_settled)
-    time_gap = np.abs(time_gap)
-    allowed = np.maximum(rtol * np.abs(refined.settling_time), 0.5 * h)
-    # agreement is not enough: where the ladder could not extrapolate (error estimate as large
-    # as the tail) both runs report nearly the same exit time, and the shared bias goes unseen
-    # (di_g2 at h = 0.25: 3.06 s at h and h/2, 4.10 s in truth, error estimate 0.81 s)
-    coarse_error = np.asarray(metrics.settling_time_error)[chosen]
-    error_allowed = np.maximum(CERTIFY_ERROR_RTOL * np.abs(refined.settling_time), 0.5 * h)
-    resolved = (coarse_error <= error_allowed) & (refined.settling_time_error <= error_allowed)
-    time_ok = np.where(both_settled, (time_gap <= allowed) & resolved, True)
-    certified = np.full(total, -1, dtype=np.int8)
-    certified[chosen] = (same_status & time_ok).astype(np.int8)
-    refined_time = np.full(total, np.nan)
-    refined_time[chosen] = refined.settling_time
-    refined_status = np.full(total, -1, dtype=np.int8)
-    refined_status[chosen] = refined.status
-    refined_floor = np.full(total, np.nan)
-    refined_floor[chosen] = refined.floor
-    step_error = np.full(total, np.nan)
-    step_error[chosen] = np.where(both_settled, STEP_ERROR_FACTOR * time_gap, np.nan)
-    return certified, refined_time, refined_status, refined_floor, step_error
+    coarse_time, fine_time = np.asarray(coarse.settling_time), np.asarray(fine.settling_time)
+    coarse_error, fine_error = np.asarray(coarse.settling_time_error), np.asarray(fine.settling_time_error)
+    same_status = np.asarray(coarse.status) == np.asarray(fine.status)
+    both_settled = np.isfinite(coarse_time) & np.isfinite(fine_time)
+    gap = np.full(coarse_time.shape, np.inf)  # inf - inf would warn where neither settled
+    np.subtract(coarse_time, fine_time, out=gap, where=both_settled)
+    gap = np.abs(gap)
+    with np.errstate(invalid="ignore"):  # error estimates are inf where a run did not settle
+        interval = np.fmax(coarse_error, np.maximum(rtol * np.abs(fine_time), 0.5 * h))
+        honest = gap <= interval
+        narrow_bar = np.maximum(CERTIFY_ERROR_RTOL * np.abs(fine_time), ALLOWANCE_STEPS * h)
+        narrow = (coarse_error <= narrow_bar) & (fine_error <= narrow_bar)
+    agree = same_status & np.where(both_settled, honest & narrow, True)
+    if period is None:
+        flips = np.zeros(agree.shape, bool)
+    else:
+        flips = both_settled & (gap > FLIP_SHARE * np.asarray(period, dtype=float))
+    step_error = np.where(both_settled, STEP_ERROR_FACTOR * np.where(both_settled, gap, 0.0), np.nan)
+    cause = np.select([agree, ~same_status, flips, ~honest], [0, 1, 2, 3], default=4).astype(np.int8)
+    return PairComparison(agree, flips, step_error, cause)

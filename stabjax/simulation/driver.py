@@ -22,7 +22,8 @@ from ..settling import DTYPES, Status, default_tolerance, residual_estimate
 from ..systems import ControlSystem
 from ..user_warning import warn
 from .batch import simulate_batch
-from .certify import certify_pairs
+from .continuation import continue_descending
+from .escalation import arrival_interval, certify_pairs
 from .pairs import batch_shape as parameter_batch_shape
 from .pairs import flatten_params, run_pairs, split_params
 from .plan import plan_steps
@@ -232,25 +233,58 @@ def simulate(
 
         return run_pairs(chunk_fn, params_flat, x0_device, pairs[0], pairs[1], chunk_size, report)
 
+    if horizon.max_periods is not None and not plan.periodic:
+        raise ValueError(f"max_periods = {horizon.max_periods:g}: {law.name} is autonomous (no period to run on)")
     metrics = run(plan)
+    metrics, groups = continue_descending(run, plan, metrics, horizon.max_periods, tol, pair_param, pair_state)
     result_shape = shape + (n_states,)
 
     def shaped(a):
         return np.asarray(a).reshape(result_shape + np.shape(a)[1:])
 
-    certified = refined_time = refined_status = refined_floor = None
+    certified = refined_time = refined_status = refined_floor = certify_level = alternative = cause = None
+    if certification is not None:
+        period = None if law.period is None else np.broadcast_to(np.asarray(law.period, dtype=float), shape)
+        outcome = certify_pairs(
+            run,
+            groups,
+            metrics,
+            certification,
+            pair_param,
+            pair_state,
+            np.broadcast_to(dt_values, shape),
+            n_states,
+            period,
+        )
+        metrics = outcome.metrics
+        certified, certify_level, cause, refined_time, refined_status, refined_floor, alternative = (
+            shaped(getattr(outcome, name))
+            for name in (
+                "certified",
+                "level",
+                "cause",
+                "refined_time",
+                "refined_status",
+                "refined_floor",
+                "alternative",
+            )
+        )
     settling_time_error = shaped(metrics.settling_time_error)
     if certification is not None:
-        certified, refined_time, refined_status, refined_floor, step_error = map(
-            shaped,
-            certify_pairs(run, plan, metrics, certification, pair_param, pair_state, dt_values, n_states),
-        )
-        # where the step was halved, the error bar covers the step as well as the ladder
+        # where the step was refined, the error bar covers the step as well as the ladder
+        step_error = shaped(outcome.step_error)
         settling_time_error = np.where(
             np.isfinite(step_error), np.fmax(settling_time_error, step_error), settling_time_error
         )
 
     status = shaped(metrics.status)
+    lower, upper = arrival_interval(
+        status,
+        shaped(metrics.settling_time),
+        settling_time_error,
+        shaped(metrics.settling_time_at_tol),
+        *((shaped(outcome.lower), shaped(outcome.upper)) if certification is not None else ()),
+    )
     counts = np.bincount(status.ravel(), minlength=len(Status))
     if stepper.fixed_step and counts[Status.CHATTERING]:
         warn_chattering(
@@ -264,7 +298,9 @@ def simulate(
         settling_time=shaped(metrics.settling_time),
         settling_time_error=settling_time_error,
         settling_time_at_tol=shaped(metrics.settling_time_at_tol),
-        converged=status == Status.SETTLED,
+        settling_time_lower=lower,
+        settling_time_upper=upper,
+        converged=np.isin(status, (Status.SETTLED, Status.BOUNDARY)),
         status=status,
         final_state=shaped(metrics.final_state),
         final_norm=shaped(metrics.final_norm),
@@ -276,6 +312,9 @@ def simulate(
         settling_time_refined=refined_time,
         status_refined=refined_status,
         floor_refined=refined_floor,
+        certify_level=certify_level,
+        settling_time_alternative=alternative,
+        certify_cause=cause,
         tol=tol,
         norm=norm,
         norm_weights=np.stack([np.broadcast_to(np.asarray(w, dtype=float), shape) for w in law.settling_weights()], -1),

@@ -5,7 +5,9 @@ point with its own method, step and horizon, at two batch sizes (``CALIBRATION_S
 ``CALIBRATION_LARGE`` initial conditions, each simulated twice: the first call compiles, the
 second is timed). A line through the two timings gives a cost per call and a cost per
 trajectory-step, which are summed over the chunks of the whole sweep, certification's re-runs at
-dt/2 included. The measured rate is named in the report.
+dt/2 included, and its escalation to dt/4, dt/8, … and the continuation to ``max_periods`` at the
+shares measured on the shipped specs (``ESCALATED_SHARE``, ``CONTINUED_SHARE``). The measured rate
+is named in the report.
 """
 
 from __future__ import annotations
@@ -18,6 +20,8 @@ import numpy as np
 
 from ...laws import LAWS
 from ...simulation import plan_steps
+from ...simulation.continuation import extended_plan
+from ...simulation.escalation import MIN_BLOCK
 from ..spec.sweep_spec import build_system
 from .memory import BYTES_PER_TRAJECTORY, chunk_memory, results_memory
 from .sweep_plan import SweepPlan
@@ -25,6 +29,11 @@ from .sweep_plan import SweepPlan
 #: initial conditions of the two calibration runs (the larger one at most a chunk)
 CALIBRATION_STATES = 256
 CALIBRATION_LARGE = 4096
+#: share of the checked pairs that each level beyond dt/2 re-runs (of the previous level's), measured
+#: on the shipped specs
+ESCALATED_SHARE = 0.3
+#: share of the trajectories continued to ``max_periods`` (still descending near tol at the horizon)
+CONTINUED_SHARE = 0.1
 
 
 @dataclasses.dataclass(frozen=True)
@@ -32,7 +41,7 @@ class Preflight:
     trajectories: int
     chunks: int
     steps_per_trajectory: int  # the longest over the laws
-    trajectory_steps: int  # every step of the sweep, certification's dt/2 runs included
+    trajectory_steps: int  # every step of the sweep, certification's re-runs and continuation included
     chunk_bytes: int  # estimated peak of one chunk's arrays in a worker
     results_bytes: int  # held in memory by a NetCDF output (0 when the output streams)
     output_bytes: int  # upper bound of the results file on disk (uncompressed)
@@ -54,7 +63,7 @@ class Preflight:
         lines = [
             f"trajectories: {self.trajectories:,} in {self.chunks:,} chunk(s)",
             f"steps: {self.steps_per_trajectory:,} per trajectory, {self.trajectory_steps:,} trajectory-steps in all "
-            "(certification's dt/2 runs included)",
+            "(certification's re-runs at dt/2 and finer, and continuation in time, included)",
             f"memory: about {_mib(self.chunk_bytes)} per worker for a chunk's arrays, plus the JAX runtime"
             + (
                 f"; {_mib(self.results_bytes)} of results in memory (NetCDF output)"
@@ -103,13 +112,37 @@ def steps_of(plan: SweepPlan) -> tuple[int, int]:
         chunks = [c for c in plan.chunks if c.law == law_plan.index]
         padded = min(plan.point_block, law_plan.n_points) * plan.ic_block  # what each compiled call runs
         total += len(chunks) * padded * steps
+        longer = extended_steps(step_plan, integration.horizon.max_periods)
+        if longer:
+            total += len(chunks) * _rerun(CONTINUED_SHARE * padded, padded) * longer
         if certification is not None:
             # a sample of K of the sweep's states, at every point: K/N of each chunk on average
             count = plan.initial_conditions.count
             share = 1.0 if certification.sample is None else min(1.0, certification.sample / count)
             checked = int(np.ceil(share * padded))
             total += len(chunks) * checked * 2 * steps  # the dt/2 re-run has twice the steps
+            for level in range(2, certification.levels + 1):  # the escalation: 2**level the steps
+                total += len(chunks) * _rerun(ESCALATED_SHARE ** (level - 1) * checked, padded) * 2**level * steps
     return longest, total
+
+
+def extended_steps(step_plan, max_periods) -> int:
+    """Steps of a trajectory continued to ``max_periods`` (0: no continuation)."""
+    longer = extended_plan(step_plan, max_periods)
+    return 0 if longer is None else longer.total_steps
+
+
+def _rerun(expected: float, padded: int) -> int:
+    """Pairs of a re-run of ``expected`` pairs: padded to a power of two, at least ``MIN_BLOCK``."""
+    size = max(1, int(np.ceil(expected)))
+    return min(max(padded, size), max(1 << (size - 1).bit_length(), MIN_BLOCK))
+
+
+def reruns(spec) -> int:
+    """Compiled calls per chunk beyond the run itself: each certification level, the continuation."""
+    integration = spec.integration
+    levels = 0 if integration.certification is None else integration.certification.levels
+    return levels + (integration.horizon.max_periods is not None)
 
 
 def estimate(plan: SweepPlan, streaming: bool, calibrate: bool = True) -> Preflight:
@@ -117,7 +150,7 @@ def estimate(plan: SweepPlan, streaming: bool, calibrate: bool = True) -> Prefli
     n_states = plan.initial_conditions.n_states
     steps, total = steps_of(plan)
     output = plan.n_trajectories * BYTES_PER_TRAJECTORY + plan.initial_conditions.count * n_states * 8
-    calls = len(plan.chunks) * (2 if spec.integration.certification is not None else 1)
+    calls = len(plan.chunks) * (1 + reruns(spec))
     ceiling = []
     if spec.initial_conditions.refine:
         ceiling.append(
@@ -140,7 +173,7 @@ def estimate(plan: SweepPlan, streaming: bool, calibrate: bool = True) -> Prefli
     if not calibrate:
         return preflight
     rate, call_seconds, compile_seconds, sizes = calibration(plan)
-    compiles = 2 if spec.integration.certification is not None else 1  # the dt/2 re-run is compiled on its own
+    compiles = 1 + reruns(spec)  # each re-run's step plan is compiled on its own
     return dataclasses.replace(
         preflight,
         rate=rate,

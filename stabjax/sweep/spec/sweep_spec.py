@@ -30,6 +30,7 @@ from ...options import (
     DEFAULT_DTYPE,
     DEFAULT_METHOD,
     DEFAULT_NORM,
+    MAX_CERTIFY_LEVELS,
     Certification,
     Horizon,
     Settling,
@@ -270,6 +271,8 @@ def _parse_integration(check, table) -> IntegrationSpec:
             "blowup",
             "t0",
             "implicit",
+            "certify_levels",
+            "max_periods",
         ),
     )
     key = "integration"
@@ -292,6 +295,21 @@ def _parse_integration(check, table) -> IntegrationSpec:
     certify = table.get("certify", False)
     if not isinstance(certify, bool):
         certify = check.integer(f"{key}.certify", certify, low=1, what="true, false or a sample size >= 1")
+    levels = None
+    if "certify_levels" in table:
+        if certify is False:
+            check.fail(f"{key}.certify_levels", "certify = true or a sample size: certify_levels refines its re-runs")
+        levels = check.integer(f"{key}.certify_levels", table["certify_levels"], low=1)
+        if levels > MAX_CERTIFY_LEVELS:
+            check.fail(f"{key}.certify_levels", f"at most {MAX_CERTIFY_LEVELS}, got {levels}")
+    max_periods = None
+    if "max_periods" in table:
+        if "periods" not in table:
+            check.fail(f"{key}.max_periods", "periods = …: max_periods runs a periodic law on beyond them")
+        periods = check.number(f"{key}.periods", table["periods"], low=0.0, closed=False)
+        max_periods = check.number(f"{key}.max_periods", table["max_periods"], low=periods)
+        if 2 * max_periods != int(2 * max_periods):
+            check.fail(f"{key}.max_periods", f"a multiple of 1/2 (whole half periods), got {max_periods}")
 
     def opt_int(name):  # a step count: at least two (Step)
         return check.integer(f"{key}.{name}", table[name], low=2) if name in table else None
@@ -301,7 +319,10 @@ def _parse_integration(check, table) -> IntegrationSpec:
 
     return IntegrationSpec(
         horizon=Horizon(
-            t1=opt_pos("t1"), periods=opt_pos("periods"), t0=check.number(f"{key}.t0", table.get("t0", 0.0), low=0.0)
+            t1=opt_pos("t1"),
+            periods=opt_pos("periods"),
+            t0=check.number(f"{key}.t0", table.get("t0", 0.0), low=0.0),
+            max_periods=max_periods,
         ),
         step=Step(dt=opt_pos("dt"), steps_per_half_period=opt_int("steps_per_half_period"), steps=opt_int("steps")),
         method=method,
@@ -310,7 +331,7 @@ def _parse_integration(check, table) -> IntegrationSpec:
             norm=norm,
             blowup=check.number(f"{key}.blowup", table.get("blowup", DEFAULT_BLOWUP), low=0.0, closed=False),
         ),
-        certification=Certification.from_keywords(certify=certify),
+        certification=Certification.from_keywords(certify=certify, certify_levels=levels),
         dtype=dtype,
         chunk_size=check.integer(f"{key}.chunk_size", table.get("chunk_size", DEFAULT_CHUNK_SIZE), low=1),
         implicit=implicit,

@@ -1,0 +1,150 @@
+"""Certification by escalation: the pair rule (honesty, the allowance in steps, period flips), the re-runs
+at dt/4, dt/8, … of the pairs dt/2 does not certify, BOUNDARY, and the continuation to ``max_periods``."""
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from stabjax import Certification, Horizon
+from stabjax.simulation.certify import CAUSES, compare_runs
+
+
+def _runs(times, errors, statuses=0):
+    times = np.asarray(times, float)
+    return SimpleNamespace(
+        settling_time=times,
+        settling_time_error=np.broadcast_to(np.asarray(errors, float), times.shape),
+        status=np.broadcast_to(np.asarray(statuses, np.int8), times.shape),
+    )
+
+
+def test_the_pair_rule_checks_honesty_and_allows_a_few_steps():
+    h = 0.01
+    # 0: an arrival 20 steps in with the periodic laws' 3 h bar: 15 % of the time, inside 4 steps
+    # 1: the finer time 2 % away, inside the coarser run's 5 % bar: honest
+    # 2: the finer time 6 % away, outside the coarser run's 5 % bar and beyond rtol: dishonest
+    # 3: both bars 20 % of the time: too wide whatever the agreement (the shared bias of a ladder
+    #    that could not extrapolate)
+    # 4: a period apart (T = 2): the settling period flips
+    # 5: settled at h, not at h/2
+    coarse = _runs([0.20, 5.0, 5.0, 5.0, 7.0, 5.0], [3 * h, 0.25, 0.25, 1.0, 3 * h, 3 * h], [0, 0, 0, 0, 0, 0])
+    fine = _runs([0.19, 5.1, 5.3, 5.0, 5.0, np.inf], [1.5 * h, 0.1, 0.1, 1.0, 1.5 * h, np.inf], [0, 0, 0, 0, 0, 1])
+    compared = compare_runs(coarse, fine, h, rtol=0.01, period=2.0)
+    np.testing.assert_array_equal(compared.agree, [True, True, False, False, False, False])
+    assert [CAUSES[c] for c in compared.cause[2:]] == [
+        "time outside the coarser interval",
+        "wide bar",
+        "settling period flips",
+        "status differs",
+    ]
+    np.testing.assert_array_equal(compared.flips, [False, False, False, False, True, False])
+    np.testing.assert_allclose(compared.step_error[:2], [0.03, 0.3])
+    assert np.isnan(compared.step_error[5])
+    # an autonomous law has no period to flip
+    assert not compare_runs(coarse, fine, h, rtol=0.01).flips.any()
+
+
+def test_options_validate_levels_and_max_periods():
+    assert Certification().levels >= 1 and Certification(levels=1).levels == 1
+    for bad in (0, 7, 1.5):
+        with pytest.raises(ValueError, match="levels"):
+            Certification(levels=bad)
+    with pytest.raises(ValueError, match="max_periods"):
+        Horizon(periods=2, max_periods=1)
+    with pytest.raises(ValueError, match="max_periods"):
+        Horizon(periods=1, max_periods=2.25)
+    assert Horizon(periods=1, max_periods=3).attrs()["max_periods"] == 3
+    assert Certification(levels=2).attrs()["certify_levels"] == 2
+    sampled = Certification(sample=8, levels=2).for_states(offset=3, population=100)
+    assert (sampled.levels, sampled.offset, sampled.population) == (2, 3, 100)
+
+
+# the paper's planned figure (fig:simu1), semi-implicit Euler at 200 steps per half period
+PAPER = dict(T=2.0, nu=0.5, kappa1=-0.5, kappa2=-0.1, l=3.0, k1=10.0, k2=5.0, k3=5.0)
+SPP = 200
+TOL = 1e-4
+#: a state whose settling time at h and h/2 disagrees (3.02 s against a bar of 3 ms) and agrees at h/4
+LATE_PAIR = np.random.default_rng(1).uniform(-0.2, 0.2, size=(40, 3))[4]
+#: a ray through a jump of the settling time T(x0) by one period: the reference arrives in the second
+#: period up to s = 1.0148 (at h = T/1600), 1.0168 (T/3200), 1.0170 (T/6400), in the third beyond
+RAY = np.array([-0.0681, 0.1154, -0.0787])
+#: within the step's resolution of that jump: 3.03 s at h, 5.00 s at h/2, 3.02 s at h/4
+AT_JUMP = 1.014 * RAY
+
+
+def _reference(x0, periods, factor):
+    # numpy RK4 at a step `factor` times finer, the exact phase-2 tail of x1 (tests/_unicycle_reference.py)
+    from _unicycle_reference import reference_settling_times
+
+    return reference_settling_times(
+        PAPER, np.atleast_2d(x0), periods=periods, steps_per_half_period=factor * SPP, depth=TOL * 1e-4
+    )
+
+
+@pytest.fixture(scope="module")
+def escalated():
+    from _quiet import quiet
+
+    from stabjax import laws, simulate, systems
+
+    x0 = np.stack([LATE_PAIR, AT_JUMP])
+    run = dict(periods=5, steps_per_half_period=SPP, method="semi_implicit_euler", tol=TOL)
+    law, system = laws.unicycle(**PAPER), systems.unicycle()
+    result = quiet(simulate, system, law, x0, certification=Certification(levels=2), **run)
+    at_half = quiet(simulate, system, law, x0, **{**run, "steps_per_half_period": 2 * SPP})
+    return x0, result, at_half
+
+
+def test_a_pair_dt2_does_not_certify_is_certified_at_dt4_with_its_time(escalated):
+    x0, result, at_half = escalated
+    # dt/2 did not certify it (a level-1 certification would say 1), the pair (dt/2, dt/4) did
+    assert result.certify_level[0] == 2 and result.certified[0] == 1 and result.certify_cause[0] == 0
+    # the time is the finer pair's coarser run, the run at dt/2, with that pair's bar
+    np.testing.assert_allclose(result.settling_time[0], at_half.settling_time[0], rtol=1e-12)
+    assert result.settling_time_error[0] >= at_half.settling_time_error[0]
+    # and the interval holds an independent reference at two fine steps
+    for factor in (8, 16):
+        reference = _reference(x0, 5, factor)[0]
+        assert abs(result.settling_time[0] - reference) <= result.settling_time_error[0], (factor, reference)
+
+
+def test_a_state_at_a_jump_of_the_settling_time_is_a_boundary_holding_both_candidates(escalated):
+    from stabjax import Status
+
+    x0, result, _ = escalated
+    # independently: the reference's settling period differs across the jump, at two fine steps
+    for factor in (8, 16):
+        before, after = _reference(np.stack([AT_JUMP, 1.03 * RAY]), 5, factor)
+        assert after - before == pytest.approx(PAPER["T"], abs=0.05)
+    assert result.status[1] == Status.BOUNDARY and result.converged[1] and result.certified[1] == 0
+    candidates = sorted([result.settling_time[1], result.settling_time_alternative[1]])
+    assert candidates[1] - candidates[0] == pytest.approx(PAPER["T"], abs=0.05)
+    lower, upper = result.settling_time_lower[1], result.settling_time_upper[1]
+    assert lower < candidates[0] and candidates[1] < upper
+    # the reported time's bar covers both candidates too
+    assert result.settling_time_error[1] >= candidates[1] - candidates[0]
+    for factor in (8, 16):
+        assert lower <= _reference(AT_JUMP, 5, factor)[0] <= upper
+
+
+def test_a_trajectory_still_descending_at_the_horizon_is_run_on_to_max_periods():
+    from _quiet import quiet
+
+    from stabjax import Status, laws, simulate, systems
+
+    # at the horizon 2.5 T = 5 s phase 1 has brought (x2, x3) down and left x1 for the next phase 2:
+    # 1.7 tol in rho_bar, arrival 20 ms later; the other state arrives in the second period
+    x0 = np.stack([1.45 * RAY, LATE_PAIR])
+    run = dict(steps_per_half_period=SPP, method="semi_implicit_euler", tol=TOL)
+    law, system = laws.unicycle(**PAPER), systems.unicycle()
+    short = quiet(simulate, system, law, x0, horizon=Horizon(periods=2.5), **run)
+    longer = quiet(simulate, system, law, x0, horizon=Horizon(periods=2.5, max_periods=3.5), **run)
+    assert short.status[0] != Status.SETTLED and short.final_norm[0] <= 10 * TOL
+    assert longer.status[0] == Status.SETTLED and longer.settling_time[0] > 5.0
+    for factor in (8, 16):
+        reference = _reference(x0[:1], 4, factor)[0]
+        assert abs(longer.settling_time[0] - reference) <= longer.settling_time_error[0], (factor, reference)
+    # only that one is run on: the other keeps the short run's values
+    assert longer.settling_time[1] == short.settling_time[1] and longer.status[1] == Status.SETTLED
+    assert float(longer.t1) == 5.0
