@@ -28,21 +28,27 @@ def test_the_pair_rule_checks_honesty_and_allows_a_few_steps():
     #    that could not extrapolate)
     # 4: a period apart (T = 2): the settling period flips
     # 5: settled at h, not at h/2
-    coarse = _runs([0.20, 5.0, 5.0, 5.0, 7.0, 5.0], [3 * h, 0.25, 0.25, 1.0, 3 * h, 3 * h], [0, 0, 0, 0, 0, 0])
-    fine = _runs([0.19, 5.1, 5.3, 5.0, 5.0, np.inf], [1.5 * h, 0.1, 0.1, 1.0, 1.5 * h, np.inf], [0, 0, 0, 0, 0, 1])
-    compared = compare_runs(coarse, fine, h, rtol=0.01, period=2.0)
-    np.testing.assert_array_equal(compared.agree, [True, True, False, False, False, False])
+    # 6: di_g2 at h = 0.25: 3.06 s at h and h/2 (4.10 s in truth), bars of 3.3 steps that do not shrink
+    #    with the step: an extrapolation's bar, not the step's, so no allowance
+    coarse = _runs([0.20, 5.0, 5.0, 5.0, 7.0, 5.0, 3.065], [3 * h, 0.25, 0.25, 1.0, 3 * h, 3 * h, 0.81], 0)
+    fine = _runs(
+        [0.19, 5.1, 5.3, 5.0, 5.0, np.inf, 3.063], [1.5 * h, 0.1, 0.1, 1.0, 1.5 * h, np.inf, 0.79], [0] * 5 + [1, 0]
+    )
+    steps = np.array([h] * 6 + [0.25])
+    compared = compare_runs(coarse, fine, steps, rtol=0.01, period=2.0)
+    np.testing.assert_array_equal(compared.agree, [True, True, False, False, False, False, False])
     assert [CAUSES[c] for c in compared.cause[2:]] == [
         "time outside the coarser interval",
         "wide bar",
         "settling period flips",
         "status differs",
+        "wide bar",
     ]
-    np.testing.assert_array_equal(compared.flips, [False, False, False, False, True, False])
+    np.testing.assert_array_equal(compared.flips, [False, False, False, False, True, False, False])
     np.testing.assert_allclose(compared.step_error[:2], [0.03, 0.3])
     assert np.isnan(compared.step_error[5])
     # an autonomous law has no period to flip
-    assert not compare_runs(coarse, fine, h, rtol=0.01).flips.any()
+    assert not compare_runs(coarse, fine, steps, rtol=0.01).flips.any()
 
 
 def test_options_validate_levels_and_max_periods():
@@ -148,3 +154,48 @@ def test_a_trajectory_still_descending_at_the_horizon_is_run_on_to_max_periods()
     # only that one is run on: the other keeps the short run's values
     assert longer.settling_time[1] == short.settling_time[1] and longer.status[1] == Status.SETTLED
     assert float(longer.t1) == 5.0
+
+
+@pytest.mark.parametrize(
+    "extra, key, words",
+    [
+        ("certify_levels = 0", "integration.certify_levels", ">= 1"),
+        ("certify_levels = 9", "integration.certify_levels", "at most"),
+        ("max_periods = 0.5", "integration.max_periods", ">= 1"),
+        ("max_periods = 2.2", "integration.max_periods", "multiple of 1/2"),
+    ],
+)
+def test_spec_keys_of_escalation_are_checked(tmp_path, extra, key, words):
+    from test_sweep_spec import GOOD, write
+
+    from stabjax.sweep import SpecError, load_spec
+
+    with pytest.raises(SpecError) as info:
+        load_spec(write(tmp_path, GOOD + "certify = 8\n" + extra + "\n"))
+    assert info.value.key == key and words in info.value.message
+    with pytest.raises(SpecError, match="certify = true"):
+        load_spec(write(tmp_path, GOOD + "certify_levels = 2\n"))
+
+
+def test_spec_keys_reach_the_options_and_the_check_counts_the_reruns(tmp_path):
+    from test_sweep_spec import GOOD, write
+
+    from stabjax.sweep import load_spec, plan_sweep
+    from stabjax.sweep.plan.preflight import CONTINUED_SHARE, ESCALATED_SHARE, estimate
+
+    plain = load_spec(write(tmp_path, GOOD + "certify = true\ncertify_levels = 1\n"))
+    spec = load_spec(write(tmp_path, GOOD + "certify = true\ncertify_levels = 3\nmax_periods = 2\n", "b.toml"))
+    assert spec.integration.certification.levels == 3 and spec.integration.horizon.max_periods == 2
+    one, three = (estimate(plan_sweep(s), streaming=False, calibrate=False) for s in (plain, spec))
+    # per chunk of P pairs at 100 steps (1 period of 2 x 50): the run, its dt/2 re-run, then the
+    # escalated share at dt/4 and dt/8 (padded to at least 16 pairs), and the continued pairs' 200 steps
+    chunks, pairs = one.chunks, one.trajectories // one.chunks
+    assert one.trajectory_steps == chunks * pairs * (100 + 200)
+
+    def rerun(expected):
+        size = int(np.ceil(expected))
+        return min(pairs, max(1 << (size - 1).bit_length(), 16))
+
+    escalation = rerun(ESCALATED_SHARE * pairs) * 400 + rerun(ESCALATED_SHARE**2 * pairs) * 800
+    assert three.trajectory_steps == one.trajectory_steps + chunks * (escalation + rerun(CONTINUED_SHARE * pairs) * 200)
+    assert three.calls == chunks * 5 and one.calls == chunks * 2

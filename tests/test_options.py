@@ -72,7 +72,8 @@ def test_attributes_of_each_object():
     assert Step(steps_per_half_period=50).attrs() == {"steps_per_half_period": 50}
     assert Settling(norm="max").attrs() == {"norm": NORM_DESCRIPTIONS["max"]}
     assert Settling(tol=1e-4).attrs()["tol"] == 1e-4
-    assert Certification(sample=256).attrs() == {"certify": "256"} and Certification().attrs() == {"certify": "true"}
+    assert Certification(sample=256).attrs() == {"certify": "256", "certify_levels": options.DEFAULT_CERTIFY_LEVELS}
+    assert Certification(levels=1).attrs() == {"certify": "true", "certify_levels": 1}
 
 
 @pytest.fixture(scope="module")

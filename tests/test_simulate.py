@@ -41,7 +41,7 @@ def test_result_fields_shapes_and_metadata(rng):
     assert np.all(result.converged) and np.all(result.final_norm <= result.tol)
     assert np.allclose(result.max_norm, np.maximum(np.abs(x0).max(1), result.max_norm))
     assert result.attrs()["dt"] == pytest.approx(2e-3)
-    assert set(result.status_counts()) == {"settled", "not_settled", "chattering", "diverged"}
+    assert set(result.status_counts()) == {"settled", "not_settled", "chattering", "diverged", "in_tol", "boundary"}
 
 
 def test_status_not_settled_and_diverged():
@@ -192,5 +192,7 @@ def test_certify_flags_under_resolved_and_passes_resolved():
     # 8 steps per unit time on a closed loop whose settling takes ~4: off by more than 1%
     coarse = simulate(systems.double_integrator(), law, x0, t1=8.0, dt=0.25, certify=True, tol=1e-2, method="rk4")
     assert np.all(coarse.certified == 0)
+    # escalated to dt/8 the time is right (4.09 and 3.50 s against 4.10 and 3.25), its bar too wide to certify
+    assert np.all(np.abs(coarse.settling_time - fine.settling_time) <= coarse.settling_time_error)
     sampled = simulate(systems.double_integrator(), law, np.tile(x0, (5, 1)), t1=8.0, dt=2e-3, certify=3, method="rk4")
     assert np.sum(sampled.certified == 1) == 3 and np.sum(sampled.certified == -1) == 7

@@ -26,6 +26,9 @@ STEP_ERROR_FACTOR = 3.0
 #: gives 3 h, ``settling.PERIODIC_STEP_ERROR``): error estimates up to this many coarse steps pass
 #: the narrowness test whatever ``CERTIFY_ERROR_RTOL`` of the time is
 ALLOWANCE_STEPS = 4.0
+#: … where the bar is the step's: it shrinks with it (3 h -> 1.5 h), to at most this share at h/2; an
+#: extrapolation's bar does not (di_g2 at h = 0.25: 0.81 s at h and h/2 on 3.06 s, 4.10 s in truth)
+STEP_BAR_SHRINK = 0.75
 #: two settled runs whose times differ by more than this share of the period T arrive in different
 #: periods (the settling period flips: T(x0) jumps by T across the boundaries of the refined map)
 FLIP_SHARE = 0.25
@@ -102,7 +105,8 @@ def compare_runs(coarse, fine, h, rtol, period=None) -> PairComparison:
     Returns:
         A :class:`PairComparison`. Honesty: the finer time lies inside the coarser run's interval
         t(h) ± max(its error estimate, ``rtol`` t, h/2). Narrowness: both error estimates within
-        ``CERTIFY_ERROR_RTOL`` of the time or within ``ALLOWANCE_STEPS`` coarse steps. Agreement in
+        ``CERTIFY_ERROR_RTOL`` of the time, or within ``ALLOWANCE_STEPS`` coarse steps and shrinking
+        with the step (the finer at most ``STEP_BAR_SHRINK`` of the coarser). Agreement in
         time alone would not do: where the ladder could not extrapolate (error estimate as large as
         the tail) both runs report nearly the same exit time, and the shared bias goes unseen (di_g2
         at h = 0.25: 3.06 s at h and h/2, 4.10 s in truth, error estimate 0.81 s).
@@ -117,8 +121,10 @@ def compare_runs(coarse, fine, h, rtol, period=None) -> PairComparison:
     with np.errstate(invalid="ignore"):  # error estimates are inf where a run did not settle
         interval = np.fmax(coarse_error, np.maximum(rtol * np.abs(fine_time), 0.5 * h))
         honest = gap <= interval
-        narrow_bar = np.maximum(CERTIFY_ERROR_RTOL * np.abs(fine_time), ALLOWANCE_STEPS * h)
-        narrow = (coarse_error <= narrow_bar) & (fine_error <= narrow_bar)
+        relative_bar = CERTIFY_ERROR_RTOL * np.abs(fine_time)
+        narrow = (coarse_error <= relative_bar) & (fine_error <= relative_bar)
+        step_bar = (coarse_error <= ALLOWANCE_STEPS * h) & (fine_error <= STEP_BAR_SHRINK * coarse_error)
+        narrow |= step_bar & (fine_error <= ALLOWANCE_STEPS * h)
     agree = same_status & np.where(both_settled, honest & narrow, True)
     if period is None:
         flips = np.zeros(agree.shape, bool)
