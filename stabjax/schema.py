@@ -21,7 +21,7 @@ from collections.abc import Callable
 import equinox as eqx
 import numpy as np
 
-from .settling import STATUS_MEANINGS, Status
+from .settling import CLEAR_MARGIN, DESCENT_SHARE, ORDER_SHARE, RATIO_CEILING, STATUS_MEANINGS, Status
 
 #: when a field is part of a sweep's chunks: always, with certification on, with sequential sampling
 #: (``measures.basin_halfwidth``), with adaptive refinement (``initial_conditions.refine``)
@@ -146,7 +146,30 @@ _BUILTIN = (
         "upper end of that interval: t + error (SETTLED), the larger candidate plus its bar (BOUNDARY); "
         "NaN elsewhere (IN_TOL: not arrived by the horizon)",
     ),
-    Field("converged", "int8", "1", "settled within tolerance by the horizon", fill_value=0),
+    Field(
+        "floor_ratio",
+        "float64",
+        "1",
+        "floor at dt/2 over floor at dt, the step's-floor test of a trajectory inside tol at the horizon "
+        f"whose floor is above {CLEAR_MARGIN:g} tol (NaN: not needed): above min({RATIO_CEILING:g}, "
+        f"(2^(1/kappa))^{ORDER_SHARE:g}), kappa the slowest phase's degree, the floor is not the step's: in_tol "
+        "(unless final_norm_ratio is below it)",
+    ),
+    Field(
+        "final_norm_ratio",
+        "float64",
+        "1",
+        "settling norm at the horizon at dt/2 over that at dt, measured where the floor did not shrink and "
+        f"the norm at the horizon is below {DESCENT_SHARE:g} floor (the descent went on inside the final "
+        "window; NaN: not measured); at most the floor-ratio threshold: arrived on the step's floor",
+    ),
+    Field(
+        "converged",
+        "int8",
+        "1",
+        "arrived at the origin by the horizon (status settled or boundary; in_tol is not)",
+        fill_value=0,
+    ),
     Field("status", "int8", "1", "trajectory status", fill_value=-1, in_batch=True, flags=True),
     Field("final_state", "float64", "1", "state x(t1) at the horizon", in_batch=True, stored=False),
     Field("max_norm", "float64", "1", "peak settling norm (attribute norm) along the trajectory", in_batch=True),

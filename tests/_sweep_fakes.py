@@ -19,6 +19,8 @@ def fake_simulate(system, law, x0, **kwargs):
         settling_time=np.where(converged, product, np.inf),
         settling_time_error=0.01 * product,
         settling_time_at_tol=0.9 * product,
+        floor_ratio=np.full(product.shape, np.nan),
+        final_norm_ratio=np.full(product.shape, np.nan),
         max_norm=product + 1,
         final_norm=0 * product,
         floor=0 * product + 1e-9,

@@ -200,9 +200,10 @@ def test_check_prints_the_cost_with_a_calibrated_wall_time(tmp_path):
     result = CliRunner().invoke(main, ["sweep", str(spec), "-o", str(tmp_path / "x.zarr"), "--check", "--workers", "2"])
     assert result.exit_code == 0, result.output
     # 3 values of k x 40 states in chunks of one point x 7 states (6 per point, the last padded):
-    # 18 chunks of 7 padded trajectories x 600 RK4 steps (t1 = 3, dt = 0.005)
+    # 18 chunks of 7 padded trajectories x 600 RK4 steps (t1 = 3, dt = 0.005), and the verdict's
+    # discriminating run at dt/2 (twice the steps) for the share simulation.discriminate.SHIPPED_SHARE = 1
     assert "trajectories: 120 in 18 chunk(s)" in result.output
-    assert f"steps: 600 per trajectory, {18 * 7 * 600:,} trajectory-steps in all" in result.output
+    assert f"steps: 600 per trajectory, {18 * (7 + 2 * 7) * 600:,} trajectory-steps in all" in result.output
     assert "results stream to the Zarr store" in result.output
     assert "with 2 worker(s) as fast as this machine, at" in result.output and "M trajectory-steps/s" in result.output
     assert "calibrated here on 7 states" in result.output

@@ -10,9 +10,9 @@ from test_sweep_spec import write
 from stabjax.sweep import open_result, sweep_to_file
 from stabjax.sweep.sampling.sequential import halfwidth
 
-# ẋ = -k{x}^{1/2} enters the tolerance ball |x| <= tol = 1e-3 at 2(|x0|^{1/2} - tol^{1/2})/k, within
-# t1 = 3 iff |x0| <= (3k/2 + tol^{1/2})^2: the exact basin fraction of x0 uniform in [-1, 1] is
-# min(1, (3k/2 + tol^{1/2})^2) = 0.611, 0.868, 1 for k = 0.5, 0.6, 1
+# ẋ = -k{x}^{1/2} arrives at the origin at 2|x0|^{1/2}/k, within t1 = 3 iff |x0| <= (3k/2)^2: the exact
+# basin fraction (arrivals) of x0 uniform in [-1, 1] is min(1, (3k/2)^2) = 0.5625, 0.81, 1 for k = 0.5,
+# 0.6, 1; those inside tol = 1e-3 at t1 but not yet at the origin, up to (3k/2 + tol^{1/2})^2, are in_tol
 SEQUENTIAL = (
     TINY.replace("count = 40", "count = 4000").replace("k = [0.5, 1.0, 2.0]", "k = [0.5, 0.6, 1.0]")
     + "[measures]\nquantiles = [0.5]\nbasin_halfwidth = 0.03\nsampling_batch = 128\n"
@@ -28,7 +28,7 @@ def sequential(tmp_path_factory):
 
 def test_each_point_samples_until_its_interval_is_narrow(sequential):
     ds, _, _ = sequential
-    exact = np.minimum(1.0, (1.5 * ds["k"].values + np.sqrt(1e-3)) ** 2)
+    exact = np.minimum(1.0, (1.5 * ds["k"].values) ** 2)
     n = ds["n_sampled"].values
     assert np.all(n % 128 == 0) and np.all(n < 4000)  # stopped early, after whole batches
     np.testing.assert_array_equal(n, ds["sampled"].values.sum(axis=-1))
@@ -110,9 +110,9 @@ sampling_batch = 128
     ds = quiet(sweep_to_file, spec, tmp_path / "di.nc")
     n = int(ds["n_sampled"])
     assert 128 <= n < 2048
-    settled = int(((ds["status"] == 0) & (ds["sampled"] == 1)).sum())
+    arrived = int((((ds["status"] == 0) | (ds["status"] == 5)) & (ds["sampled"] == 1)).sum())
     fig = plots.plot(ds, "basin")
-    assert f"settled {settled}/{n}" in fig.axes[0].get_title()
+    assert f"arrived {arrived}/{n}" in fig.axes[0].get_title()
     assert sum(len(collection.get_offsets()) for collection in fig.axes[0].collections) == n
     with pytest.raises(ValueError, match="basin map needs two state components; this system has 1"):
         plots.plot(quiet(sweep_to_file, write(tmp_path, SEQUENTIAL, "one.toml"), tmp_path / "one.nc"), "basin")

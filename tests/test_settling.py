@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from stabjax import laws, settling, simulate, systems
+from stabjax import Status, laws, settling, simulate, systems
 from stabjax.laws import DEFAULT_PARAMETERS
 
 
@@ -162,25 +162,21 @@ def test_di_modified_against_diffrax_reference():
     assert np.all(relative < 5e-3), relative
 
 
-def test_kappa2_near_zero_on_the_slice_stays_within_the_horizon_with_an_honest_bar():
+def test_kappa2_near_zero_on_the_slice_is_in_tol_not_settled():
     # κ2 = -0.05 on the paper's slice: ρ̄ shrinks by a factor per period instead of reaching 0
-    # within 4T; a ladder spanning the switches once extrapolated to 834 s on an 8 s horizon.
-    # Extrapolating within the final descent's phase interval keeps the time inside it.
+    # within 4T. Inside tol at 4T is then a tail still descending, not an arrival: its floor does not
+    # shrink at dt/2, so the verdict is in_tol (once a ladder spanning the switches extrapolated it
+    # to 834 s on an 8 s horizon, then a time capped inside the final interval passed for an arrival)
     law = laws.unicycle(T=2, nu=0.5, kappa1=-0.5, kappa2=-0.05, l=3, k1=10, k2=5, k3=5)
     x0 = np.array([[0.0, 0.15, -0.15], [0.0, -0.3, 0.15], [0.0, 0.3, 0.3]])
     result = simulate(
         systems.unicycle(), law, x0, periods=4, steps_per_half_period=200, method="semi_implicit_euler", tol=1e-4
     )
-    settled = result.converged
-    assert np.any(settled)
-    assert np.all(result.settling_time[settled] <= 8.0)
-    assert np.all(result.settling_time_at_tol[settled] <= result.settling_time[settled])
-    # the tail could not be resolved within one interval: flagged, and the bar reaches back to
-    # the start of the phase-2 interval it was placed in
-    flagged = result.tail_spans_switch[settled] == 1
-    assert np.all(flagged)
-    start = np.floor(result.settling_time[settled] / 1.0) * 1.0
-    assert np.all(result.settling_time_error[settled] >= result.settling_time[settled] - start - 1e-12)
+    in_tol = result.status == Status.IN_TOL
+    assert np.any(in_tol) and not np.any(result.converged)
+    assert np.all(np.isnan(result.settling_time[in_tol]))
+    assert np.all((result.settling_time_lower[in_tol] > 0) & (result.settling_time_lower[in_tol] <= 8.0))
+    assert np.all(result.floor_ratio[in_tol] > 0.5)  # above the threshold: the descent sets it (0.61), not the step
 
 
 def test_extrapolation_beyond_the_horizon_is_capped_and_flagged():

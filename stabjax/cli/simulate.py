@@ -13,7 +13,7 @@ from ..integrators.registry import AUTO, METHOD_CHOICES
 from ..laws import default_law
 from ..options import DEFAULT_CERTIFY_LEVELS, DEFAULT_METHOD, MAX_CERTIFY_LEVELS, Certification
 from ..output_files import check_output, is_stabjax_dataset, write_netcdf
-from ..settling import STATUS_NAMES
+from ..settling import STATUS_NAMES, Status
 from ..simulation import simulate as simulate_fn
 from ..simulation import trajectory as trajectory_fn
 from ..systems import resolve_system
@@ -161,7 +161,7 @@ def command(
             *(f"{v:.3e}" for v in result.final_state[i]),
             f"{result.final_norm[i]:.3e}",
             status_names[int(result.status[i])],
-            f"{result.settling_time[i]:.4f}" if np.isfinite(result.settling_time[i]) else "inf",
+            _time_text(result, i),
         ]
         if certify:
             row.append({1: "yes", 0: "NO", -1: "-"}[int(result.certified[i])])
@@ -174,6 +174,9 @@ def command(
     )
     for r in [header, *rows]:
         click.echo("  ".join(v.rjust(w) for v, w in zip(r, widths, strict=False)))
+    for code, meaning in _STATUS_NOTES.items():
+        if np.any(result.status == code):
+            click.echo(f"{STATUS_NAMES[code]}: {meaning}")
     for warning in caught:
         click.echo(f"warning: {warning.message}", err=True)
     if trajectory_path:
@@ -182,6 +185,23 @@ def command(
         traj = trajectory_fn(plant, built, states, method=method, save_every=save_every, **options)
         _write_trajectory(traj, plant, built, trajectory_path, overwrite)
         click.echo(f"wrote {trajectory_path}")
+
+
+#: the statuses whose meaning the table's reader needs spelled out
+_STATUS_NOTES = {
+    Status.IN_TOL: "inside tol at the horizon but not at the origin (a residual the law holds, or a tail "
+    "still descending): no arrival time; '>' gives its entry into tol for good, a lower bound",
+    Status.BOUNDARY: "arrives, but the settling period still flips at the finest step: "
+    "the time is one of two candidates (settling_time_lower/upper contain both)",
+}
+
+
+def _time_text(result, i):
+    """The settling-time cell: the time, '> entry into tol' for in_tol, 'inf' where it does not arrive."""
+    if int(result.status[i]) == Status.IN_TOL:
+        return f"> {result.settling_time_lower[i]:.4f}"
+    value = result.settling_time[i]
+    return f"{value:.4f}" if np.isfinite(value) else "inf"
 
 
 def _check_writable(path):

@@ -183,9 +183,24 @@ def settled_by_horizon_fraction(ds: xr.Dataset):
     return fraction, fraction.copy(data=low), fraction.copy(data=high)
 
 
+def in_tol_fraction(ds: xr.Dataset):
+    """``(fraction, lower, upper)`` of initial conditions inside tol at the horizon but not at the origin
+    (status in_tol): read from ``in_tol_fraction``, else counted from ``status``, with its Wilson interval."""
+    if all(f"in_tol_fraction{end}" in ds for end in ("", "_lower", "_upper")):
+        return ds["in_tol_fraction"], ds["in_tol_fraction_lower"], ds["in_tol_fraction_upper"]
+    require(ds, "status")
+    dims = ic_dims(ds)
+    trials = sampled_count(ds)
+    successes = (ds["status"] == IN_TOL).sum(dims)
+    fraction = successes / trials
+    low, high = wilson_interval(successes.values, np.broadcast_to(np.asarray(trials), successes.shape))
+    return fraction, fraction.copy(data=low), fraction.copy(data=high)
+
+
 #: gain-plane measures: name -> (function of the dataset, label)
 FRACTION_MEASURES = {
     "basin": (basin_fraction, "basin fraction"),
+    "in_tol": (in_tol_fraction, "share inside tol, not at the origin"),
     "settled_by_horizon": (settled_by_horizon_fraction, "share settled by the horizon"),
 }
 

@@ -14,6 +14,8 @@ CATEGORY_COLOURS = {
     "not settled": "#b0b0b0",
     "chattering": "#7570b3",
     "diverged": "#d62728",
+    "in tol, not at origin": "#e7298a",
+    "boundary": "#a6761d",
 }
 UNCERTAIN_COLOUR = "#ff7f0e"
 THEORY_COLOUR = "#2ca02c"

@@ -16,6 +16,8 @@ _CATEGORIES = (
     ("not settled", (_data.NOT_SETTLED,)),
     ("chattering", (_data.CHATTERING,)),
     ("diverged", (_data.DIVERGED,)),
+    ("in tol, not at origin", (_data.IN_TOL,)),
+    ("boundary", (_data.BOUNDARY,)),
 )
 
 
@@ -48,7 +50,9 @@ def _states(ds, x, y):
 
 
 def basin_map(ds, *, x=None, y=None, sel=None, fig=None):
-    """Basin map: settling time in colour; not settled, chattering, diverged and uncertain marked.
+    """Basin map: settling time in colour; not settled, chattering, diverged, in tol (not at the origin by the
+    horizon: no arrival time, so no colour of the settling scale), boundary (arrives, settling period
+    undecided between two candidates) and uncertain marked.
 
     Args:
         ds: a sweep dataset (``docs/DATASET.md``). A grid of initial states gives a
@@ -86,7 +90,13 @@ def basin_map(ds, *, x=None, y=None, sel=None, fig=None):
         codes = category.transpose(y, x).values.astype(float)
         codes[codes == 0] = np.nan
         ax.pcolormesh(
-            xs, ys, codes, cmap=ListedColormap(list(CATEGORY_COLOURS.values())), vmin=0.5, vmax=3.5, shading="nearest"
+            xs,
+            ys,
+            codes,
+            cmap=ListedColormap([CATEGORY_COLOURS[name] for name, _ in _CATEGORIES]),
+            vmin=0.5,
+            vmax=len(_CATEGORIES) + 0.5,
+            shading="nearest",
         )
         if uncertain is not None:
             gx, gy = np.meshgrid(xs, ys)
@@ -150,7 +160,8 @@ def basin_map(ds, *, x=None, y=None, sel=None, fig=None):
         ax.legend(handles=handles, loc="upper right", fontsize="small", framealpha=0.85)
     n_settled = int((present == 0).sum())
     title = ds.attrs.get("title") or f"{ds.attrs.get('law', '')} basin map"
-    subtitle = f"settled {n_settled}/{int((present >= 0).sum())}" + (f"; at {chosen}" if chosen else "")
+    n_arrived = n_settled + int((present == len(_CATEGORIES)).sum())  # settled and boundary arrive
+    subtitle = f"arrived {n_arrived}/{int((present >= 0).sum())}" + (f"; at {chosen}" if chosen else "")
     ax.set_title(f"{textwrap.fill(title, 70)}\n{subtitle}", fontsize="medium")
     return fig
 
@@ -168,7 +179,7 @@ def _settling_label(ds):
 
 
 def xr_category(status):
-    """0 settled, 1 not settled, 2 chattering, 3 diverged (legend order), as an int array."""
+    """0 settled, then the categories in legend order (1 not settled … 5 boundary), as an int array."""
     codes = np.zeros(status.shape, dtype=int)
     for index, (_, values) in enumerate(_CATEGORIES, start=1):
         codes[np.isin(status.values, values)] = index

@@ -11,7 +11,8 @@ tol that ``simulate`` and the sweep runner share.
 The private modules, one job each: ``_status`` (the outcome codes), ``_tolerance`` (tolerance
 defaults and the a priori residual), ``_ladder`` (levels, carries, exit times),
 ``_extrapolation`` (exit times to ε → 0), ``_estimate`` (which levels and phase interval the
-settling time uses, its error bar, the status).
+settling time uses, its error bar, the status), ``_verdict`` (the step's-floor rule: whether a
+trajectory inside tol has arrived at the origin or is IN_TOL).
 """
 
 from ._estimate import (
@@ -45,9 +46,25 @@ from ._ladder import (
 )
 from ._status import STATUS_MEANINGS, STATUS_NAMES, Status
 from ._tolerance import DEFAULT_TOLS, DTYPES, RESIDUAL_FACTOR, default_tolerance, residual_estimate
+from ._verdict import (
+    CLEAR_MARGIN,
+    DESCENT_SHARE,
+    ORDER_SHARE,
+    RATIO_CEILING,
+    descended_in_window,
+    floor_verdict,
+    predicted_floor_ratio,
+    ratio,
+    ratio_threshold,
+    undecided,
+)
 
 __all__ = [
     "BELOW_TOL",
+    "CLEAR_MARGIN",
+    "DESCENT_SHARE",
+    "ORDER_SHARE",
+    "RATIO_CEILING",
     "DEFAULT_TOLS",
     "DTYPES",
     "ERROR_SAFETY",
@@ -72,14 +89,20 @@ __all__ = [
     "close_interval",
     "default_tolerance",
     "exit_times",
+    "descended_in_window",
+    "floor_verdict",
     "extrapolated_settling_time",
     "init_carry",
     "init_ladder",
     "known_exponent_settling_time",
     "levels_for",
+    "predicted_floor_ratio",
+    "ratio",
+    "ratio_threshold",
     "residual_estimate",
     "settling_carry",
     "settling_estimate",
+    "undecided",
     "update_carry",
     "update_ladder",
 ]

@@ -18,11 +18,12 @@ from ..config import require_x64
 from ..integrators import registry
 from ..laws.base import FeedbackLaw
 from ..options import DEFAULT_CHUNK_SIZE, DEFAULT_DTYPE, DEFAULT_METHOD, Certification, Horizon, Settling, Step, resolve
-from ..settling import DTYPES, Status, default_tolerance, residual_estimate
+from ..settling import DTYPES, Status, default_tolerance, ratio_threshold, residual_estimate
 from ..systems import ControlSystem
 from ..user_warning import warn
 from .batch import simulate_batch
 from .continuation import continue_descending
+from .discriminate import discriminate, held_in_certification
 from .escalation import arrival_interval, certify_pairs
 from .pairs import batch_shape as parameter_batch_shape
 from .pairs import flatten_params, run_pairs, split_params
@@ -86,7 +87,10 @@ def warn_unmet_hypotheses(law) -> None:
 
 def warn_chattering(count, floors, tol, method_name, certified) -> None:
     """The CHATTERING trajectories' warning, with the remedies that apply to this run."""
-    remedies = [f"raise tol above {np.max(floors):.3g}", "refine the step"]
+    # above tol a floor is not an arrival; inside it, the discriminating run at dt/2 tells the step's
+    # floor (settled) from a residual the law holds (in_tol), so raising tol cannot pass off the latter
+    remedies = [f"raise tol above {np.max(floors):.3g} (a floor that does not shrink at dt/2 is then in_tol)"]
+    remedies.append("refine the step")
     if method_name != "semi_implicit_euler":
         remedies.append("use method='semi_implicit_euler'")
     if not certified:
@@ -278,9 +282,21 @@ def simulate(
         )
 
     status = shaped(metrics.status)
+    floor_ratio = final_norm_ratio = np.full(result_shape, np.nan)
+    if stepper.fixed_step:
+        threshold = np.broadcast_to(ratio_threshold(law, norm), shape).reshape(-1)[pair_param]
+        verdict = discriminate(run, groups, metrics, tol, threshold, pair_param, pair_state, refined_floor)
+        status, floor_ratio, final_norm_ratio = map(shaped, verdict[:3])
+        if certification is not None:
+            certified, refined_time, refined_status = held_in_certification(
+                status, certified, refined_time, refined_status
+            )
+    held = status == Status.IN_TOL
+    settling_time = np.where(held, np.nan, shaped(metrics.settling_time))
+    settling_time_error = np.where(held, np.nan, settling_time_error)
     lower, upper = arrival_interval(
         status,
-        shaped(metrics.settling_time),
+        settling_time,
         settling_time_error,
         shaped(metrics.settling_time_at_tol),
         *((shaped(outcome.lower), shaped(outcome.upper)) if certification is not None else ()),
@@ -295,19 +311,21 @@ def simulate(
             certification is not None,
         )
     result = SimulationResult(
-        settling_time=shaped(metrics.settling_time),
+        settling_time=settling_time,
         settling_time_error=settling_time_error,
         settling_time_at_tol=shaped(metrics.settling_time_at_tol),
         settling_time_lower=lower,
         settling_time_upper=upper,
+        floor_ratio=floor_ratio,
+        final_norm_ratio=final_norm_ratio,
         converged=np.isin(status, (Status.SETTLED, Status.BOUNDARY)),
         status=status,
         final_state=shaped(metrics.final_state),
         final_norm=shaped(metrics.final_norm),
         max_norm=shaped(metrics.max_norm),
         floor=shaped(metrics.floor),
-        reexcited=shaped(metrics.reexcited),
-        tail_spans_switch=shaped(metrics.tail_spans_switch),
+        reexcited=np.where(held, 0, shaped(metrics.reexcited)).astype(np.int8),
+        tail_spans_switch=np.where(held, 0, shaped(metrics.tail_spans_switch)).astype(np.int8),
         certified=certified,
         settling_time_refined=refined_time,
         status_refined=refined_status,

@@ -1,11 +1,12 @@
-"""The measures that count: basin fraction with its Wilson interval, share settled by the horizon,
-certified share, states sampled (one pass each)."""
+"""The measures that count: basin fraction (arrivals) with its Wilson interval, the in-tol share beside it
+and the boundary share, share settled by the horizon, certified share, states sampled (one pass each)."""
 
 from __future__ import annotations
 
 import numpy as np
 
 from ...laws import LAWS
+from ...settling import Status
 from .base import Measure, Output
 from .statistics import wilson_interval
 
@@ -22,16 +23,24 @@ def _initial_trials(context):
     return np.zeros(context.n_points, np.int64) if "sampled" in context.fields else np.int64(context.n_ics)
 
 
+#: what the arrival measures count (``counts`` attribute of their outputs)
+ARRIVALS = "status settled or boundary (arrived at the origin by the horizon); in_tol is counted apart"
+
+
 class BasinFraction(Measure):
-    """Share of the initial conditions (the sampled ones, sequential sampling) that converge."""
+    """Share of the initial conditions (the sampled ones, sequential sampling) that arrive at the origin
+    (``converged``: status settled or boundary; in_tol is :class:`InTolFraction`'s)."""
 
     outputs = (
-        Output("basin_fraction", "1", "basin fraction: share of initial conditions that converge"),
+        Output("basin_fraction", "1", "basin fraction: share of initial conditions that arrive at the origin"),
         Output("basin_fraction_lower", "1", "basin fraction, lower end of the 95% Wilson interval"),
         Output("basin_fraction_upper", "1", "basin fraction, upper end of the 95% Wilson interval"),
     )
     reads = ("converged",)
     optional_reads = ("sampled",)
+
+    def attrs(self, output, plan):
+        return {**super().attrs(output, plan), "counts": ARRIVALS}
 
     def init(self, context):
         return {"successes": np.zeros(context.n_points, np.int64), "trials": _initial_trials(context)}
@@ -46,6 +55,60 @@ class BasinFraction(Measure):
         return {"basin_fraction": fraction, "basin_fraction_lower": lower, "basin_fraction_upper": upper}
 
 
+class StatusFraction(Measure):
+    """Share of the initial conditions (the sampled ones) whose status is ``status``, with its 95% Wilson interval."""
+
+    status: int = 0
+    prefix: str = ""
+    meaning: str = ""
+    wilson: bool = True
+
+    @property
+    def outputs(self):
+        main = Output(f"{self.prefix}_fraction", "1", f"share of initial conditions {self.meaning}")
+        if not self.wilson:
+            return (main,)
+        return (
+            main,
+            Output(
+                f"{self.prefix}_fraction_lower", "1", f"{self.prefix} fraction, lower end of the 95% Wilson interval"
+            ),
+            Output(
+                f"{self.prefix}_fraction_upper", "1", f"{self.prefix} fraction, upper end of the 95% Wilson interval"
+            ),
+        )
+
+    reads = ("status",)
+    optional_reads = ("sampled",)
+
+    def attrs(self, output, plan):
+        return {**super().attrs(output, plan), "counts": f"status {Status(self.status).name.lower()}"}
+
+    def init(self, context):
+        return {"hits": np.zeros(context.n_points, np.int64), "trials": _initial_trials(context)}
+
+    def update(self, state, block):
+        hits = state["hits"] + (np.asarray(block["status"]) == self.status).sum(axis=-1)
+        return {"hits": hits, "trials": _trials(state, block)}
+
+    def finalize(self, state):
+        out = {f"{self.prefix}_fraction": state["hits"] / state["trials"]}
+        if self.wilson:
+            lower, upper = wilson_interval(state["hits"], state["trials"])
+            out.update({f"{self.prefix}_fraction_lower": lower, f"{self.prefix}_fraction_upper": upper})
+        return out
+
+
+#: inside tol at the horizon but not at the origin (beside ``basin_fraction``, which does not count them)
+IN_TOL_FRACTION = StatusFraction(
+    int(Status.IN_TOL), "in_tol", "inside tol at the horizon but not at the origin (held residual or tail)"
+)
+#: arrivals whose settling period still flips at the finest step (counted in ``basin_fraction`` too)
+BOUNDARY_FRACTION = StatusFraction(
+    int(Status.BOUNDARY), "boundary", "that arrive within the step's resolution of a jump of T(x0)", wilson=False
+)
+
+
 class SettledByHorizon(Measure):
     """Share of the initial conditions that converged with a settling time within the horizon its law
     promises (``settled_by_horizon``, a parameter variable)."""
@@ -55,7 +118,11 @@ class SettledByHorizon(Measure):
     optional_reads = ("sampled",)
 
     def attrs(self, output, plan):
-        return {**super().attrs(output, plan), "horizon": horizon_description(plan)}
+        return {
+            **super().attrs(output, plan),
+            "horizon": horizon_description(plan),
+            "counts": f"{ARRIVALS}, with a settling time within the horizon",
+        }
 
     def init(self, context):
         horizon = np.asarray(context.points["settled_by_horizon"], float).reshape(-1, 1)

@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from .base import Measure, Output
+from .counts import ARRIVALS
 from .statistics import quantile_interval_ranks
 
 _SIGN = np.uint64(1 << 63)
@@ -88,26 +89,30 @@ class RankSelection:
 
 
 class SettlingTimeQuantiles(Measure):
-    """Quantiles (``measures.quantiles``) of the settling time over converged initial conditions, and
+    """Quantiles (``measures.quantiles``) of the settling time over the arrivals (``converged``: status settled
+    or boundary; in_tol has no arrival time), and
     their distribution-free 95% intervals from order statistics; NaN where none converged (intervals:
     too few for the level)."""
 
     outputs = (
         Output(
-            "settling_time_quantile", "s", "settling-time quantile over converged initial conditions", ("quantile",)
+            "settling_time_quantile",
+            "s",
+            "settling-time quantile over the arrivals (status settled or boundary)",
+            ("quantile",),
         ),
         Output(
             "settling_time_quantile_lower",
             "s",
             "settling-time quantile, lower end of its distribution-free "
-            "95% confidence interval (order statistics; NaN: too few converged points)",
+            "95% confidence interval (order statistics; NaN: too few arrivals)",
             ("quantile",),
         ),
         Output(
             "settling_time_quantile_upper",
             "s",
             "settling-time quantile, upper end of its distribution-free "
-            "95% confidence interval (order statistics; NaN: too few converged points)",
+            "95% confidence interval (order statistics; NaN: too few arrivals)",
             ("quantile",),
         ),
     )
@@ -119,6 +124,9 @@ class SettlingTimeQuantiles(Measure):
 
     def sizes(self, spec):
         return {"quantile": len(spec.quantiles)}
+
+    def attrs(self, output, plan):
+        return {**super().attrs(output, plan), "counts": ARRIVALS}
 
     def init(self, context):
         quantiles = np.asarray(context.spec.quantiles, float)

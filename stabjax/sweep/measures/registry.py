@@ -4,13 +4,21 @@ from __future__ import annotations
 
 from ... import schema
 from .base import Measure
-from .counts import BasinFraction, CertifiedFraction, SampledCount, SettledByHorizon
+from .counts import BOUNDARY_FRACTION, IN_TOL_FRACTION, BasinFraction, CertifiedFraction, SampledCount, SettledByHorizon
 from .quantiles import SettlingTimeQuantiles
 
 #: dataset variables that are neither fields nor measure outputs (a measure output may not take them)
 OTHER_VARIABLES = frozenset(("initial_state", "n_simulated", "settled_by_horizon", "theory_holds", "direction_vector"))
 
-_BUILTIN = (BasinFraction(), SettledByHorizon(), CertifiedFraction(), SampledCount(), SettlingTimeQuantiles())
+_BUILTIN = (
+    BasinFraction(),
+    IN_TOL_FRACTION,
+    BOUNDARY_FRACTION,
+    SettledByHorizon(),
+    CertifiedFraction(),
+    SampledCount(),
+    SettlingTimeQuantiles(),
+)
 _REGISTERED: list = []
 
 

@@ -6,8 +6,9 @@ point with its own method, step and horizon, at two batch sizes (``CALIBRATION_S
 second is timed). A line through the two timings gives a cost per call and a cost per
 trajectory-step, which are summed over the chunks of the whole sweep, certification's re-runs at
 dt/2 included, and its escalation to dt/4, dt/8, … and the continuation to ``max_periods`` at the
-shares measured on the shipped specs (``ESCALATED_SHARE``, ``CONTINUED_SHARE``). The measured rate
-is named in the report.
+shares measured on the shipped specs (``ESCALATED_SHARE``, ``CONTINUED_SHARE``), and the
+verdict's discriminating runs at dt/2 (``simulation.discriminate.SHIPPED_SHARE`` of the trajectories
+certification does not re-run). The measured rate is named in the report.
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ import numpy as np
 from ...laws import LAWS
 from ...simulation import plan_steps
 from ...simulation.continuation import extended_plan
+from ...simulation.discriminate import SHIPPED_SHARE as DISCRIMINATION_SHARE
 from ...simulation.escalation import MIN_BLOCK
 from ..spec.sweep_spec import build_system
 from .memory import BYTES_PER_TRAJECTORY, chunk_memory, results_memory
@@ -63,7 +65,7 @@ class Preflight:
         lines = [
             f"trajectories: {self.trajectories:,} in {self.chunks:,} chunk(s)",
             f"steps: {self.steps_per_trajectory:,} per trajectory, {self.trajectory_steps:,} trajectory-steps in all "
-            "(certification's re-runs at dt/2 and finer, and continuation in time, included)",
+            "(certification's re-runs at dt/2 and finer, continuation in time and the verdict's dt/2 runs included)",
             f"memory: about {_mib(self.chunk_bytes)} per worker for a chunk's arrays, plus the JAX runtime"
             + (
                 f"; {_mib(self.results_bytes)} of results in memory (NetCDF output)"
@@ -115,6 +117,7 @@ def steps_of(plan: SweepPlan) -> tuple[int, int]:
         longer = extended_steps(step_plan, integration.horizon.max_periods)
         if longer:
             total += len(chunks) * _rerun(CONTINUED_SHARE * padded, padded) * longer
+        share = 0.0
         if certification is not None:
             # a sample of K of the sweep's states, at every point: K/N of each chunk on average
             count = plan.initial_conditions.count
@@ -123,6 +126,9 @@ def steps_of(plan: SweepPlan) -> tuple[int, int]:
             total += len(chunks) * checked * 2 * steps  # the dt/2 re-run has twice the steps
             for level in range(2, certification.levels + 1):  # the escalation: 2**level the steps
                 total += len(chunks) * _rerun(ESCALATED_SHARE ** (level - 1) * checked, padded) * 2**level * steps
+        # the discriminating run at dt/2 of the undecided trajectories certification did not run there
+        discriminated = int(np.ceil(DISCRIMINATION_SHARE * (1.0 - share) * padded))
+        total += len(chunks) * discriminated * 2 * steps
     return longest, total
 
 
@@ -150,7 +156,8 @@ def estimate(plan: SweepPlan, streaming: bool, calibrate: bool = True) -> Prefli
     n_states = plan.initial_conditions.n_states
     steps, total = steps_of(plan)
     output = plan.n_trajectories * BYTES_PER_TRAJECTORY + plan.initial_conditions.count * n_states * 8
-    calls = len(plan.chunks) * (1 + reruns(spec))
+    # a chunk, its re-runs, and the verdict's discriminating run at dt/2
+    calls = len(plan.chunks) * (2 + reruns(spec))
     ceiling = []
     if spec.initial_conditions.refine:
         ceiling.append(
@@ -173,7 +180,7 @@ def estimate(plan: SweepPlan, streaming: bool, calibrate: bool = True) -> Prefli
     if not calibrate:
         return preflight
     rate, call_seconds, compile_seconds, sizes = calibration(plan)
-    compiles = 1 + reruns(spec)  # each re-run's step plan is compiled on its own
+    compiles = 2 + reruns(spec)  # each re-run's step plan (and the verdict's block) is compiled on its own
     return dataclasses.replace(
         preflight,
         rate=rate,
@@ -211,9 +218,12 @@ def calibration(plan: SweepPlan) -> tuple[float, float, float, tuple]:
             timings = []
             for _ in range(2):
                 start = time.perf_counter()
-                np.asarray(simulate(system, law, x0, **options).settling_time)
+                result = simulate(system, law, x0, **options)
+                np.asarray(result.settling_time)
                 timings.append(time.perf_counter() - start)
-            runs.append((states * step_plan.total_steps, timings[1]))
+            # the timed call includes the discriminating run at dt/2 (twice the steps) of its undecided share
+            discriminated = float(np.mean(np.isfinite(result.floor_ratio)))
+            runs.append((states * step_plan.total_steps * (1.0 + 2.0 * discriminated), timings[1]))
             compile_seconds = max(compile_seconds, timings[0] - timings[1])
     if len(runs) == 1:
         ((work, seconds),) = runs
