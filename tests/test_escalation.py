@@ -198,4 +198,5 @@ def test_spec_keys_reach_the_options_and_the_check_counts_the_reruns(tmp_path):
 
     escalation = rerun(ESCALATED_SHARE * pairs) * 400 + rerun(ESCALATED_SHARE**2 * pairs) * 800
     assert three.trajectory_steps == one.trajectory_steps + chunks * (escalation + rerun(CONTINUED_SHARE * pairs) * 200)
-    assert three.calls == chunks * 5 and one.calls == chunks * 2
+    # calls per chunk: the run, the verdict's discriminating run, each level, the continuation
+    assert three.calls == chunks * (2 + 3 + 1) and one.calls == chunks * (2 + 1)
