@@ -19,6 +19,7 @@ import numpy as np
 
 from ..settling import Status
 from .escalation import MIN_BLOCK
+from .pairs import run_rows
 
 #: a trajectory not settled at the horizon is continued when its final norm is within this many tol
 NEAR_TOL = 10.0
@@ -65,11 +66,10 @@ def continue_descending(run, plan, metrics, max_periods, tol, pair_param, pair_s
     if rows.size == 0:
         return metrics, everyone
     block = min(max(pair_param.size, rows.size), max(1 << (rows.size - 1).bit_length(), MIN_BLOCK))
-    padded = np.resize(rows, block)
-    continued = run(longer, pairs=(pair_param[padded], pair_state[padded]), report=None)
+    continued = run_rows(run, longer, pair_param, pair_state, rows, block)
     metrics = jax.tree.map(lambda field: np.array(field), metrics)
     for name, field in zip(metrics._fields, continued, strict=True):
-        getattr(metrics, name)[rows] = np.asarray(field)[: rows.size]
+        getattr(metrics, name)[rows] = field
     member = np.zeros(pair_param.size, bool)
     member[rows] = True
     return metrics, [(plan, ~member), (longer, member)]

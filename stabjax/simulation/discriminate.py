@@ -11,10 +11,10 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
-import jax
 import numpy as np
 
 from ..settling import Status, descended_in_window, floor_verdict, ratio, undecided
+from .pairs import run_rows
 
 #: share of trajectories the discriminating run needs, the largest measured on the shipped specs (64
 #: states at every point, no certification): unicycle_t0 1.0, unicycle_paper_refined 0.97 (coarse
@@ -81,16 +81,13 @@ def discriminate(run, groups, metrics, tol, threshold, pair_param, pair_state, r
         if not todo.size:
             continue
         rerun += todo.size
-        padded = np.resize(todo, block_of(todo.size, total))
-        refined = jax.device_get(run(plan.refined(), pairs=(pair_param[padded], pair_state[padded]), report=None))
+        refined = run_rows(run, plan.refined(), pair_param, pair_state, todo, block_of(todo.size, total))
         fresh = np.isnan(known[todo])  # a floor certification measured is the same run's: kept
-        known[todo[fresh]] = np.asarray(refined.floor)[: todo.size][fresh]
-        refined_final[todo] = np.asarray(refined.final_norm)[: todo.size]
+        known[todo[fresh]] = refined.floor[fresh]
+        refined_final[todo] = refined.final_norm
     floor_ratio = np.where(need, ratio(floor, known), np.nan)
     final_ratio = np.where(need & descended_in_window(floor, final), ratio(final, refined_final), np.nan)
-    return Verdict(
-        floor_verdict(status, need, floor_ratio, final_ratio, threshold), floor_ratio, final_ratio, todo.size
-    )
+    return Verdict(floor_verdict(status, need, floor_ratio, final_ratio, threshold), floor_ratio, final_ratio, rerun)
 
 
 def held_in_certification(status, certified, refined_time, refined_status):

@@ -19,6 +19,7 @@ import numpy as np
 
 from ..settling import Status
 from .certify import certification_states, compare_runs
+from .pairs import run_rows
 
 #: a level's re-run pads its pairs to a power of two at least this large (few compiled shapes per level)
 MIN_BLOCK = 16
@@ -59,13 +60,6 @@ def _per_pair(values, pair_param, n_points):
     if values.ndim == 0:
         return np.full(pair_param.shape, float(values))
     return np.broadcast_to(values.reshape(-1), (n_points,))[pair_param]
-
-
-def _run_rows(run, plan, pair_param, pair_state, rows, block):
-    """The metrics of the pairs ``rows`` at ``plan``, run padded to ``block`` pairs (one compiled shape)."""
-    padded = np.resize(rows, block)
-    fine = run(plan, pairs=(pair_param[padded], pair_state[padded]), report=None)
-    return jax.tree.map(lambda field: np.asarray(field)[: rows.size], fine)
 
 
 def _block(size, total, first_level, population):
@@ -118,7 +112,7 @@ def certify_pairs(run, groups, metrics, certification, pair_param, pair_state, d
                 break
             level_plan = level_plan.refined()
             block = _block(pending.size, total, level == 1, certification.population)
-            fine = _run_rows(run, level_plan, pair_param, pair_state, pending, block)
+            fine = run_rows(run, level_plan, pair_param, pair_state, pending, block)
             h = step[pending] / 2 ** (level - 1)
             compared = compare_runs(coarse, fine, h, certification.rtol, None if period is None else period[pending])
             for name, field in zip(metrics._fields, coarse, strict=True):

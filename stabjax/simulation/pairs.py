@@ -140,3 +140,15 @@ def run_pairs(chunk_fn, params_flat, x0, pair_param, pair_state, chunk_size, pro
 
 def _round_up(value, multiple):
     return -(-value // multiple) * multiple
+
+
+def run_rows(run, plan, pair_param, pair_state, rows, block):
+    """The metrics of the pairs ``rows`` (indices into ``pair_param``/``pair_state``) re-run at ``plan``.
+
+    The rows are padded (wrapped) to ``block`` pairs, so that re-runs of varying size compile few
+    shapes; ``run(plan, pairs=..., report=None)`` is ``simulate``'s runner. Returns the metrics of
+    ``rows`` only, as numpy arrays.
+    """
+    padded = np.resize(rows, block)
+    fine = run(plan, pairs=(pair_param[padded], pair_state[padded]), report=None)
+    return jax.tree.map(lambda field: np.asarray(field)[: rows.size], fine)
