@@ -21,7 +21,7 @@ def open_dataset(path):
 @click.argument("result", type=click.Path(dir_okay=True))
 @click.option(
     "--kind",
-    type=click.Choice(["basin", "settling", "fraction"]),
+    type=click.Choice(["basin", "settling", "fraction", "scaling", "pareto"]),
     default=None,
     help="Plot kind (default: chosen from the dataset's dimensions).",
 )
@@ -32,8 +32,19 @@ def open_dataset(path):
     metavar="NAME=VALUE",
     help="Fix a swept parameter not on the axes (repeatable; default: its first value).",
 )
-@click.option("-x", "x", default=None, help="Quantity on the x axis (a state for basin, a parameter otherwise).")
-@click.option("-y", "y", default=None, help="Quantity on the y axis (basin and fraction).")
+@click.option(
+    "-x",
+    "x",
+    default=None,
+    help="Quantity on the x axis (a state for basin, a parameter for settling and fraction, sample_period or "
+    "noise for scaling, a control metric for pareto).",
+)
+@click.option(
+    "-y",
+    "y",
+    default=None,
+    help="Quantity on the y axis (basin and fraction; the loop metric for scaling, the time for pareto).",
+)
 @click.option("-o", "--output", required=True, type=click.Path(dir_okay=False), help="Output file: .png, .pdf or .svg.")
 @click.option("--dpi", default=150, show_default=True, type=click.IntRange(30, 1200))
 @click.option(
@@ -57,6 +68,8 @@ def command(result, kind, selection, x, y, output, dpi, overwrite):
         if y is not None:
             raise ValueError("-y: the settling plot has the settling time on its y axis")
         options["parameter"] = x
+    elif kind in ("scaling", "pareto"):
+        options.update({k: v for k, v in (("x", x), ("y", y)) if v is not None})
     else:
         options.update(x=x, y=y)
     fig = plots.plot(ds, kind, sel=sel, **options)

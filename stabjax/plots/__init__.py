@@ -7,6 +7,9 @@ Kinds (``stabjax plot OUT --kind ...``):
     ``basin``     :func:`basin_map`, settling time on a 2-D slice of initial states;
     ``settling``  :func:`settling_curve`, settling time against one swept parameter;
     ``fraction``  :func:`basin_fraction_map`, basin fraction over two swept parameters;
+    ``scaling``   :func:`scaling_plot`, a loop metric against the sample period or noise, log-log,
+                  with the fitted and the predicted exponent;
+    ``pareto``    :func:`pareto_plot`, settling time against peak control over the gains;
 and :func:`trajectory_plot` for trajectories.
 """
 
@@ -16,6 +19,8 @@ from . import _data
 from ._style import save_figure
 from .basin import basin_map
 from .gain_plane import basin_fraction_map
+from .pareto import pareto_front, pareto_plot
+from .scaling import scaling_plot
 from .settling import settling_curve, settling_quantiles
 from .trajectory import trajectory_plot
 
@@ -23,6 +28,8 @@ KINDS = {
     "basin": basin_map,
     "settling": settling_curve,
     "fraction": basin_fraction_map,
+    "scaling": scaling_plot,
+    "pareto": pareto_plot,
 }
 
 
@@ -57,8 +64,11 @@ __all__ = [
     "basin_fraction_map",
     "basin_map",
     "choose_kind",
+    "pareto_front",
+    "pareto_plot",
     "plot",
     "save_figure",
+    "scaling_plot",
     "settling_curve",
     "settling_quantiles",
     "trajectory_plot",

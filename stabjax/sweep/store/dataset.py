@@ -16,6 +16,7 @@ from ...options import certification_attrs
 from ..measures.base import Context, evaluate
 from ..measures.counts import settled_horizon
 from ..measures.registry import measures_for
+from ..measures.scaling import SOURCE, scaling_variables
 from ..plan.fields import fields_of
 from ..run.execution import SweepResult
 from ..spec.names import law_provenance
@@ -83,6 +84,8 @@ def build_dataset(result: SweepResult) -> xr.Dataset:
     for measure, output, dims, extra in measure_layout(plan):
         data_vars[output.name] = (dims, values[output.name].reshape(horizon.shape + extra), measure.attrs(output, plan))
     data_vars.update(worst_over_start_times(plan, data_vars))
+    source = data_vars[SOURCE][:2] if SOURCE in data_vars else None
+    data_vars.update(scaling_variables(plan, source, param_dims, coordinates(plan)))
     attrs = _global_attrs(plan, result.created, result.device)
     if result.n_simulated is not None:
         attrs["n_simulated"] = int(sum(int(np.sum(n)) for n in result.n_simulated))

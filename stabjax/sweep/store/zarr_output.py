@@ -19,6 +19,7 @@ import xarray as xr
 
 from ... import schema
 from ..measures.base import evaluate
+from ..measures.scaling import SOURCE, scaling_variables
 from ..plan.fields import fields_of
 from ..plan.layout import box_index, box_shape, flat_boxes
 from ..run.sink import Sink
@@ -202,12 +203,23 @@ class ZarrSink(Sink):
                 self.group[output.name][region] = values[output.name].reshape(box_shape(region) + extra)
         if "t0" in self.param_dims:
             self._worst_over_start_times()
+        self._scaling_exponents(layout)
         mark_complete(self.group)  # last: a store without it is refused by open_result
         with warnings.catch_warnings():
             # zarr 3 says on every consolidation that consolidated metadata is not yet in the v3
             # spec; the store keeps it (xarray's open_zarr reads it in one go, and warns without it)
             warnings.filterwarnings("ignore", "Consolidated metadata is currently not part", UserWarning)
             zarr.consolidate_metadata(self.path)
+
+    def _scaling_exponents(self, layout) -> None:
+        """The fitted exponents over a swept sample period or noise (``measures.scaling``): small, written last."""
+        dims = {output.name: output_dims for _, output, output_dims, _ in layout}
+        source = (dims[SOURCE], np.asarray(self.group[SOURCE][...])) if SOURCE in dims else None
+        fits = scaling_variables(self.plan, source, self.param_dims, coordinates(self.plan))
+        if fits:
+            xr.Dataset(fits, coords=coordinates(self.plan), attrs=self.attrs).to_zarr(
+                self.path, mode="a", consolidated=False
+            )
 
     def _worst_over_start_times(self) -> None:
         axis = self.param_dims.index("t0")
