@@ -7,7 +7,9 @@
    ``results/STEM.nc`` (kept and reused unless ``--force``), then draw it into
    ``figures/STEM.png`` with the plot kind chosen from the dataset's dimensions
    (``stabjax.plots.choose_kind``); a grid of initial states with swept parameters also
-   gets its basin map (``figures/STEM_basin.png``).
+   gets its basin map (``figures/STEM_basin.png``). The sampled-loop specs (:data:`SAMPLING`) get their
+   own figures: the ultimate bound against Ts (``scaling``), the practical settling time against Ts,
+   the share inside tol over Ts and a gain, and the Pareto figure of settling time against peak control.
 """
 
 from __future__ import annotations
@@ -34,6 +36,29 @@ FACETS = {
     "slider": ("law", "k6", "T"),
 }
 
+#: the sampled-loop specs: (figure suffix, plot kind, options) each
+SAMPLING = {
+    "di_sampling": (
+        ("", "scaling", {"x": "sample_period", "hue": "noise", "sel": {"k1": 2.0, "k2": 2.0}}),
+        (
+            "_settling",
+            "scaling",
+            {"x": "sample_period", "y": "practical_settling_time", "hue": "k1", "sel": {"noise": 0.0, "k2": 2.0}},
+        ),
+        (
+            "_fraction",
+            "fraction",
+            {"x": "sample_period", "y": "k1", "measure": "in_tol", "sel": {"noise": 1e-4, "k2": 1.0}},
+        ),
+        ("_pareto", "pareto", {"sel": {"sample_period": 0.008, "noise": 0.0}}),
+    ),
+    "unicycle_sampling": (
+        ("", "scaling", {"x": "sample_period", "hue": "noise"}),
+        ("_settling", "scaling", {"x": "sample_period", "y": "practical_settling_time", "hue": "noise"}),
+        ("_basin", "basin", {"sel": {"sample_period": 5e-4, "noise": 1e-7}}),
+    ),
+}
+
 #: the fraction a spec's gain planes show (default: the basin fraction within the horizon)
 MEASURE = {
     "unicycle_gains": "settled_by_horizon",  # thm:unicycle_LFTS_1: settled by T
@@ -52,6 +77,11 @@ def sweep_figures(spec_path: Path, force: bool) -> list[Path]:
         sweep_to_file(spec_path, result, overwrite=True)
     ds = open_result(result)
     kind = plots.choose_kind(ds)
+    if stem in SAMPLING:
+        return [
+            Path(plots.save_figure(plots.plot(ds, kind, **options), ROOT / "figures" / f"{stem}{suffix}.png"))
+            for suffix, kind, options in SAMPLING[stem]
+        ]
     if stem in FACETS:
         facet, x, y = FACETS[stem]
         written = [

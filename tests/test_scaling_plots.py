@@ -60,7 +60,8 @@ def test_scaling_plot_draws_the_fitted_and_the_predicted_slope(tmp_path):
     fig = plots.scaling_plot(sampled_dataset(), sel={"k2": 2.0})
     text = " ".join(labels(fig))
     assert "noise = 0: fitted p = 4 " in text and "noise = 0.0001: fitted p = 4 " in text
-    assert "homogeneity: p = 4" in text  # 1/(-κ) from the law rebuilt from the dataset
+    # 1/(-κ) from the law rebuilt from the dataset, for the loop without noise only
+    assert "noise = 0: homogeneity: p = 4" in text and "noise = 0.0001: homogeneity" not in text
     ax = fig.axes[0]
     assert ax.get_xscale() == "log" and ax.get_yscale() == "log"
     points = [line for line in ax.get_lines() if line.get_marker() == "o"][0]

@@ -3,7 +3,7 @@
 The per-point median of a loop metric (``ultimate_bound`` by default) is drawn against one swept
 implementation number, one curve per value of a second swept dimension (``hue``); each curve carries
 the fitted power law (``stabjax.scaling.fit_power_law``) and, dashed, the slope homogeneity predicts
-(``stabjax.scaling.predicted_exponent``), anchored at the curve's geometric centre.
+(``stabjax.scaling.predicted_exponent``, for the ultimate bound), anchored at the curve's geometric centre.
 """
 
 from __future__ import annotations
@@ -45,6 +45,9 @@ def scaling_plot(ds, *, x="sample_period", y="ultimate_bound", hue=None, sel=Non
             swept one, if any).
         sel: values of the remaining swept dimensions (default: their first values).
         fig: an existing figure (default: a new one).
+
+    The predicted slope is drawn for the ultimate bound without noise (along Ts), and along the
+    noise as the dilation's (which holds with Ts scaled as σ^{-κ}).
     """
     swept = _data.parameter_dims(ds)
     if x not in swept:
@@ -73,7 +76,7 @@ def scaling_plot(ds, *, x="sample_period", y="ultimate_bound", hue=None, sel=Non
             line = fit.prefactor * xs[shown] ** fit.exponent
             interval = "" if not np.isfinite(fit.lower) else f" [{fit.lower:.3g}, {fit.upper:.3g}]"
             ax.plot(xs[shown], line, "-", color=colour, lw=1.2, label=f"{label}fitted p = {fit.exponent:.3g}{interval}")
-        predicted = _predicted(one, x)
+        predicted = _predicted(one, x) if y == "ultimate_bound" and (x == "noise" or not _noisy(one)) else None
         if predicted is not None and np.isfinite(predicted):
             centre_x = np.exp(np.log(xs[shown]).mean())
             centre_y = np.exp(np.log(curve[shown]).mean())
@@ -83,7 +86,7 @@ def scaling_plot(ds, *, x="sample_period", y="ultimate_bound", hue=None, sel=Non
                 "--",
                 color=THEORY_COLOUR if value is None else colour,
                 lw=1,
-                label=f"{label}homogeneity: p = {predicted:.3g}",
+                label=f"{label}homogeneity{' (Ts ~ σ^-κ)' if x == 'noise' else ''}: p = {predicted:.3g}",
             )
     ax.set_xscale("log")
     ax.set_yscale("log")
@@ -97,6 +100,17 @@ def scaling_plot(ds, *, x="sample_period", y="ultimate_bound", hue=None, sel=Non
         fontsize="medium",
     )
     return fig
+
+
+def _noisy(ds) -> bool:
+    """Whether the curve's loop has measurement noise (its slope along Ts is then not the dilation's)."""
+    if "noise" in ds.coords and ds["noise"].ndim == 0:
+        return float(ds["noise"].values) > 0
+    value = ds.attrs.get("implementation_noise")
+    try:
+        return value is not None and float(np.max(np.asarray(value, float))) > 0
+    except (TypeError, ValueError):
+        return False
 
 
 def _predicted(ds, along):
