@@ -13,6 +13,7 @@ from . import integrators, laws, systems, theory
 from ._version import __version__
 from .config import configure
 from .homogeneity import HomogeneityAudit, LawAudit, audit, audit_law
+from .implementation import Implementation
 from .norms import dilate, homogeneous_norm
 from .options import Certification, Horizon, Settling, Step
 from .settling import Status
@@ -24,6 +25,7 @@ __all__ = [
     "Certification",
     "HomogeneityAudit",
     "Horizon",
+    "Implementation",
     "LawAudit",
     "Settling",
     "SimulationResult",

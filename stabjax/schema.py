@@ -21,6 +21,7 @@ from collections.abc import Callable
 import equinox as eqx
 import numpy as np
 
+from .implementation import BINS_PER_OCTAVE, PRACTICAL_FACTOR
 from .settling import CLEAR_MARGIN, DESCENT_SHARE, ORDER_SHARE, RATIO_CEILING, STATUS_MEANINGS, Status
 
 #: when a field is part of a sweep's chunks: always, with certification on, with sequential sampling
@@ -197,6 +198,37 @@ _BUILTIN = (
         "the final descent could not be extrapolated within one phase interval (1): "
         "time placed at the arrival phase or the latest exit, error bar to match",
         fill_value=0,
+        in_batch=True,
+    ),
+    Field(
+        "ultimate_bound",
+        "float64",
+        "1",
+        "peak settling norm over the final window (the last period; autonomous laws: the last 10% of the "
+        "horizon, at least 10 samples): the size of the cycle the loop ends in",
+        in_batch=True,
+    ),
+    Field(
+        "practical_settling_time",
+        "float64",
+        "s",
+        f"entry for good into {PRACTICAL_FACTOR:g} x ultimate_bound (to the step, the level within a factor "
+        f"2^(1/{BINS_PER_OCTAVE}) above it)",
+        in_batch=True,
+    ),
+    Field(
+        "peak_control",
+        "float64",
+        "1",
+        "max over time and inputs of |u| as the controller applies it (after saturation, before the disturbance)",
+        in_batch=True,
+    ),
+    Field("control_effort", "float64", "1", "integral of |u|^2 dt (|u| Euclidean over the inputs)", in_batch=True),
+    Field(
+        "control_variation",
+        "float64",
+        "1",
+        "total variation of u: sum over steps of |u(t_k+1) - u(t_k)|_1 (the chattering measure)",
         in_batch=True,
     ),
     Field(

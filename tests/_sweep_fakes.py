@@ -34,5 +34,10 @@ def fake_simulate(system, law, x0, **kwargs):
         settling_time_alternative=np.full(product.shape, np.nan),
         settling_time_lower=np.where(converged, 0.99 * product, np.nan),
         settling_time_upper=np.where(converged, 1.01 * product, np.nan),
+        ultimate_bound=0 * product + 1e-9,
+        practical_settling_time=0.95 * product,
+        peak_control=2 * product,
+        control_effort=product**2,
+        control_variation=3 * product,
     )
     return types.SimpleNamespace(**fields)

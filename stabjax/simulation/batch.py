@@ -26,6 +26,18 @@ from ..options import DEFAULT_METHOD, KEYWORDS, Horizon, Settling, Step, resolve
 from ..settling import LadderCarry, SettlingContext
 from .compiles import count_compilation
 from .fields import phase_fields
+from .implemented import (
+    Held,
+    LoopConfig,
+    applied_control,
+    disturbance_at,
+    init_held,
+    loop_field,
+    perturbed_metrics,
+    sample_rows,
+    sampled_control,
+)
+from .loop_metrics import LoopRecords, bound_window, finish_records, init_records, update_records
 from .metrics import (
     Candidates,
     LadderRecords,
@@ -71,6 +83,8 @@ class BatchState(NamedTuple):
         diverged: whether each trajectory left the finite states or the blow-up bound, (B,).
         size: the settling norm of ``x`` (a diverged trajectory's is frozen with its state), (B,).
         candidates: the first-settling candidates kept at period ends within tol.
+        held: the controller's held control and delay buffer (``implemented``).
+        records: the loop metrics' records (``loop_metrics``).
     """
 
     x: jax.Array
@@ -79,6 +93,8 @@ class BatchState(NamedTuple):
     diverged: jax.Array
     size: jax.Array
     candidates: Candidates
+    held: Held
+    records: LoopRecords
 
 
 def _rows_step(stepper, system, phase: int, constants):
@@ -96,8 +112,47 @@ def _rows_step(stepper, system, phase: int, constants):
     return jax.vmap(one, in_axes=(0, 1, 0), out_axes=1)
 
 
+def _loop_rows_step(stepper, phase: int, constants, loop: LoopConfig, inputs):
+    """One step of every trajectory of the implemented loop (``implemented.loop_field``), on rows."""
+
+    def one(p, x, h, u, index, k):
+        system_one, law_one = eqx.combine(p, constants)
+        d = disturbance_at(loop, inputs, index, k, h)
+        return stepper.step(loop_field(loop, inputs, system_one, law_one, phase, u, d), x, h)
+
+    return jax.vmap(one, in_axes=(0, 1, 0, 1, 0, None), out_axes=1)
+
+
+def _control_rows(phase: int, constants, loop: LoopConfig | None, inputs):
+    """The control each trajectory's law applies at the start of a step (saturated), on rows (m, B)."""
+
+    def one(p, x):
+        return applied_control(loop, inputs, eqx.combine(p, constants)[1], phase, x)
+
+    return jax.vmap(one, in_axes=(0, 1), out_axes=1)
+
+
+def _last_phase(plan: StepPlan) -> int:
+    """The phase of the run's last step."""
+    if not plan.periodic:
+        return 0
+    return ((plan.start_step + plan.total_steps - 1) // plan.steps_per_phase) % 2
+
+
 @eqx.filter_jit
-def simulate_batch(params, constants, x0, horizon, tol, blowup, plan: StepPlan, stepper, norm: str):
+def simulate_batch(
+    params,
+    constants,
+    x0,
+    horizon,
+    tol,
+    blowup,
+    plan: StepPlan,
+    stepper,
+    norm: str,
+    loop: LoopConfig | None = None,
+    loop_inputs=None,
+):
     """Simulate every (parameter point, initial state) pair of a chunk.
 
     Step for step, the results are those of a single-trajectory simulation.
@@ -112,6 +167,9 @@ def simulate_batch(params, constants, x0, horizon, tol, blowup, plan: StepPlan, 
         plan: the static step plan.
         stepper: a fixed-step :class:`~stabjax.integrators.AbstractStepper`, static.
         norm: the settling norm's name, static.
+        loop: the implemented loop's structure (``implemented.LoopConfig``), static; ``None``: the law
+            in continuous time, as it is.
+        loop_inputs: its traced inputs (``implemented.LoopInputs``, state indices (B,) included).
 
     Returns:
         The :class:`~stabjax.simulation.metrics.Metrics` of each pair, leaves (B, ...).
@@ -133,12 +191,39 @@ def simulate_batch(params, constants, x0, horizon, tol, blowup, plan: StepPlan, 
         rows_step = _rows_step(stepper, system, phase, constants)
         return lambda x: rows_step(params, x, steps)
 
-    step_functions = tuple(phase_step(phase) for phase in range(len(law.phase_feedbacks())))
+    n_phases = len(law.phase_feedbacks())
+    start = jnp.int32(plan.start_step)
+    sampled = loop is not None and loop.steps_per_sample is not None
+    if loop is None:
+        step_functions = tuple(phase_step(phase) for phase in range(n_phases))
+    else:
+        loop_steps = tuple(_loop_rows_step(stepper, phase, constants, loop, loop_inputs) for phase in range(n_phases))
+        step_functions = tuple(
+            (lambda x, u, k, f=f: f(params, x, steps, u, loop_inputs.state_index, k)) for f in loop_steps
+        )
+    controls = tuple(_control_rows(phase, constants, loop, loop_inputs) for phase in range(n_phases))
+
+    def take_for(phase):
+        def take_one(p, x, index, sample):
+            return sampled_control(loop, loop_inputs, eqx.combine(p, constants)[1], phase, x, index, sample)
+
+        return take_one
+
+    bound_start = plan.start_step + plan.total_steps - bound_window(plan, loop.steps_per_sample if sampled else None)
 
     def body(state: BatchState, phase):
         # a trajectory whose step leaves the finite states or the blow-up bound is frozen at its
         # last good state; the size the ladder sees is then the frozen state's (carried, not recomputed)
-        x_new = step_functions[phase](state.x)
+        held = state.held
+        if sampled:
+            held = sample_rows(loop, loop_inputs, take_for(phase), params, held, state.x, state.k, start)
+            u = held.u
+        else:
+            u = controls[phase](params, state.x)
+        if loop is None:
+            x_new = step_functions[phase](state.x)
+        else:
+            x_new = step_functions[phase](state.x, held.u, state.k)
         new_size, largest = size(x_new)
         diverged = state.diverged | ~jnp.isfinite(largest) | (largest > blowup)
         x_new = jnp.where(diverged[None, :], state.x, x_new)
@@ -147,7 +232,8 @@ def simulate_batch(params, constants, x0, horizon, tol, blowup, plan: StepPlan, 
         carry = settling.update_ladder(
             state.ladder, k, state.size, new_size, ladder, (k > first_start) & (k <= second_start), k > second_start
         )
-        return BatchState(x_new, k, carry, diverged, new_size, state.candidates), None
+        records = update_records(state.records, u, steps, state.k, start, new_size, k > bound_start)
+        return BatchState(x_new, k, carry, diverged, new_size, state.candidates, held, records), None
 
     last_phase = len(step_functions) - 1
 
@@ -167,7 +253,7 @@ def simulate_batch(params, constants, x0, horizon, tol, blowup, plan: StepPlan, 
     carry0 = settling.init_ladder(size0, ladder)
     # the step counter k is absolute (k = start_step at t0), so exit times are absolute and the
     # phase intervals [mT/2, (m+1)T/2) of the settling estimate stay where the law switches
-    start = jnp.int32(plan.start_step)
+    n_controls = system.n_controls
     state = BatchState(
         x=x0_rows,
         k=start,
@@ -175,8 +261,12 @@ def simulate_batch(params, constants, x0, horizon, tol, blowup, plan: StepPlan, 
         diverged=jnp.zeros(size0.shape, bool),
         size=size0,
         candidates=no_candidates(carry0, size0),
+        held=init_held(loop or LoopConfig(), n_controls, batch, dtype),
+        records=init_records(size0, start, n_controls),
     )
     final, _ = run_schedule(advance, state, plan)
+    u_end = None if sampled else controls[_last_phase(plan)](params, final.x)
+    loop_found = finish_records(final.records, steps, start, u_end)
 
     def by_trajectory(tree):  # trajectories last -> first: (LEVELS, B) -> (B, LEVELS), (K, LEVELS, B) -> (B, K, LEVELS)
         return jax.tree.map(lambda a: jnp.moveaxis(a, -1, 0), tree)
@@ -211,7 +301,9 @@ def simulate_batch(params, constants, x0, horizon, tol, blowup, plan: StepPlan, 
         tail_exponent=None if tail_exponent is None else 0,
         arrival_phase=arrival_phase,
     )
-    found = jax.vmap(metrics_from_ladders, in_axes=(0, context_axes))(records, context)
+    found = jax.vmap(metrics_from_ladders, in_axes=(0, context_axes))(records, context)._replace(**loop_found)
+    if loop is not None and loop.perturbs:
+        found = perturbed_metrics(found)
     if not plan.start_step:
         return found
     origin = steps * plan.start_step  # times from t0

@@ -15,6 +15,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..config import require_x64
+from ..implementation import Implementation, check_implementation
 from ..integrators import registry
 from ..laws.base import FeedbackLaw
 from ..options import DEFAULT_CHUNK_SIZE, DEFAULT_DTYPE, DEFAULT_METHOD, Certification, Horizon, Settling, Step, resolve
@@ -25,11 +26,26 @@ from .batch import simulate_batch
 from .continuation import continue_descending
 from .discriminate import discriminate, held_in_certification
 from .escalation import arrival_interval, certify_pairs
+from .implemented import loop_config, loop_inputs
+from .metrics import LOOP_FIELDS
 from .pairs import batch_shape as parameter_batch_shape
 from .pairs import flatten_params, run_pairs, split_params
 from .plan import plan_steps
 from .reference_batch import reference_batch
 from .result import SimulationResult
+
+#: what results files say when ``method="auto"`` meets a sample period
+SAMPLED_CHOICE = "auto: rk4, as the sampled loop holds the input between samples (the plant is smooth in x)"
+
+
+def check_state_index(state_index, n_states: int) -> np.ndarray:
+    """The state indices (N,) as int64: ``arange(N)`` by default, else whole numbers >= 0 (``ValueError``)."""
+    if state_index is None:
+        return np.arange(n_states)
+    index = np.asarray(state_index)
+    if index.shape != (n_states,) or index.dtype.kind not in "iu" or (index.size and index.min() < 0):
+        raise ValueError(f"state_index must be {n_states} whole numbers >= 0 (one per row of x0), got {index!r}"[:300])
+    return index.astype(np.int64)
 
 
 def refuse_tracers(*inputs) -> None:
@@ -126,6 +142,8 @@ def simulate(
     certify=None,
     certify_rtol=None,
     seed=None,
+    implementation: Implementation | None = None,
+    state_index=None,
 ) -> SimulationResult:
     """Simulate ``law`` on ``system`` from every initial state in ``x0`` (shape ``(N, n)``).
 
@@ -169,6 +187,12 @@ def simulate(
             ``certify`` (True: all, an int: a sample of that many, False: none) with
             ``certify_rtol`` and ``seed`` the ``certification``. An object and its own keywords
             together raise ``ValueError``.
+        implementation: a :class:`stabjax.Implementation` (sampling, noise, disturbance, saturation,
+            delay; ``docs/numerics.md``, "The implemented loop"), or None: the law in continuous time.
+            With a sample period, ``method="auto"`` takes RK4 (the plant under a held input is smooth);
+            sampling, noise or a disturbance make arrivals impossible: SETTLED becomes IN_TOL.
+        state_index: each initial state's index (N,) (default ``arange(N)``): the noise and piecewise
+            disturbance streams depend on it and the seed only, so a state keeps its noise in any chunk.
 
     Unbatched (scalar) parameters are compiled in as constants (exponents such as 1/2 or 3
     then cost a sqrt or two multiplies instead of exp and log): a new scalar value means a
@@ -183,13 +207,24 @@ def simulate(
     settling = resolve(Settling, settling, tol=tol, norm=norm, blowup=blowup)
     certification = resolve(Certification, certification, certify=certify, certify_rtol=certify_rtol, seed=seed)
     refuse_tracers(system, law, x0)
-    stepper = registry.resolve_method(method, law).for_system(system)
+    implementation = check_implementation(implementation)
+    auto = isinstance(method, str) and method == registry.AUTO
+    sampled = implementation is not None and implementation.sample_period is not None
+    if auto and sampled:
+        stepper, method_choice = registry.method_class("rk4")().for_system(system), SAMPLED_CHOICE
+    else:
+        stepper = registry.resolve_method(method, law).for_system(system)
+        method_choice = registry.auto_choice(law) if auto else ""
     method_name = stepper.method_name
-    method_choice = registry.auto_choice(law) if isinstance(method, str) and method == registry.AUTO else ""
+    if implementation is not None and not stepper.fixed_step:
+        raise ValueError(
+            "implementation: the reference solver runs the law in continuous time only; use a fixed-step method"
+        )
     norm = settling.norm
     x0 = check_inputs(system, law, x0, dtype)
     if not (isinstance(chunk_size, int) and chunk_size >= 1):
         raise ValueError(f"chunk_size must be a positive integer, got {chunk_size!r}")
+    state_index = check_state_index(state_index, x0.shape[0])
     warn_unmet_hypotheses(law)
     plan, dt_values, duration = plan_steps(law, horizon, step)
     t0 = horizon.t0
@@ -210,6 +245,10 @@ def simulate(
     params = (system, law)
     shape = parameter_batch_shape(params)
     float_dtype = jnp.float64 if dtype == "float64" else jnp.float32
+    loop = inputs = None
+    if implementation is not None:
+        loop = loop_config(implementation, dt_values)
+        inputs = loop_inputs(implementation, system.n_states, system.n_controls, float_dtype)
     if stepper.fixed_step:
         params_flat, constants, n_points = split_params(params, shape, float_dtype)
     else:
@@ -226,6 +265,23 @@ def simulate(
     )
 
     def run(plan_, pairs=(pair_param, pair_state), report=progress):
+        if stepper.fixed_step and loop is not None:
+            loop_ = loop.refined(plan_.steps_per_phase // plan.steps_per_phase)
+
+            def chunk_fn(p, x, index):
+                return simulate_batch(
+                    p,
+                    constants,
+                    x,
+                    plan=plan_,
+                    stepper=stepper,
+                    norm=norm,
+                    loop=loop_,
+                    loop_inputs=inputs._replace(state_index=index),
+                    **scalars,
+                )
+
+            return run_pairs(chunk_fn, params_flat, x0_device, pairs[0], pairs[1], chunk_size, report, state_index)
         if stepper.fixed_step:
 
             def chunk_fn(p, x):
@@ -326,6 +382,7 @@ def simulate(
         floor=shaped(metrics.floor),
         reexcited=np.where(held, 0, shaped(metrics.reexcited)).astype(np.int8),
         tail_spans_switch=np.where(held, 0, shaped(metrics.tail_spans_switch)).astype(np.int8),
+        **{name: shaped(getattr(metrics, name)) for name in LOOP_FIELDS},
         certified=certified,
         settling_time_refined=refined_time,
         status_refined=refined_status,
@@ -346,5 +403,6 @@ def simulate(
         t0=t0,
         method_detail=stepper.detail,
         method_choice=method_choice,
+        implementation_attrs={} if implementation is None else implementation.attrs(),
     )
     return result.with_registered_fields(x0)

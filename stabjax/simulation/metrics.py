@@ -111,6 +111,9 @@ def arrival_phase_of(law, plan) -> int | None:
     return law.arrival_phase if plan.periodic and isinstance(law, TwoPhasePeriodicLaw) else None
 
 
+#: the implemented loop's metrics (``loop_metrics``): NaN here, filled in by the fixed-step batch
+LOOP_FIELDS = ("ultimate_bound", "practical_settling_time", "peak_control", "control_effort", "control_variation")
+
 #: the metrics of one trajectory (a batch of them after ``vmap``): the ``in_batch`` fields of ``stabjax.schema``
 Metrics = NamedTuple("Metrics", [(f.name, jnp.ndarray) for f in schema.batch_fields()])
 
@@ -165,6 +168,7 @@ def metrics_from_carry(
         floor=full.window_second,
         reexcited=(converged & reexcited).astype(jnp.int8),
         tail_spans_switch=(converged & spans_switch).astype(jnp.int8),
+        **{name: jnp.full_like(final_size, jnp.nan) for name in LOOP_FIELDS},
     )
 
 

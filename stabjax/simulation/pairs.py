@@ -100,7 +100,7 @@ def device_sharding():
     return jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("batch")), len(devices)
 
 
-def run_pairs(chunk_fn, params_flat, x0, pair_param, pair_state, chunk_size, progress):
+def run_pairs(chunk_fn, params_flat, x0, pair_param, pair_state, chunk_size, progress, state_index=None):
     """Evaluate ``chunk_fn(params, states)`` on every (parameter, state) pair, ``chunk_size`` at a time.
 
     The last chunk is padded so that every call has the same shape (one compilation), and
@@ -114,6 +114,8 @@ def run_pairs(chunk_fn, params_flat, x0, pair_param, pair_state, chunk_size, pro
         pair_state: each pair's initial state index, shape (pairs,).
         chunk_size: pairs per call (rounded to a multiple of the device count).
         progress: ``progress(done, total)`` after each chunk, or ``None``.
+        state_index: each initial state's index (N,), or ``None``; given, ``chunk_fn`` is called as
+            ``chunk_fn(params, states, indices)`` with the chunk's pairs' state indices.
 
     Returns:
         ``chunk_fn``'s pytree over all pairs, as numpy arrays.
@@ -129,9 +131,10 @@ def run_pairs(chunk_fn, params_flat, x0, pair_param, pair_state, chunk_size, pro
         p_idx, s_idx = pair_param[index], pair_state[index]
         chunk_params = jax.tree.map(lambda leaf, rows=p_idx: leaf[rows], params_flat)
         chunk_states = x0[s_idx]
+        extra = () if state_index is None else (jnp.asarray(state_index[s_idx], jnp.int32),)
         if sharding is not None:
-            chunk_params, chunk_states = jax.device_put((chunk_params, chunk_states), sharding)
-        result = chunk_fn(chunk_params, chunk_states)
+            chunk_params, chunk_states, extra = jax.device_put((chunk_params, chunk_states, extra), sharding)
+        result = chunk_fn(chunk_params, chunk_states, *extra)
         outputs.append(jax.tree.map(lambda a, kept=stop - start: np.asarray(a)[:kept], result))
         if progress is not None:
             progress(stop, total)

@@ -8,6 +8,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .. import schema, settling
+from ..implementation import PRACTICAL_FACTOR
 from ..options import Settling, start_time_attrs
 from ..settling import Status
 
@@ -46,6 +47,8 @@ class _ResultMethods:
         if self.steps_per_half_period is not None:
             attrs["steps_per_half_period"] = self.steps_per_half_period
         attrs.update(start_time_attrs(self.t0))
+        attrs["practical_factor"] = PRACTICAL_FACTOR
+        attrs.update(self.implementation_attrs)
         dt = np.unique(self.dt)
         if dt.size == 1:
             attrs["dt"] = float(dt[0])
@@ -56,7 +59,8 @@ class _ResultMethods:
 
     def to_dict(self) -> dict:
         """Every field and setting by name, the registered fields included."""
-        out = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name != "extensions"}
+        kept = (f.name for f in dataclasses.fields(self) if f.name not in ("extensions", "implementation_attrs"))
+        out = {name: getattr(self, name) for name in kept}
         return {**out, **self.extensions}
 
     def status_counts(self) -> dict:
@@ -98,6 +102,7 @@ _SETTINGS = (
     ("t0", float, dataclasses.field(default=0.0)),  # start time; settling times are durations from it
     ("method_detail", str, dataclasses.field(default="")),  # what the method does beyond its name
     ("method_choice", str, dataclasses.field(default="")),  # method="auto": what the law chose and why
+    ("implementation_attrs", dict, dataclasses.field(default_factory=dict)),  # Implementation.attrs()
     ("extensions", dict, dataclasses.field(default_factory=dict)),  # registered fields by name
 )
 

@@ -53,6 +53,10 @@ def _run_points(plan, batch, points, states, simulate, extra) -> dict:
     x0 = pad_rows(states, batch.state_block)
     system = build_system(spec, law_plan.name)
     options = plan.simulate_kwargs(**extra)
+    if options.get("implementation") is not None:
+        # the noise of a state follows its index in the sweep, not its row in this (padded) batch
+        indices = batch.indices if batch.indices is not None else np.arange(batch.ics.start, batch.ics.stop)
+        options["state_index"] = pad_rows(indices, batch.state_block)
     if batch.states is None and options.get("certification") is not None:
         # a sample is of the sweep's states, by index, not of this batch's (padded) rows
         options["certification"] = options["certification"].for_states(batch.ics.start, plan.initial_conditions.count)

@@ -122,10 +122,20 @@ def refine_point(plan, law_index: int, point: int):
         b = cell_centres(*ic.ranges[1], shape[1])[cells[:, 1]]
         x0 = np.broadcast_to(base, (len(cells), len(base))).copy()
         x0[:, first], x0[:, second] = a, b
+        # a cell's index: its place in its level's grid, after the cells of every coarser level
+        offset = sum(ic.resolution[0] * ic.resolution[1] * 4**coarser for coarser in range(level))
+        indices = offset + cells[:, 0] * shape[1] + cells[:, 1]
         # padded to a power of two (repeating the last state): a few compiled shapes serve every level
         bucket = max(256, 1 << (len(x0) - 1).bit_length())
         arrays = yield Batch(
-            name, f"{name}:{len(cells)} cells", law_index, slice(point, point + 1), 1, bucket, states=x0
+            name,
+            f"{name}:{len(cells)} cells",
+            law_index,
+            slice(point, point + 1),
+            1,
+            bucket,
+            states=x0,
+            indices=indices,
         )
         return {f: v.reshape(-1) for f, v in arrays.items()}
 

@@ -24,6 +24,8 @@ class Batch:
 
     The states are ``ics`` (rows of the plan's initial conditions, made where the batch runs)
     or ``states`` (explicit, shape (n, D)). ``name`` and ``identity`` key it in ``OUT.partial/``.
+    ``indices``: the explicit states' deterministic indices (n,) (the noise streams of an implemented
+    loop follow them); ``None``: the rows of ``ics``.
     """
 
     name: str
@@ -34,6 +36,7 @@ class Batch:
     state_block: int  # states padded to this many rows
     ics: slice | None = None
     states: np.ndarray | None = None
+    indices: np.ndarray | None = None
 
     @property
     def n_states(self) -> int:
