@@ -107,3 +107,30 @@ def test_fit_scaling_on_a_dataset(sampled_bounds):
     assert "0.004 to 0.032" in out["ultimate_bound_exponent"].attrs["fit"]
     with pytest.raises(ValueError, match="noise"):
         scaling.fit_scaling(ds, along="noise")
+
+
+def test_simulated_di_ultimate_bound_scales_as_predicted():
+    """Issue 20's check on stabjax.simulate: the DI law's ultimate bound scales as Ts^{1/(-κ)} to 2 %,
+    and each trajectory's bound is the transcription's (the same step points: dt = 0.002)."""
+    import stabjax
+    from stabjax import laws, systems
+
+    stabjax.configure()
+    law = laws.di_g1(kappa=KAPPA, k1=K1, k2=K2)
+    x0 = np.array([[-1.0, 0.2], [1.0, 0.4]])
+    bounds = []
+    for ts in PERIODS[:3]:
+        result = stabjax.simulate(
+            systems.double_integrator(),
+            law,
+            x0,
+            t1=10.0,
+            dt=0.002,
+            method="rk4",
+            implementation=stabjax.Implementation(sample_period=ts),
+        )
+        expected = sampled_di(x0, ts, 10.0, KAPPA, K1, K2, substeps=int(round(ts / 0.002)))[2]
+        np.testing.assert_allclose(result.ultimate_bound, expected, rtol=1e-6)
+        bounds.append(result.ultimate_bound)
+    fit = scaling.fit_power_law(PERIODS[:3], np.array(bounds), axis=0)
+    np.testing.assert_allclose(fit.exponent, scaling.predicted_exponent(law), rtol=0.02)
