@@ -88,11 +88,72 @@ class RankSelection:
         return keys_to_floats(self.prefix)
 
 
-class SettlingTimeQuantiles(Measure):
-    """Quantiles (``measures.quantiles``) of the settling time over the arrivals (``converged``: status settled
-    or boundary; in_tol has no arrival time), and
-    their distribution-free 95% intervals from order statistics; NaN where none converged (intervals:
-    too few for the level)."""
+class OrderStatisticQuantiles(Measure):
+    """Quantiles (``measures.quantiles``) of one per-trajectory field over the trajectories a subclass
+    counts (``counted``), and their distribution-free 95% intervals from order statistics; NaN where
+    none counts (intervals: too few for the level).
+
+    Subclasses set ``outputs`` (the quantile, its lower and upper end, in that order), ``reads`` and
+    ``value_field``, and implement ``counted``.
+    """
+
+    value_field = ""
+    passes = 1 + 64 // _DIGIT_BITS
+
+    def counted(self, block) -> np.ndarray:
+        """Which trajectories of ``block`` count (bool, (points, initial conditions))."""
+        raise NotImplementedError
+
+    def applies(self, spec, fields):
+        return bool(len(spec.quantiles)) and super().applies(spec, fields)
+
+    def sizes(self, spec):
+        return {"quantile": len(spec.quantiles)}
+
+    def init(self, context):
+        quantiles = np.asarray(context.spec.quantiles, float)
+        return {"quantiles": quantiles, "count": np.zeros(context.n_points, np.int64), "selection": None}
+
+    def update(self, state, block):
+        counted = self.counted(block)
+        if state["selection"] is None:
+            return {**state, "count": state["count"] + counted.sum(axis=-1)}
+        state["selection"].add(np.asarray(block[self.value_field], float), counted)
+        return state
+
+    def next_pass(self, state):
+        if state["selection"] is not None:
+            state["selection"].advance()
+            return state
+        count, quantiles = state["count"][:, None], state["quantiles"][None, :]
+        previous, following, gamma = linear_positions(count, quantiles)
+        low, high = quantile_interval_ranks(count, quantiles)
+        ranks = np.clip(np.concatenate([previous, following, low, high], axis=-1), 0, np.maximum(count - 1, 0))
+        return {**state, "selection": RankSelection(ranks), "gamma": gamma, "low": low, "high": high}
+
+    def finalize(self, state):
+        count = state["count"][:, None]
+        n_q = len(state["quantiles"])
+        selection = state["selection"]
+        names = [output.name for output in self.outputs]
+        if selection is None:  # no pass ran past the count (no block)
+            empty = np.full((len(state["count"]), n_q), np.nan)
+            return {name: empty for name in names}
+        selection.advance()
+        values = selection.values()
+        a, b, low, high = (values[:, i * n_q : (i + 1) * n_q] for i in range(4))
+        with np.errstate(invalid="ignore"):
+            quantile = np.where(count > 0, lerp(a, b, state["gamma"]), np.nan)
+        return {
+            names[0]: quantile,
+            names[1]: np.where(state["low"] >= 0, low, np.nan),
+            names[2]: np.where(state["high"] < count, high, np.nan),
+        }
+
+
+class SettlingTimeQuantiles(OrderStatisticQuantiles):
+    """Quantiles of the settling time over the arrivals (``converged``: status settled or boundary;
+    in_tol has no arrival time), with their order-statistic intervals."""
 
     outputs = (
         Output(
@@ -117,52 +178,10 @@ class SettlingTimeQuantiles(Measure):
         ),
     )
     reads = ("converged", "settling_time")
-    passes = 1 + 64 // _DIGIT_BITS
-
-    def applies(self, spec, fields):
-        return bool(len(spec.quantiles)) and super().applies(spec, fields)
-
-    def sizes(self, spec):
-        return {"quantile": len(spec.quantiles)}
+    value_field = "settling_time"
 
     def attrs(self, output, plan):
         return {**super().attrs(output, plan), "counts": ARRIVALS}
 
-    def init(self, context):
-        quantiles = np.asarray(context.spec.quantiles, float)
-        return {"quantiles": quantiles, "count": np.zeros(context.n_points, np.int64), "selection": None}
-
-    def update(self, state, block):
-        converged = np.asarray(block["converged"]).astype(bool)
-        if state["selection"] is None:
-            return {**state, "count": state["count"] + converged.sum(axis=-1)}
-        state["selection"].add(np.asarray(block["settling_time"], float), converged)
-        return state
-
-    def next_pass(self, state):
-        if state["selection"] is not None:
-            state["selection"].advance()
-            return state
-        count, quantiles = state["count"][:, None], state["quantiles"][None, :]
-        previous, following, gamma = linear_positions(count, quantiles)
-        low, high = quantile_interval_ranks(count, quantiles)
-        ranks = np.clip(np.concatenate([previous, following, low, high], axis=-1), 0, np.maximum(count - 1, 0))
-        return {**state, "selection": RankSelection(ranks), "gamma": gamma, "low": low, "high": high}
-
-    def finalize(self, state):
-        count = state["count"][:, None]
-        n_q = len(state["quantiles"])
-        selection = state["selection"]
-        if selection is None:  # no pass ran past the count (no block)
-            empty = np.full((len(state["count"]), n_q), np.nan)
-            return {output.name: empty for output in self.outputs}
-        selection.advance()
-        values = selection.values()
-        a, b, low, high = (values[:, i * n_q : (i + 1) * n_q] for i in range(4))
-        with np.errstate(invalid="ignore"):
-            quantile = np.where(count > 0, lerp(a, b, state["gamma"]), np.nan)
-        return {
-            "settling_time_quantile": quantile,
-            "settling_time_quantile_lower": np.where(state["low"] >= 0, low, np.nan),
-            "settling_time_quantile_upper": np.where(state["high"] < count, high, np.nan),
-        }
+    def counted(self, block):
+        return np.asarray(block["converged"]).astype(bool)

@@ -5,6 +5,7 @@ from __future__ import annotations
 from ... import schema
 from .base import Measure
 from .counts import BOUNDARY_FRACTION, IN_TOL_FRACTION, BasinFraction, CertifiedFraction, SampledCount, SettledByHorizon
+from .loop import LOOP_QUANTILES
 from .quantiles import SettlingTimeQuantiles
 
 #: dataset variables that are neither fields nor measure outputs (a measure output may not take them)
@@ -18,6 +19,7 @@ _BUILTIN = (
     CertifiedFraction(),
     SampledCount(),
     SettlingTimeQuantiles(),
+    *LOOP_QUANTILES,  # where the sweep has the loop's metrics (stabjax.schema)
 )
 _REGISTERED: list = []
 

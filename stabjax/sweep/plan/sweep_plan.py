@@ -34,6 +34,7 @@ class LawPlan:
     shape: tuple  # lengths of those
     values: dict  # law parameter -> (P,) values at every point (fixed ones broadcast)
     t0: np.ndarray | None = None  # (P,) start times when t0 is swept
+    implementation: dict = dataclasses.field(default_factory=dict)  # swept implementation number -> (P,) values
 
     @property
     def n_points(self) -> int:
@@ -67,16 +68,19 @@ class SweepPlan:
     ic_block: int
     tol: float  # settling tolerance used for every chunk
 
-    def simulate_kwargs(self, t0=None) -> dict:
-        """Keyword arguments for ``stabjax.simulate``: the spec's options with the sweep's tolerance
-        (and a swept start time ``t0``)."""
+    def simulate_kwargs(self, t0=None, implementation=None) -> dict:
+        """Keyword arguments for ``stabjax.simulate``: the spec's options with the sweep's tolerance,
+        a swept start time ``t0`` and the ``[implementation]`` at a point (``implementation``: the swept
+        implementation numbers' values there). No ``implementation`` keyword when the spec sets none."""
         integration = self.spec.integration
         horizon = integration.horizon if t0 is None else integration.horizon.starting_at(t0)
+        built = self.spec.implementation.build(implementation)
         return {
             **integration.simulate_kwargs(),
             "horizon": horizon,
             "settling": integration.settling.with_tol(self.tol),
             "chunk_size": integration.chunk_size,
+            **({"implementation": built} if built is not None else {}),
         }
 
     @property
@@ -113,18 +117,21 @@ def plan_sweep(spec: Spec, streaming: bool = False) -> SweepPlan:
     """
     configure_defaults()  # a Dask worker gets its spec unpickled, not parsed: float64 before any array
     swept = dict(spec.swept)
+    static = (START_TIME, *spec.implementation.swept)  # swept, but not law parameters
     law_plans = []
     for index, name in enumerate(spec.laws):
         names = LAWS[name].parameter_names()
-        relevant = tuple(p for p in spec.swept_names if p in names or p == START_TIME)
+        relevant = tuple(p for p in spec.swept_names if p in names or p in static)
         shape = tuple(len(swept[p]) for p in relevant)
         grids = np.meshgrid(*(swept[p] for p in relevant), indexing="ij") if relevant else []
         n_points = int(np.prod(shape, dtype=int))
         values = {p: np.full(n_points, float(spec.fixed[p])) for p in names if p in spec.fixed}
         values.update({p: g.ravel().astype(float) for p, g in zip(relevant, grids, strict=False)})
         start_times = values.pop(START_TIME, None)
-        law_plans.append(LawPlan(index, name, relevant, shape, values, start_times))
+        implementation = {p: values.pop(p) for p in spec.implementation.swept}
+        law_plans.append(LawPlan(index, name, relevant, shape, values, start_times, implementation))
     _check_step_plan(spec, law_plans)
+    _check_sample_period(spec, law_plans)
     system = build_system(spec, spec.laws[0])
     _check_memory(spec, law_plans, system.n_states, streaming)
     weights = _dilation_weights(spec, law_plans)
@@ -219,6 +226,55 @@ def _dilation_weights(spec, law_plans):
             )
         found = weights[0]
     return tuple(found.tolist())
+
+
+def _check_sample_period(spec, law_plans) -> None:
+    """A sample period that is a whole multiple of the step at every point, else ``SpecError`` naming its key."""
+    implementation = spec.implementation
+    swept = "sample_period" in implementation.swept
+    if not swept and "sample_period" not in implementation.fixed:
+        return
+    key = implementation.key("sample_period")
+    for plan in law_plans:
+        law = LAWS[plan.name](**plan.values)
+        _, dt, _ = plan_steps(law, spec.integration.horizon, spec.integration.step)
+        periods = plan.implementation["sample_period"] if swept else implementation.fixed["sample_period"]
+        ratio = np.broadcast_to(np.asarray(periods, float) / np.asarray(dt, float), (plan.n_points,))
+        bad = (np.abs(ratio - np.round(ratio)) > SAMPLE_RTOL * np.maximum(ratio, 1.0)) | (np.round(ratio) < 1)
+        if np.any(bad):
+            i = int(np.argmax(bad))
+            step = float(np.broadcast_to(np.asarray(dt, float), (plan.n_points,))[i])
+            raise SpecError(
+                spec.source,
+                key,
+                f"expected a whole multiple of the step dt = {step:.6g} s (law {plan.name}), "
+                f"got {float(np.broadcast_to(periods, ratio.shape)[i]):.6g} s ({ratio[i]:.6g} steps)",
+            )
+
+
+#: how far Ts / dt may be from a whole number (rounding of the two floats)
+SAMPLE_RTOL = 1e-9
+
+
+def static_options(law_plan, points) -> list:
+    """The points' arguments of ``SweepPlan.simulate_kwargs`` that a compiled call holds fixed (a swept
+    ``t0``, swept implementation numbers), grouped: ``[(kwargs, mask over points), ...]``, one per value."""
+    points = np.asarray(points)
+    columns = ([("t0", law_plan.t0)] if law_plan.t0 is not None else []) + list(law_plan.implementation.items())
+    if not columns:
+        return [({}, np.ones(len(points), bool))]
+    table = np.stack([np.asarray(values, float)[points] for _, values in columns], axis=-1)
+    groups = []
+    for row in np.unique(table, axis=0):
+        mask = np.all(table == row, axis=-1)
+        kwargs = {}
+        for (name, _), value in zip(columns, row, strict=True):
+            if name == "t0":
+                kwargs["t0"] = float(value)
+            else:
+                kwargs.setdefault("implementation", {})[name] = float(value)
+        groups.append((kwargs, mask))
+    return groups
 
 
 def start_time(law_plan, point) -> dict:

@@ -8,7 +8,7 @@ from ... import schema
 from ...laws import LAWS
 from ..plan.fields import simulated_fields
 from ..plan.layout import pad_rows
-from ..plan.sweep_plan import SweepPlan
+from ..plan.sweep_plan import SweepPlan, static_options
 from ..sampling.strategy import Batch
 from ..spec.sweep_spec import build_system
 
@@ -16,8 +16,9 @@ from ..spec.sweep_spec import build_system
 def run_batch(plan: SweepPlan, batch: Batch, simulate) -> dict:
     """Simulate one batch.
 
-    With swept start times the batch's points are run in one call per t0 value (t0 is static:
-    the step at which the run starts), each padded to the batch's shape.
+    With swept start times or implementation numbers the batch's points are run in one call per
+    value (each is static in a compiled call: the step at which the run starts, the steps per sample),
+    each padded to the batch's shape.
 
     Args:
         plan: the sweep's plan.
@@ -30,17 +31,15 @@ def run_batch(plan: SweepPlan, batch: Batch, simulate) -> dict:
     law_plan = plan.laws[batch.law]
     points = np.arange(batch.points.start, batch.points.stop)
     states = batch.states if batch.states is not None else plan.initial_conditions.rows(batch.ics.start, batch.ics.stop)
-    if law_plan.t0 is None:
-        return _run_points(plan, batch, points, states, simulate, {})
-    starts = law_plan.t0[points]
-    parts = {}
-    for t0 in np.unique(starts):
-        parts[float(t0)] = _run_points(plan, batch, points[starts == t0], states, simulate, {"t0": float(t0)})
+    groups = static_options(law_plan, points)
+    if len(groups) == 1:
+        return _run_points(plan, batch, points, states, simulate, groups[0][0])
+    parts = [(mask, _run_points(plan, batch, points[mask], states, simulate, extra)) for extra, mask in groups]
     out = {}
-    for name in next(iter(parts.values())):
+    for name in parts[0][1]:
         value = np.empty((len(points), len(states)), dtype=schema.dtype_of(name))
-        for t0, arrays in parts.items():
-            value[starts == t0] = arrays[name]
+        for mask, arrays in parts:
+            value[mask] = arrays[name]
         out[name] = value
     return out
 
@@ -55,8 +54,7 @@ def _run_points(plan, batch, points, states, simulate, extra) -> dict:
     options = plan.simulate_kwargs(**extra)
     if options.get("implementation") is not None:
         # the noise of a state follows its index in the sweep, not its row in this (padded) batch
-        indices = batch.indices if batch.indices is not None else np.arange(batch.ics.start, batch.ics.stop)
-        options["state_index"] = pad_rows(indices, batch.state_block)
+        options["state_index"] = pad_rows(batch.state_indices(), batch.state_block)
     if batch.states is None and options.get("certification") is not None:
         # a sample is of the sweep's states, by index, not of this batch's (padded) rows
         options["certification"] = options["certification"].for_states(batch.ics.start, plan.initial_conditions.count)

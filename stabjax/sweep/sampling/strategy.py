@@ -25,7 +25,8 @@ class Batch:
     The states are ``ics`` (rows of the plan's initial conditions, made where the batch runs)
     or ``states`` (explicit, shape (n, D)). ``name`` and ``identity`` key it in ``OUT.partial/``.
     ``indices``: the explicit states' deterministic indices (n,) (the noise streams of an implemented
-    loop follow them); ``None``: the rows of ``ics``.
+    loop follow them); ``None``: the rows of ``ics``, or 0 … n-1 for explicit states (the ray
+    bisection's directions).
     """
 
     name: str
@@ -41,6 +42,12 @@ class Batch:
     @property
     def n_states(self) -> int:
         return len(self.states) if self.states is not None else self.ics.stop - self.ics.start
+
+    def state_indices(self) -> np.ndarray:
+        """The states' indices (``simulate(state_index=)``): the initial conditions' own, or ``indices``."""
+        if self.states is None:
+            return np.arange(self.ics.start, self.ics.stop)
+        return np.arange(len(self.states)) if self.indices is None else np.asarray(self.indices)
 
 
 #: what a unit is: it yields batches, is sent their arrays, and returns ``(chunk, arrays)``

@@ -21,56 +21,19 @@ from pathlib import Path
 import numpy as np
 
 from ...config import configure_defaults
-from ...integrators.registry import METHOD_CHOICES
 from ...laws import LAWS
-from ...norms import NORMS
-from ...options import (
-    DEFAULT_BLOWUP,
-    DEFAULT_CHUNK_SIZE,
-    DEFAULT_DTYPE,
-    DEFAULT_METHOD,
-    DEFAULT_NORM,
-    MAX_CERTIFY_LEVELS,
-    Certification,
-    Horizon,
-    Settling,
-    Step,
-)
-from ...settling import DTYPES
 from ...systems import SYSTEMS, default_system_name, resolve_system, written_for
 from .checker import Checker, SpecError, parse_values
 from .ic_spec import InitialConditionsSpec, parse_initial_conditions
+from .implementation_spec import TABLE as IMPLEMENTATION
+from .implementation_spec import (
+    ImplementationSpec,
+    parse_implementation,
+    parse_swept,
+    swept_name,
+)
+from .integration_spec import IntegrationSpec, parse_integration
 from .names import law_provenance, resolve_name
-
-
-@dataclasses.dataclass(frozen=True)
-class IntegrationSpec:
-    """Validated ``[integration]`` table: the option objects ``simulate`` takes."""
-
-    horizon: Horizon
-    step: Step
-    method: str = DEFAULT_METHOD
-    settling: Settling = dataclasses.field(default_factory=Settling)  # tol None: resolved once per sweep
-    certification: Certification | None = None
-    dtype: str = DEFAULT_DTYPE
-    chunk_size: int = DEFAULT_CHUNK_SIZE
-    implicit: str = "actuated"  # semi_implicit_euler: its implicit components ("actuated" or "declared")
-
-    def simulate_kwargs(self) -> dict:
-        """Keyword arguments for ``stabjax.simulate``: the method and the option objects."""
-        method = self.method
-        if self.implicit != "actuated":
-            from ...integrators.semi_implicit import SemiImplicitEuler
-
-            method = SemiImplicitEuler(components=self.implicit)
-        return {
-            "horizon": self.horizon,
-            "step": self.step,
-            "method": method,
-            "settling": self.settling,
-            "certification": self.certification,
-            "dtype": self.dtype,
-        }
 
 
 @dataclasses.dataclass(frozen=True)
@@ -90,6 +53,7 @@ class Spec:
     raw: dict  # the file's content, as loaded
     basin_halfwidth: float | None = None  # sequential sampling: stop at this Wilson 95% half-width
     sampling_batch: int = 256  # sequential sampling: states drawn per batch
+    implementation: ImplementationSpec = dataclasses.field(default_factory=ImplementationSpec)
 
     @property
     def swept_names(self) -> tuple:
@@ -151,7 +115,7 @@ def parse_spec(raw: dict, source="<spec>") -> Spec:
         "",
         raw,
         required=("law", "initial_conditions", "integration"),
-        optional=("title", "description", "system", "parameters", "sweep", "measures"),
+        optional=("title", "description", "system", "parameters", "sweep", "measures", IMPLEMENTATION),
     )
     title = check.string("title", raw.get("title", ""))
     if "description" in raw:
@@ -181,9 +145,17 @@ def parse_spec(raw: dict, source="<spec>") -> Spec:
         fixed[name] = check.number(key, value)
 
     sweep_table = check.table("sweep", raw.get("sweep", {}))
-    swept = []
+    swept, swept_implementation = [], {}
     for name, value in sweep_table.items():
         key = f"sweep.{name}"
+        if name not in all_parameters and (entries := swept_name(name, value)):
+            for flat, inner, inner_key in entries:  # an implementation number: a dimension like t0
+                if flat in swept_implementation:
+                    check.fail(inner_key, f"{flat} swept once, but it is also swept as {swept_implementation[flat][0]}")
+                values = parse_swept(check, flat, inner_key, inner)
+                swept_implementation[flat] = (inner_key, values)
+                swept.append((flat, values))
+            continue
         if name == START_TIME:  # not a law parameter: the start time of every trajectory
             values = parse_values(check, key, value)
             if np.any(values < 0) or len(np.unique(values)) != len(values):
@@ -194,7 +166,9 @@ def parse_spec(raw: dict, source="<spec>") -> Spec:
             continue
         if name not in all_parameters:
             check.fail(
-                key, f"a parameter of law {' or '.join(laws)}, or t0 (start times): one of {sorted(all_parameters)}"
+                key,
+                f"a parameter of law {' or '.join(laws)}, t0 (start times) or an implementation number: "
+                f"one of {sorted(all_parameters)}",
             )
         if name in fixed:
             check.fail(key, f"a parameter given only once, but {name} is also fixed in [parameters]")
@@ -206,7 +180,7 @@ def parse_spec(raw: dict, source="<spec>") -> Spec:
         if missing:
             check.fail("parameters", f"a value for every parameter of law {law}; missing {missing}")
 
-    integration = _parse_integration(check, raw["integration"])
+    integration = parse_integration(check, raw["integration"])
     spec = Spec(
         source=str(source),
         title=title,
@@ -222,6 +196,10 @@ def parse_spec(raw: dict, source="<spec>") -> Spec:
     )
     _check_laws(check, spec)
     n_states = _n_states(check, spec)
+    n_controls = build_system(spec, laws[0]).n_controls
+    implementation = parse_implementation(
+        check, raw.get(IMPLEMENTATION, {}), swept_implementation, n_states, n_controls
+    )
     ics = parse_initial_conditions(check, raw["initial_conditions"], n_states, _state_names(spec))
     measures = check.table("measures", raw.get("measures", {}))
     check.keys("measures", measures, optional=("quantiles", "basin_halfwidth", "sampling_batch"))
@@ -240,110 +218,17 @@ def parse_spec(raw: dict, source="<spec>") -> Spec:
         )
     batch = check.integer("measures.sampling_batch", measures.get("sampling_batch", 256), low=1)
     return dataclasses.replace(
-        spec, initial_conditions=ics, quantiles=quantiles, basin_halfwidth=halfwidth, sampling_batch=batch
+        spec,
+        initial_conditions=ics,
+        quantiles=quantiles,
+        basin_halfwidth=halfwidth,
+        sampling_batch=batch,
+        implementation=implementation,
     )
 
 
-# -- sections --------------------------------------------------------------------------
-#: ``integration.implicit``: the semi-implicit scheme's components (``SemiImplicitEuler.components``)
-IMPLICIT_CHOICES = ("actuated", "declared")
 #: the swept name of the start time (``simulate(t0=...)``), a dimension like a parameter's
 START_TIME = "t0"
-
-
-def _parse_integration(check, table) -> IntegrationSpec:
-    table = check.table("integration", table)
-    check.keys(
-        "integration",
-        table,
-        optional=(
-            "method",
-            "steps_per_half_period",
-            "dt",
-            "steps",
-            "periods",
-            "t1",
-            "tol",
-            "norm",
-            "certify",
-            "dtype",
-            "chunk_size",
-            "blowup",
-            "t0",
-            "implicit",
-            "certify_levels",
-            "max_periods",
-        ),
-    )
-    key = "integration"
-    step_keys = [k for k in ("steps_per_half_period", "dt", "steps") if k in table]
-    if len(step_keys) != 1:
-        check.fail(key, f"exactly one of steps_per_half_period, dt, steps; got {step_keys or 'none'}")
-    horizon_keys = [k for k in ("periods", "t1") if k in table]
-    if len(horizon_keys) != 1:
-        check.fail(key, f"exactly one of periods, t1; got {horizon_keys or 'none'}")
-    method = table.get("method", DEFAULT_METHOD)
-    check.choice(f"{key}.method", method, METHOD_CHOICES)
-    implicit = table.get("implicit", "actuated")
-    check.choice(f"{key}.implicit", implicit, IMPLICIT_CHOICES)
-    if "implicit" in table and method != "semi_implicit_euler":
-        check.fail(f"{key}.implicit", f'applies to method = "semi_implicit_euler" only, not {method!r}')
-    dtype = table.get("dtype", DEFAULT_DTYPE)
-    check.choice(f"{key}.dtype", dtype, DTYPES)
-    norm = table.get("norm", DEFAULT_NORM)
-    check.choice(f"{key}.norm", norm, NORMS)
-    certify = table.get("certify", False)
-    if not isinstance(certify, bool):
-        certify = check.integer(f"{key}.certify", certify, low=1, what="true, false or a sample size >= 1")
-    levels = None
-    if "certify_levels" in table:
-        if certify is False:
-            check.fail(f"{key}.certify_levels", "certify = true or a sample size: certify_levels refines its re-runs")
-        levels = check.integer(f"{key}.certify_levels", table["certify_levels"], low=1)
-        if levels > MAX_CERTIFY_LEVELS:
-            check.fail(f"{key}.certify_levels", f"at most {MAX_CERTIFY_LEVELS}, got {levels}")
-    max_periods = None
-    if "max_periods" in table:
-        if "periods" not in table:
-            check.fail(f"{key}.max_periods", "periods = …: max_periods runs a periodic law on beyond them")
-        periods = check.number(f"{key}.periods", table["periods"], low=0.0, closed=False)
-        max_periods = check.number(f"{key}.max_periods", table["max_periods"], low=periods)
-        if 2 * max_periods != int(2 * max_periods):
-            check.fail(f"{key}.max_periods", f"a multiple of 1/2 (whole half periods), got {max_periods}")
-
-    def opt_int(name):  # a step count: at least two (Step)
-        return check.integer(f"{key}.{name}", table[name], low=2) if name in table else None
-
-    def opt_pos(name):
-        return check.number(f"{key}.{name}", table[name], low=0.0, closed=False) if name in table else None
-
-    return IntegrationSpec(
-        horizon=Horizon(
-            t1=opt_pos("t1"),
-            periods=opt_pos("periods"),
-            t0=check.number(f"{key}.t0", table.get("t0", 0.0), low=0.0),
-            max_periods=max_periods,
-        ),
-        step=Step(dt=opt_pos("dt"), steps_per_half_period=opt_int("steps_per_half_period"), steps=opt_int("steps")),
-        method=method,
-        settling=Settling(
-            tol=_tolerance(check, f"{key}.tol", table.get("tol", "auto")),
-            norm=norm,
-            blowup=check.number(f"{key}.blowup", table.get("blowup", DEFAULT_BLOWUP), low=0.0, closed=False),
-        ),
-        certification=Certification.from_keywords(certify=certify, certify_levels=levels),
-        dtype=dtype,
-        chunk_size=check.integer(f"{key}.chunk_size", table.get("chunk_size", DEFAULT_CHUNK_SIZE), low=1),
-        implicit=implicit,
-    )
-
-
-def _tolerance(check, key, value):
-    if value == "auto":
-        return None
-    if isinstance(value, str):
-        check.fail(key, f'a positive number or "auto", got {value!r}')
-    return check.number(key, value, low=0.0, closed=False)
 
 
 # -- laws and systems ------------------------------------------------------------------

@@ -19,6 +19,7 @@ from ..measures.registry import measures_for
 from ..measures.scaling import SOURCE, scaling_variables
 from ..plan.fields import fields_of
 from ..run.execution import SweepResult
+from ..spec.implementation_spec import dimension_attrs
 from ..spec.names import law_provenance
 from ..spec.sweep_spec import build_system
 
@@ -198,11 +199,10 @@ def coordinates(plan) -> dict:
     if spec.law_dimension:
         coords["law"] = ("law", np.array(spec.laws, dtype=object), {"long_name": "feedback law"})
     for p in spec.swept_names:
-        coords[p] = (
-            p,
-            swept[p],
-            {"long_name": parameter_long_name(p, spec.laws), "units": "s" if p in ("T", "t0") else "1", "swept": 1},
-        )
+        attrs = dimension_attrs(p) if p in spec.implementation.swept else None
+        if attrs is None:
+            attrs = {"long_name": parameter_long_name(p, spec.laws), "units": "s" if p in ("T", "t0") else "1"}
+        coords[p] = (p, swept[p], {**attrs, "swept": 1})
     for d in ics.dims:
         attrs = {"units": "1"}
         if d in ics.state_names:
@@ -303,6 +303,7 @@ def _global_attrs(plan, created: str, device: str) -> dict:
         "an explicit floor, max over the sweep",
         "dtype": integration.dtype,
         **certification_attrs(integration.certification),
+        **spec.implementation.attrs(spec.fixed_and_first()),
         "ic_kind": "samples" if ics.kind == "samples" else ics.kind,
         "Conventions": "CF-1.10",
         "history": f"{created} stabjax sweep {spec.source}",
