@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import warnings
 
 import click
@@ -14,10 +15,12 @@ from ..laws import default_law
 from ..options import DEFAULT_CERTIFY_LEVELS, DEFAULT_METHOD, MAX_CERTIFY_LEVELS, Certification
 from ..output_files import check_output, is_stabjax_dataset, write_netcdf
 from ..settling import STATUS_NAMES, Status
+from ..simulation import plan_steps
 from ..simulation import simulate as simulate_fn
 from ..simulation import trajectory as trajectory_fn
 from ..systems import resolve_system
 from ._errors import translate_errors
+from ._implementation import build_implementation, finite_or_none, implementation_options, loop_metrics, loop_table
 
 
 def _parse_param(text):
@@ -95,6 +98,8 @@ def _parse_state(text, n):
     is_flag=True,
     help="Replace the --trajectory file if it exists and stabjax wrote it (never another file).",
 )
+@click.option("--json", "as_json", is_flag=True, help="Print the results as one JSON object instead of tables.")
+@implementation_options
 @translate_errors
 def command(
     law,
@@ -113,6 +118,8 @@ def command(
     trajectory_path,
     save_every,
     overwrite,
+    as_json,
+    **implementation_values,
 ):
     """Simulate LAW from the initial states given with --x0 and print a table.
 
@@ -121,6 +128,10 @@ def command(
 
     Example: stabjax simulate unicycle --system unicycle --param T=2 --param k2=1
     --x0 0.1,0.05,-0.02 --periods 2 --steps-per-half-period 500
+
+    The law as implemented: --sample-period (zero-order hold), --noise, --disturbance, --saturation,
+    --delay (whole samples); the loop metrics (ultimate bound, practical settling time, peak control,
+    control effort and variation) are printed in a second table with them, and always with --json.
     """
     if save_every < 1:
         raise click.BadParameter(f"a positive whole number of steps, got {save_every}", param_hint="--save-every")
@@ -144,10 +155,25 @@ def command(
     if all(v is None for v in step.values()):
         step = {"steps_per_half_period": 500} if built.period is not None else {"steps": 2000}
     options = {k: v for k, v in {**horizon, **step}.items() if v is not None}
+    _, dt_values, _ = plan_steps(built, **options)
+    implementation = build_implementation(
+        implementation_values, plant.n_states, plant.n_controls, float(np.max(dt_values))
+    )
+    implemented = {"implementation": implementation} if implementation is not None else {}
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         certification = Certification(levels=certify_levels) if certify else None
-        result = simulate_fn(plant, built, states, method=method, tol=tol, certification=certification, **options)
+        result = simulate_fn(
+            plant, built, states, method=method, tol=tol, certification=certification, **options, **implemented
+        )
+    if as_json:
+        click.echo(json.dumps(_as_json(result, built, plant, states, implementation), indent=1))
+        for warning in caught:
+            click.echo(f"warning: {warning.message}", err=True)
+        _maybe_trajectory(
+            trajectory_path, method, plant, built, states, save_every, options, implemented, overwrite, err=True
+        )
+        return
     status_names = STATUS_NAMES
     names = plant.state_names
     header = ["#", *(f"{n}(0)" for n in names), *(f"{n}(t1)" for n in names), "rho_bar(t1)", "status", "settling_time"]
@@ -174,17 +200,60 @@ def command(
     )
     for r in [header, *rows]:
         click.echo("  ".join(v.rjust(w) for v, w in zip(r, widths, strict=False)))
+    if implementation is not None:
+        click.echo(f"implemented loop: {_implementation_text(implementation)}")
+        table = loop_table(result)
+        widths = [max(len(r[j]) for r in table) for j in range(len(table[0]))]
+        for r in table:
+            click.echo("  ".join(v.rjust(w) for v, w in zip(r, widths, strict=False)))
     for code, meaning in _STATUS_NOTES.items():
         if np.any(result.status == code):
             click.echo(f"{STATUS_NAMES[code]}: {meaning}")
     for warning in caught:
         click.echo(f"warning: {warning.message}", err=True)
-    if trajectory_path:
-        if method == "reference":
-            raise click.UsageError("--trajectory needs a fixed-step method")
-        traj = trajectory_fn(plant, built, states, method=method, save_every=save_every, **options)
-        _write_trajectory(traj, plant, built, trajectory_path, overwrite)
-        click.echo(f"wrote {trajectory_path}")
+    _maybe_trajectory(trajectory_path, method, plant, built, states, save_every, options, implemented, overwrite)
+
+
+def _maybe_trajectory(path, method, plant, law, states, save_every, options, implemented, overwrite, err=False):
+    """``--trajectory``: record the trajectories (with the implementation) and write them (``err``: say so
+    on stderr, stdout holding the JSON)."""
+    if not path:
+        return
+    if method == "reference":
+        raise click.UsageError("--trajectory needs a fixed-step method")
+    traj = trajectory_fn(plant, law, states, method=method, save_every=save_every, **options, **implemented)
+    _write_trajectory(traj, plant, law, path, overwrite)
+    click.echo(f"wrote {path}", err=err)
+
+
+def _implementation_text(implementation) -> str:
+    return ", ".join(f"{k.removeprefix('implementation_')} = {v}" for k, v in implementation.attrs().items())
+
+
+def _as_json(result, law, plant, states, implementation) -> dict:
+    """``--json``: the run's settings and, per trajectory, its outcome and loop metrics (non-finite: null)."""
+    metrics = loop_metrics(result)
+    trajectories = []
+    for i, state in enumerate(states):
+        entry = {
+            "x0": [float(v) for v in state],
+            "final_state": [float(v) for v in result.final_state[i]],
+            "final_norm": finite_or_none(result.final_norm[i]),
+            "status": STATUS_NAMES[int(result.status[i])],
+            "settling_time": finite_or_none(result.settling_time[i]),
+        }
+        entry.update({name: finite_or_none(values[i]) for name, values in metrics.items()})
+        trajectories.append(entry)
+    return {
+        "law": law.name,
+        "system": plant.name,
+        "method": result.method,
+        "dt": float(np.max(result.dt)),
+        "t1": float(np.max(result.t1)),
+        "tol": float(result.tol),
+        "implementation": {} if implementation is None else implementation.attrs(),
+        "trajectories": trajectories,
+    }
 
 
 #: the statuses whose meaning the table's reader needs spelled out
