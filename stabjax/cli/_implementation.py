@@ -90,7 +90,8 @@ def build_implementation(values: dict, n_states: int, n_controls: int, dt: float
     given = {k: v for k, v in values.items() if v is not None}
     if not given:
         return None
-    for name, needed in (("delay", "sample_period"), ("noise_kind", "noise"), ("noise_seed", "noise")):
+    needs = (("delay", "sample_period"), ("noise", "sample_period"), ("noise_kind", "noise"), ("noise_seed", "noise"))
+    for name, needed in needs:
         if name in given and needed not in given:
             raise click.BadParameter(f"needs {OPTION[needed]}", param_hint=OPTION[name])
     for name in ("disturbance_kind", "disturbance_frequency", "disturbance_period"):

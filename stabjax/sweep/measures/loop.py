@@ -22,7 +22,7 @@ LOOP_METRICS = {
     "ultimate_bound": ("1", "ultimate bound (peak settling norm over the final window)"),
     "practical_settling_time": ("s", "practical settling time (entry for good into the practical ball)"),
     "peak_control": ("1", "peak control max |u| (after saturation, before the disturbance)"),
-    "control_effort": ("s", "control effort, the integral of |u|^2 dt"),
+    "control_effort": ("1", "control effort, the integral of |u|^2 dt"),
     "control_variation": ("1", "control total variation, sum of |u_(k+1) - u_k|_1"),
 }
 

@@ -26,7 +26,7 @@ from ...simulation.discriminate import SHIPPED_SHARE as DISCRIMINATION_SHARE
 from ...simulation.escalation import MIN_BLOCK
 from ..spec.sweep_spec import build_system
 from .memory import BYTES_PER_TRAJECTORY, chunk_memory, results_memory
-from .sweep_plan import SweepPlan
+from .sweep_plan import SweepPlan, static_options
 
 #: initial conditions of the two calibration runs (the larger one at most a chunk)
 CALIBRATION_STATES = 256
@@ -111,7 +111,8 @@ def steps_of(plan: SweepPlan) -> tuple[int, int]:
         step_plan, _, _ = plan_steps(LAWS[law_plan.name](**law_plan.values), integration.horizon, integration.step)
         steps = step_plan.total_steps
         longest = max(longest, steps)
-        chunks = [c for c in plan.chunks if c.law == law_plan.index]
+        # one compiled call per chunk and static value in it (swept t0, implementation numbers)
+        chunks = [g for c in plan.chunks if c.law == law_plan.index for g in _groups(law_plan, c.points)]
         padded = min(plan.point_block, law_plan.n_points) * plan.ic_block  # what each compiled call runs
         total += len(chunks) * padded * steps
         longer = extended_steps(step_plan, integration.horizon.max_periods)
@@ -130,6 +131,20 @@ def steps_of(plan: SweepPlan) -> tuple[int, int]:
         discriminated = int(np.ceil(DISCRIMINATION_SHARE * (1.0 - share) * padded))
         total += len(chunks) * discriminated * 2 * steps
     return longest, total
+
+
+def _groups(law_plan, points: slice) -> list:
+    return static_options(law_plan, np.arange(points.start, points.stop))
+
+
+def calls_and_values(plan: SweepPlan) -> tuple[int, int]:
+    """``(compiled calls of the run itself, distinct static values)``: a chunk is one call per value of its
+    points' swept t0 and implementation numbers, and each value compiles once."""
+    calls, values = 0, 0
+    for law_plan in plan.laws:
+        calls += sum(len(_groups(law_plan, c.points)) for c in plan.chunks if c.law == law_plan.index)
+        values += len(static_options(law_plan, np.arange(law_plan.n_points)))
+    return calls, values
 
 
 def extended_steps(step_plan, max_periods) -> int:
@@ -157,7 +172,8 @@ def estimate(plan: SweepPlan, streaming: bool, calibrate: bool = True) -> Prefli
     steps, total = steps_of(plan)
     output = plan.n_trajectories * BYTES_PER_TRAJECTORY + plan.initial_conditions.count * n_states * 8
     # a chunk, its re-runs, and the verdict's discriminating run at dt/2
-    calls = len(plan.chunks) * (2 + reruns(spec))
+    run_calls, static_values = calls_and_values(plan)
+    calls = run_calls * (2 + reruns(spec))
     ceiling = []
     if spec.initial_conditions.refine:
         ceiling.append(
@@ -180,7 +196,8 @@ def estimate(plan: SweepPlan, streaming: bool, calibrate: bool = True) -> Prefli
     if not calibrate:
         return preflight
     rate, call_seconds, compile_seconds, sizes = calibration(plan)
-    compiles = 2 + reruns(spec)  # each re-run's step plan (and the verdict's block) is compiled on its own
+    # each re-run's step plan (and the verdict's block) is compiled on its own, for every static value
+    compiles = (2 + reruns(spec)) * static_values
     return dataclasses.replace(
         preflight,
         rate=rate,
@@ -206,7 +223,7 @@ def calibration(plan: SweepPlan) -> tuple[float, float, float, tuple]:
     law_plan = plan.laws[0]
     law = LAWS[law_plan.name](**{p: v[:1] for p, v in law_plan.values.items()})
     system = build_system(plan.spec, law_plan.name)
-    options = {**plan.simulate_kwargs(), "certification": None}
+    options = {**plan.simulate_kwargs(**static_options(law_plan, [0])[0][0]), "certification": None}
     step_plan, _, _ = plan_steps(law, plan.spec.integration.horizon, plan.spec.integration.step)
     largest = min(plan.initial_conditions.count, CALIBRATION_LARGE, plan.ic_block * plan.point_block)
     sizes = tuple(sorted({min(CALIBRATION_STATES, largest), largest}))
@@ -215,6 +232,8 @@ def calibration(plan: SweepPlan) -> tuple[float, float, float, tuple]:
         warnings.simplefilter("ignore")
         for states in sizes:
             x0 = plan.initial_conditions.rows(0, states)
+            if "implementation" in options:
+                options["state_index"] = np.arange(states)
             timings = []
             for _ in range(2):
                 start = time.perf_counter()

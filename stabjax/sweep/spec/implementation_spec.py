@@ -39,6 +39,7 @@ KINDS = {"noise_kind": NOISE_KINDS, "disturbance_kind": DISTURBANCE_KINDS}
 #: a key that applies only with another set: key -> (the key it needs, the kind it needs, if any)
 NEEDS = {
     "delay": ("sample_period", None),
+    "noise": ("sample_period", None),  # drawn at each sample
     "noise_kind": ("noise", None),
     "noise_seed": ("noise", None),
     "disturbance_kind": ("disturbance", None),

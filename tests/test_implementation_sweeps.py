@@ -1,0 +1,256 @@
+"""Sweeps of the implemented loop: the ``[implementation]`` table, implementation axes under ``[sweep]``,
+the loop metrics' quantiles, and every sweep path, against direct ``simulate`` calls."""
+
+import numpy as np
+import pytest
+from _quiet import quiet
+from test_streaming import assert_same_result
+from test_sweep_spec import write
+
+import stabjax
+from stabjax import Implementation, laws, systems
+from stabjax.sweep import load_spec, open_result, sweep_to_file
+from stabjax.sweep.measures.base import Context, evaluate
+from stabjax.sweep.measures.loop import LOOP_QUANTILES, FieldQuantiles
+from stabjax.sweep.plan.preflight import calls_and_values
+from stabjax.sweep.plan.sweep_plan import plan_sweep
+from stabjax.sweep.spec.checker import SpecError
+
+#: ẋ = -k{x}^{1/2} held over Ts with noise: 2 gains x 2 sample periods x 24 states
+SAMPLED = """
+law = "integrator_power"
+[parameters]
+kappa = -0.5
+[sweep]
+k = [1.0, 2.0]
+implementation.sample_period = [0.01, 0.02]
+[implementation]
+noise = 1e-3
+noise_seed = 3
+[initial_conditions]
+kind = "box"
+low = [-1.0]
+high = [1.0]
+count = 24
+seed = 5
+[integration]
+method = "rk4"
+dt = 0.005
+t1 = 2.0
+tol = 1e-3
+chunk_size = 64
+[measures]
+quantiles = [0.5, 0.9]
+"""
+#: the fields compared with direct simulate calls
+COMPARED = ("settling_time", "status", "final_norm", "max_norm", "floor")
+LOOP = ("ultimate_bound", "practical_settling_time", "peak_control", "control_effort", "control_variation")
+
+
+@pytest.fixture(scope="module")
+def sampled(tmp_path_factory):
+    """The sampled sweep to NetCDF (chunks of two points, two sample periods in each) and to Zarr."""
+    folder = tmp_path_factory.mktemp("sampled")
+    spec = write(folder, SAMPLED)
+    quiet(sweep_to_file, spec, folder / "out.nc")
+    quiet(sweep_to_file, spec, folder / "out.zarr")
+    return folder, open_result(folder / "out.nc"), open_result(folder / "out.zarr")
+
+
+def test_sample_period_axis_equals_direct_simulate(sampled):
+    folder, nc, zarr = sampled
+    assert nc.sample_period.attrs["units"] == "s" and "zero-order hold" in nc.sample_period.attrs["long_name"]
+    assert nc.attrs["implementation_noise"] == 1e-3 and nc.attrs["implementation_swept"] == "sample_period"
+    assert nc.settling_time.dims == ("k", "sample_period", "sample")
+    assert_same_result(nc, zarr)  # the Zarr store streams the same values and measures
+    x0 = nc.initial_state.values
+    plan = plan_sweep(load_spec(folder / "spec.toml"))
+    for k in (1.0, 2.0):
+        for period in (0.01, 0.02):
+            result = quiet(
+                stabjax.simulate,
+                systems.integrator(),
+                laws.integrator_power(kappa=-0.5, k=np.array([k])),
+                x0,
+                **{**plan.simulate_kwargs(), "certification": None},
+                implementation=Implementation(sample_period=period, noise=1e-3, noise_seed=3),
+                state_index=np.arange(len(x0)),
+            )
+            point = nc.sel(k=k, sample_period=period)
+            for name in COMPARED + LOOP:
+                np.testing.assert_allclose(
+                    point[name].values, np.asarray(getattr(result, name)).reshape(-1), rtol=1e-12, err_msg=name
+                )
+    # a coarser hold ends in a larger cycle: the ultimate bound grows with Ts at every gain
+    median = nc.ultimate_bound_quantile.sel(quantile=0.5)
+    assert np.all(median.sel(sample_period=0.02) > median.sel(sample_period=0.01))
+
+
+def test_loop_quantiles_are_numpy_quantiles_of_the_field(sampled):
+    _, nc, _ = sampled
+    for name in LOOP:
+        values = nc[name].values
+        counted = np.isfinite(values) & (nc.status.values != stabjax.Status.DIVERGED)
+        for i, q in enumerate(nc.quantile.values):
+            expected = [
+                [np.quantile(values[a, b][counted[a, b]], q) for b in range(values.shape[1])]
+                for a in range(values.shape[0])
+            ]
+            np.testing.assert_array_equal(nc[f"{name}_quantile"].values[..., i], expected, err_msg=name)
+        lower, upper = nc[f"{name}_quantile_lower"].values, nc[f"{name}_quantile_upper"].values
+        assert np.all(lower <= nc[f"{name}_quantile"].values) and np.all(nc[f"{name}_quantile"].values <= upper)
+
+
+def test_noise_does_not_depend_on_chunking(tmp_path, sampled):
+    _, nc, _ = sampled
+    one_point = quiet(
+        sweep_to_file, write(tmp_path, SAMPLED.replace("chunk_size = 64", "chunk_size = 24")), tmp_path / "c.nc"
+    )
+    assert_same_result(nc, one_point)
+
+
+def test_calls_and_compiles_per_value():
+    """--check: a chunk of two points with two sample periods is two compiled calls; each value compiles once."""
+    import tomllib
+
+    from stabjax.sweep import parse_spec
+
+    plan = plan_sweep(parse_spec(tomllib.loads(SAMPLED)))
+    assert len(plan.chunks) == 2 and calls_and_values(plan) == (4, 2)
+    plan = plan_sweep(parse_spec(tomllib.loads(SAMPLED.replace("chunk_size = 64", "chunk_size = 24"))))
+    assert len(plan.chunks) == 4 and calls_and_values(plan) == (4, 2)
+
+
+BAD = [
+    ("noise = 1e-3\n", "noise = -1e-3\n", "implementation.noise", ">= 0"),
+    ("noise = 1e-3\n", "noise = [1e-3, 1e-3]\n", "implementation.noise", "a list of 1 items"),
+    (
+        "noise = 1e-3\n",
+        "noise = 1e-3\ndelay = 1\nsample_period = 0.01\n",
+        "sweep.implementation.sample_period",
+        "also fixed",
+    ),
+    (
+        "implementation.sample_period = [0.01, 0.02]",
+        "implementation.delay = [1, 2]",
+        "sweep.implementation.delay",
+        "sample_period",
+    ),
+    (
+        "implementation.sample_period = [0.01, 0.02]",
+        "implementation.sample_period = [0.01, 0.0125]",
+        "sweep.implementation.sample_period",
+        "whole multiple",
+    ),
+    ("implementation.sample_period = [0.01, 0.02]", "sample_period = [0.01, -0.02]", "sweep.sample_period", "> 0"),
+    (
+        "noise = 1e-3\n",
+        'noise = 1e-3\ndisturbance = 0.1\ndisturbance_kind = "sinusoidal"\n',
+        "implementation.disturbance_kind",
+        "disturbance_frequency",
+    ),
+    ("noise = 1e-3\n", "noise = 1e-3\ndisturbance_period = 0.5\n", "implementation.disturbance_period", "disturbance"),
+    ("noise = 1e-3\n", 'noise = 1e-3\nnoise_kind = "gaussian"\n', "implementation.noise_kind", "homogeneous"),
+    ("noise = 1e-3\n", "noise = 1e-3\njitter = 1\n", "implementation.jitter", "unknown key"),
+    (
+        "implementation.sample_period = [0.01, 0.02]",
+        "implementation.sample_period = [0.01, 0.02]\nimplementation.noise_seed = [0.5]",
+        "sweep.implementation.noise_seed",
+        "whole numbers",
+    ),
+]
+
+
+@pytest.mark.parametrize(("old", "new", "key", "words"), BAD)
+def test_spec_errors_name_file_and_key(tmp_path, old, new, key, words):
+    assert old in SAMPLED
+    path = write(tmp_path, SAMPLED.replace(old, new))
+    with pytest.raises(SpecError) as raised:
+        plan_sweep(load_spec(path))
+    assert raised.value.key == key and raised.value.source == str(path)
+    assert words in raised.value.message, raised.value.message
+
+
+def test_flat_name_is_the_same_axis(tmp_path):
+    dotted = load_spec(write(tmp_path, SAMPLED, "a.toml"))
+    flat = load_spec(write(tmp_path, SAMPLED.replace("implementation.sample_period", "sample_period"), "b.toml"))
+    assert dotted.swept_names == flat.swept_names == ("k", "sample_period")
+    assert dotted.implementation.build({"sample_period": 0.02}) == Implementation(
+        sample_period=0.02, noise=1e-3, noise_seed=3
+    )
+
+
+def test_field_quantiles_count_finite_not_diverged_sampled_in_any_blocks():
+    rng = np.random.default_rng(1)
+    values = rng.lognormal(size=(2, 37))
+    values[0, :3] = np.nan
+    values[1, 5] = np.inf
+    status = rng.integers(0, 5, size=(2, 37)).astype(np.int8)
+    sampled = (rng.random((2, 37)) < 0.8).astype(np.int8)
+    measure = FieldQuantiles("peak_control", "1", "peak control")
+    data = {"peak_control": values, "status": status, "sampled": sampled}
+    context = Context(type("Spec", (), {"quantiles": (0.25, 0.5, 0.9)}), 2, 37, tuple(data), {})
+    whole = evaluate([measure], context, lambda names: [{n: data[n] for n in names}])
+    blocks = evaluate(
+        [measure], context, lambda names: ({n: data[n][:, i : i + 5] for n in names} for i in range(0, 37, 5))
+    )
+    for name in whole:
+        np.testing.assert_array_equal(whole[name], blocks[name])
+    counted = np.isfinite(values) & (status != stabjax.Status.DIVERGED) & sampled.astype(bool)
+    expected = [np.quantile(values[p][counted[p]], (0.25, 0.5, 0.9)) for p in range(2)]
+    np.testing.assert_array_equal(whole["peak_control_quantile"], expected)
+    assert {m.value_field for m in LOOP_QUANTILES} == set(LOOP)
+
+
+def test_dask_worker_runs_the_sample_period_axis(tmp_path, sampled):
+    distributed = pytest.importorskip("distributed")
+    from stabjax.sweep.run.distributed import local_cluster
+
+    _, nc, _ = sampled
+    cluster = local_cluster(1)
+    try:
+        with distributed.Client(cluster) as client:
+            on_cluster = quiet(sweep_to_file, write(tmp_path, SAMPLED), tmp_path / "cluster.nc", client=client)
+    finally:
+        cluster.close()
+    assert_same_result(nc, on_cluster)
+
+
+@pytest.mark.slow
+def test_sequential_sampling_gives_each_state_its_own_noise(tmp_path, sampled):
+    """A sampled state has the values the uniform sweep gives the same index (its noise follows the index)."""
+    _, nc, _ = sampled
+    text = SAMPLED + "basin_halfwidth = 0.2\nsampling_batch = 8\n"
+    sequential = quiet(sweep_to_file, write(tmp_path, text), tmp_path / "seq.nc")
+    ran = sequential.sampled.values.astype(bool)
+    assert ran.any() and not ran.all()
+    for name in COMPARED + LOOP:
+        np.testing.assert_array_equal(sequential[name].values[ran], nc[name].values[ran], err_msg=name)
+
+
+@pytest.mark.slow
+def test_restart_from_partial_gives_the_same_file(tmp_path, sampled):
+    from test_sweep_runner import Interrupt, interrupt_after
+
+    _, nc, _ = sampled
+    spec = write(tmp_path, SAMPLED.replace("chunk_size = 64", "chunk_size = 24"))
+    out = tmp_path / "resumed.zarr"
+    with pytest.raises(Interrupt):
+        quiet(sweep_to_file, spec, out, after_chunk=interrupt_after(2))
+    assert_same_result(nc, quiet(sweep_to_file, spec, out))
+
+
+@pytest.mark.slow
+def test_dask_workers_stream_the_axis_to_zarr(tmp_path, sampled):
+    distributed = pytest.importorskip("distributed")
+    from stabjax.sweep.run.distributed import local_cluster
+
+    _, nc, _ = sampled
+    cluster = local_cluster(2)
+    try:
+        with distributed.Client(cluster) as client:
+            spec = write(tmp_path, SAMPLED.replace("chunk_size = 64", "chunk_size = 24"))
+            on_cluster = quiet(sweep_to_file, spec, tmp_path / "cluster.zarr", client=client)
+    finally:
+        cluster.close()
+    assert_same_result(nc, on_cluster)
