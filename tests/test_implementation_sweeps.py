@@ -42,6 +42,8 @@ chunk_size = 64
 [measures]
 quantiles = [0.5, 0.9]
 """
+#: the same, one parameter point per chunk (chunks of two points hold two sample periods)
+ONE_POINT_CHUNKS = SAMPLED.replace("chunk_size = 64", "chunk_size = 24")
 #: the fields compared with direct simulate calls
 COMPARED = ("settling_time", "status", "final_norm", "max_norm", "floor")
 LOOP = ("ultimate_bound", "practical_settling_time", "peak_control", "control_effort", "control_variation")
@@ -65,22 +67,21 @@ def test_sample_period_axis_equals_direct_simulate(sampled):
     assert_same_result(nc, zarr)  # the Zarr store streams the same values and measures
     x0 = nc.initial_state.values
     plan = plan_sweep(load_spec(folder / "spec.toml"))
-    for k in (1.0, 2.0):
-        for period in (0.01, 0.02):
-            result = quiet(
-                stabjax.simulate,
-                systems.integrator(),
-                laws.integrator_power(kappa=-0.5, k=np.array([k])),
-                x0,
-                **{**plan.simulate_kwargs(), "certification": None},
-                implementation=Implementation(sample_period=period, noise=1e-3, noise_seed=3),
-                state_index=np.arange(len(x0)),
-            )
-            point = nc.sel(k=k, sample_period=period)
-            for name in COMPARED + LOOP:
-                np.testing.assert_allclose(
-                    point[name].values, np.asarray(getattr(result, name)).reshape(-1), rtol=1e-12, err_msg=name
-                )
+    for period in (0.01, 0.02):  # both gains in one call: the shape of the sweep's chunks, compiled once
+        options = plan.simulate_kwargs(implementation={"sample_period": period})
+        del options["implementation"]  # given below, built here independently
+        result = quiet(
+            stabjax.simulate,
+            systems.integrator(),
+            laws.integrator_power(kappa=np.array([-0.5, -0.5]), k=np.array([1.0, 2.0])),  # as the sweep: batched
+            x0,
+            **options,
+            implementation=Implementation(sample_period=period, noise=1e-3, noise_seed=3),
+            state_index=np.arange(len(x0)),
+        )
+        point = nc.sel(sample_period=period)
+        for name in COMPARED + LOOP:
+            np.testing.assert_array_equal(point[name].values, np.asarray(getattr(result, name)), err_msg=name)
     # a coarser hold ends in a larger cycle: the ultimate bound grows with Ts at every gain
     median = nc.ultimate_bound_quantile.sel(quantile=0.5)
     assert np.all(median.sel(sample_period=0.02) > median.sel(sample_period=0.01))
@@ -91,22 +92,28 @@ def test_loop_quantiles_are_numpy_quantiles_of_the_field(sampled):
     for name in LOOP:
         values = nc[name].values
         counted = np.isfinite(values) & (nc.status.values != stabjax.Status.DIVERGED)
-        for i, q in enumerate(nc.quantile.values):
+        for i, q in enumerate(nc["quantile"].values):
             expected = [
                 [np.quantile(values[a, b][counted[a, b]], q) for b in range(values.shape[1])]
                 for a in range(values.shape[0])
             ]
             np.testing.assert_array_equal(nc[f"{name}_quantile"].values[..., i], expected, err_msg=name)
         lower, upper = nc[f"{name}_quantile_lower"].values, nc[f"{name}_quantile_upper"].values
-        assert np.all(lower <= nc[f"{name}_quantile"].values) and np.all(nc[f"{name}_quantile"].values <= upper)
+        quantile = nc[f"{name}_quantile"].values
+        assert np.all(lower <= quantile) and np.all((quantile <= upper) | np.isnan(upper))  # NaN: too few
+
+
+def assert_same_but_chunking(reference, other):
+    """Every variable and attribute of ``reference`` in ``other``, whose spec has one point per chunk."""
+    assert other.attrs["spec"] == reference.attrs["spec"].replace('"chunk_size":64', '"chunk_size":24')
+    other.attrs["spec"] = reference.attrs["spec"]
+    assert_same_result(reference, other)
 
 
 def test_noise_does_not_depend_on_chunking(tmp_path, sampled):
     _, nc, _ = sampled
-    one_point = quiet(
-        sweep_to_file, write(tmp_path, SAMPLED.replace("chunk_size = 64", "chunk_size = 24")), tmp_path / "c.nc"
-    )
-    assert_same_result(nc, one_point)
+    one_point = quiet(sweep_to_file, write(tmp_path, ONE_POINT_CHUNKS), tmp_path / "c.nc")
+    assert_same_but_chunking(nc, one_point)
 
 
 def test_calls_and_compiles_per_value():
@@ -117,7 +124,7 @@ def test_calls_and_compiles_per_value():
 
     plan = plan_sweep(parse_spec(tomllib.loads(SAMPLED)))
     assert len(plan.chunks) == 2 and calls_and_values(plan) == (4, 2)
-    plan = plan_sweep(parse_spec(tomllib.loads(SAMPLED.replace("chunk_size = 64", "chunk_size = 24"))))
+    plan = plan_sweep(parse_spec(tomllib.loads(ONE_POINT_CHUNKS)))
     assert len(plan.chunks) == 4 and calls_and_values(plan) == (4, 2)
 
 
@@ -233,11 +240,11 @@ def test_restart_from_partial_gives_the_same_file(tmp_path, sampled):
     from test_sweep_runner import Interrupt, interrupt_after
 
     _, nc, _ = sampled
-    spec = write(tmp_path, SAMPLED.replace("chunk_size = 64", "chunk_size = 24"))
+    spec = write(tmp_path, ONE_POINT_CHUNKS)
     out = tmp_path / "resumed.zarr"
     with pytest.raises(Interrupt):
         quiet(sweep_to_file, spec, out, after_chunk=interrupt_after(2))
-    assert_same_result(nc, quiet(sweep_to_file, spec, out))
+    assert_same_but_chunking(nc, quiet(sweep_to_file, spec, out))
 
 
 @pytest.mark.slow
@@ -249,8 +256,7 @@ def test_dask_workers_stream_the_axis_to_zarr(tmp_path, sampled):
     cluster = local_cluster(2)
     try:
         with distributed.Client(cluster) as client:
-            spec = write(tmp_path, SAMPLED.replace("chunk_size = 64", "chunk_size = 24"))
-            on_cluster = quiet(sweep_to_file, spec, tmp_path / "cluster.zarr", client=client)
+            on_cluster = quiet(sweep_to_file, write(tmp_path, ONE_POINT_CHUNKS), tmp_path / "z.zarr", client=client)
     finally:
         cluster.close()
-    assert_same_result(nc, on_cluster)
+    assert_same_but_chunking(nc, on_cluster)
