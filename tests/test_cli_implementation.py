@@ -93,6 +93,7 @@ def test_bad_values_are_usage_errors_naming_the_option(flags, option):
     assert option in result.output and "Traceback" not in result.output
 
 
+@pytest.mark.slow
 def test_json_on_stdout_of_the_command():
     env = {**os.environ, "PYTHONWARNINGS": "ignore"}
     command = [sys.executable, "-c", "from stabjax.cli import main; main()", *BASE, "--sample-period", "0.02", "--json"]

@@ -53,6 +53,8 @@ class Preflight:
     compile_seconds: float | None = None  # of every distinct compiled call, once per worker
     rate_source: str = "not calibrated"
     upper_bound: str = ""  # why the counts are a ceiling (adaptive refinement, sequential sampling)
+    run_calls: int = 0  # compiled calls of the runs themselves (a chunk: one per static value in it)
+    static_values: int = 1  # distinct values of the swept t0 and implementation numbers (each compiles)
 
     def wall_seconds(self, workers: int = 1) -> float | None:
         """Estimated wall time with ``workers`` processes each as fast as this one (compile once per worker)."""
@@ -75,6 +77,11 @@ class Preflight:
             f"output: at most {_mib(self.output_bytes)} on disk (uncompressed), "
             "as much again in OUT.partial/ while it runs",
         ]
+        if self.static_values > 1:
+            lines.append(
+                f"compiled calls: {self.run_calls:,} runs ({self.static_values} values of the swept t0 and "
+                "implementation numbers, each its own compiled call within a chunk, padded to the chunk)"
+            )
         if self.upper_bound:
             lines.append(f"upper bounds: {self.upper_bound}")
         if self.rate is None:
@@ -192,6 +199,8 @@ def estimate(plan: SweepPlan, streaming: bool, calibrate: bool = True) -> Prefli
         output,
         calls,
         upper_bound="; ".join(ceiling),
+        run_calls=run_calls,
+        static_values=static_values,
     )
     if not calibrate:
         return preflight
