@@ -260,3 +260,54 @@ def test_dask_workers_stream_the_axis_to_zarr(tmp_path, sampled):
     finally:
         cluster.close()
     assert_same_but_chunking(nc, on_cluster)
+
+
+#: a DI law held over Ts with noise, its slice refined once from 4 x 4 coarse cells
+REFINED = """
+law = "di_g1"
+[parameters]
+kappa = -0.25
+k1 = 1.0
+k2 = 1.5
+[implementation]
+sample_period = 0.02
+noise = 1e-3
+[initial_conditions]
+kind = "grid"
+coordinates = ["x1", "x2"]
+ranges = [[-1.0, 1.0], [-1.0, 1.0]]
+resolution = 4
+refine = 1
+[integration]
+method = "rk4"
+dt = 0.01
+t1 = 4.0
+tol = 1e-3
+"""
+
+
+@pytest.mark.slow
+def test_refinement_numbers_its_states_by_level(tmp_path):
+    """The cells refinement did not split hold the coarse run's values, with the coarse cells' indices."""
+    ds = quiet(sweep_to_file, write(tmp_path, REFINED), tmp_path / "refined.nc")
+    assert ds.attrs["implementation_sample_period"] == 0.02
+    coarse = -1.0 + (np.arange(4) + 0.5) * 0.5
+    x0 = np.stack(np.meshgrid(coarse, coarse, indexing="ij"), -1).reshape(-1, 2)
+    direct = quiet(
+        stabjax.simulate,
+        systems.double_integrator(),
+        laws.di_g1(kappa=np.array([-0.25]), k1=np.array([1.0]), k2=np.array([1.5])),
+        x0,
+        t1=4.0,
+        dt=0.01,
+        method="rk4",
+        tol=1e-3,
+        implementation=Implementation(sample_period=0.02, noise=1e-3),
+        state_index=np.arange(16),
+    )
+    level = ds.refinement_level.values
+    i, j = np.nonzero(level == 0)
+    assert len(i) and (level == 1).any()
+    for name in ("final_norm", "ultimate_bound", "peak_control"):
+        expected = np.asarray(getattr(direct, name)).reshape(4, 4)[i // 2, j // 2]
+        np.testing.assert_array_equal(ds[name].values[i, j], expected, err_msg=name)
