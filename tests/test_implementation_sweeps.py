@@ -110,6 +110,7 @@ def assert_same_but_chunking(reference, other):
     assert_same_result(reference, other)
 
 
+@pytest.mark.slow  # the default run checks the chunking on a Dask worker (test_dask_worker_...)
 def test_noise_does_not_depend_on_chunking(tmp_path, sampled):
     _, nc, _ = sampled
     one_point = quiet(sweep_to_file, write(tmp_path, ONE_POINT_CHUNKS), tmp_path / "c.nc")
@@ -209,7 +210,9 @@ def test_field_quantiles_count_finite_not_diverged_sampled_in_any_blocks():
     assert {m.value_field for m in LOOP_QUANTILES} == set(LOOP)
 
 
-def test_dask_worker_runs_the_sample_period_axis(tmp_path, sampled):
+def test_dask_worker_runs_the_sample_period_axis_in_other_chunks(tmp_path, sampled):
+    """A real worker process, one point per chunk: the file of the in-process run, two points per chunk
+    (the noise follows the state index, not the chunking)."""
     distributed = pytest.importorskip("distributed")
     from stabjax.sweep.run.distributed import local_cluster
 
@@ -217,10 +220,11 @@ def test_dask_worker_runs_the_sample_period_axis(tmp_path, sampled):
     cluster = local_cluster(1)
     try:
         with distributed.Client(cluster) as client:
-            on_cluster = quiet(sweep_to_file, write(tmp_path, SAMPLED), tmp_path / "cluster.nc", client=client)
+            on_cluster = quiet(sweep_to_file, write(tmp_path, ONE_POINT_CHUNKS), tmp_path / "cluster.nc", client=client)
     finally:
         cluster.close()
-    assert_same_result(nc, on_cluster)
+    assert on_cluster.attrs["device"].startswith("dask: 1 worker(s)")
+    assert_same_but_chunking(nc, on_cluster)
 
 
 @pytest.mark.slow
@@ -256,10 +260,10 @@ def test_dask_workers_stream_the_axis_to_zarr(tmp_path, sampled):
     cluster = local_cluster(2)
     try:
         with distributed.Client(cluster) as client:
-            on_cluster = quiet(sweep_to_file, write(tmp_path, ONE_POINT_CHUNKS), tmp_path / "z.zarr", client=client)
+            on_cluster = quiet(sweep_to_file, write(tmp_path, SAMPLED), tmp_path / "z.zarr", client=client)
     finally:
         cluster.close()
-    assert_same_but_chunking(nc, on_cluster)
+    assert_same_result(nc, on_cluster)
 
 
 #: a DI law held over Ts with noise, its slice refined once from 4 x 4 coarse cells
@@ -311,3 +315,68 @@ def test_refinement_numbers_its_states_by_level(tmp_path):
     for name in ("final_norm", "ultimate_bound", "peak_control"):
         expected = np.asarray(getattr(direct, name)).reshape(4, 4)[i // 2, j // 2]
         np.testing.assert_array_equal(ds[name].values[i, j], expected, err_msg=name)
+
+
+#: the unicycle held over Ts = 0.1 s at two periods T: two steps dt = T/40, so two steps per sample
+PERIODS = """
+law = "unicycle"
+[parameters]
+nu = 0.5
+kappa1 = -0.5
+kappa2 = -0.2
+l = 4.0
+k1 = 10.0
+k2 = 5.0
+k3 = 1200.0
+[sweep]
+T = [2.0, 4.0]
+[implementation]
+sample_period = 0.1
+[initial_conditions]
+kind = "box"
+low = [-0.05, -0.05, -0.05]
+high = [0.05, 0.05, 0.05]
+count = 8
+[integration]
+method = "auto"
+steps_per_half_period = 20
+periods = 1
+tol = 1e-3
+"""
+
+
+def test_a_swept_period_groups_the_sampled_points_by_step(tmp_path):
+    """One compiled call holds one number of steps per sample: points of two T are two calls."""
+    from stabjax.sweep.plan.sweep_plan import static_options
+
+    plan = plan_sweep(load_spec(write(tmp_path, PERIODS)))
+    (law_plan,) = plan.laws
+    np.testing.assert_array_equal(law_plan.sampled_dt, [0.05, 0.1])
+    assert [mask.tolist() for _, mask in static_options(law_plan, [0, 1])] == [[True, False], [False, True]]
+    assert calls_and_values(plan) == (2, 2)
+    assert plan.method_attrs()["method"] == "rk4"  # what simulate's auto takes for a sampled loop
+    with pytest.raises(SpecError, match="whole multiple") as raised:
+        plan_sweep(load_spec(write(tmp_path, PERIODS.replace("sample_period = 0.1", "sample_period = 0.15"))))
+    assert raised.value.key == "implementation.sample_period"
+
+
+@pytest.mark.slow
+def test_a_swept_period_with_a_sample_period_runs_each_step(tmp_path):
+    ds = quiet(sweep_to_file, write(tmp_path, PERIODS), tmp_path / "periods.nc")
+    x0 = ds.initial_state.values
+    for T in (2.0, 4.0):
+        law = laws.unicycle(T=np.array([T]), nu=0.5, kappa1=-0.5, kappa2=-0.2, l=4.0, k1=10.0, k2=5.0, k3=1200.0)
+        law = law.replace(**{p: np.atleast_1d(v) for p, v in law.parameters.items()})
+        direct = quiet(
+            stabjax.simulate,
+            systems.unicycle(),
+            law,
+            x0,
+            periods=1,
+            steps_per_half_period=20,
+            tol=1e-3,
+            implementation=Implementation(sample_period=0.1),
+            state_index=np.arange(len(x0)),
+        )
+        for name in ("final_norm", "ultimate_bound", "control_effort"):
+            np.testing.assert_array_equal(ds[name].sel(T=T).values, np.asarray(getattr(direct, name)).reshape(-1))

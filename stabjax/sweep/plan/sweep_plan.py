@@ -18,6 +18,7 @@ from ...integrators.semi_implicit import SemiImplicitEuler
 from ...laws import LAWS
 from ...settling import default_tolerance
 from ...simulation import plan_steps
+from ...simulation.driver import SAMPLED_CHOICE
 from ..spec.sweep_spec import START_TIME, Spec, SpecError, build_system
 from .initial_conditions import InitialConditions, from_spec
 from .layout import flat_boxes
@@ -35,6 +36,7 @@ class LawPlan:
     values: dict  # law parameter -> (P,) values at every point (fixed ones broadcast)
     t0: np.ndarray | None = None  # (P,) start times when t0 is swept
     implementation: dict = dataclasses.field(default_factory=dict)  # swept implementation number -> (P,) values
+    sampled_dt: np.ndarray | None = None  # (P,) steps where a sampled loop's points have several (a swept T)
 
     @property
     def n_points(self) -> int:
@@ -94,6 +96,8 @@ class SweepPlan:
     def method_attrs(self) -> dict:
         """Results-file attributes of the method: the spec's, or with ``"auto"`` what each law took and why."""
         integration = self.spec.integration
+        if integration.method == AUTO and self.spec.implementation.samples:
+            return {"method": "rk4", "method_choice": SAMPLED_CHOICE}
         if integration.method != AUTO:
             semi_implicit = integration.method == "semi_implicit_euler"
             return {
@@ -131,7 +135,7 @@ def plan_sweep(spec: Spec, streaming: bool = False) -> SweepPlan:
         implementation = {p: values.pop(p) for p in spec.implementation.swept}
         law_plans.append(LawPlan(index, name, relevant, shape, values, start_times, implementation))
     _check_step_plan(spec, law_plans)
-    _check_sample_period(spec, law_plans)
+    law_plans = _check_sample_period(spec, law_plans)
     system = build_system(spec, spec.laws[0])
     _check_memory(spec, law_plans, system.n_states, streaming)
     weights = _dilation_weights(spec, law_plans)
@@ -167,6 +171,8 @@ def _tolerance(spec, law_plans) -> float:
         return integration.settling.tol
     tolerances = []
     method = integration.simulate_kwargs()["method"]
+    if integration.method == AUTO and spec.implementation.samples:
+        method = "rk4"  # what simulate's "auto" takes for a sampled loop
     for plan in law_plans:
         law = LAWS[plan.name](**plan.values)
         _, dt_values, _ = plan_steps(law, integration.horizon, integration.step)
@@ -228,13 +234,19 @@ def _dilation_weights(spec, law_plans):
     return tuple(found.tolist())
 
 
-def _check_sample_period(spec, law_plans) -> None:
-    """A sample period that is a whole multiple of the step at every point, else ``SpecError`` naming its key."""
+def _check_sample_period(spec, law_plans) -> list:
+    """A sample period that is a whole multiple of the step at every point, else ``SpecError`` naming its key.
+
+    Returns:
+        The law plans, with ``sampled_dt`` where a law's points have several steps (a swept T): a compiled
+        call holds one number of steps per sample, so they are grouped by it (``static_options``).
+    """
     implementation = spec.implementation
     swept = "sample_period" in implementation.swept
-    if not swept and "sample_period" not in implementation.fixed:
-        return
+    if not implementation.samples:
+        return law_plans
     key = implementation.key("sample_period")
+    out = []
     for plan in law_plans:
         law = LAWS[plan.name](**plan.values)
         _, dt, _ = plan_steps(law, spec.integration.horizon, spec.integration.step)
@@ -250,10 +262,15 @@ def _check_sample_period(spec, law_plans) -> None:
                 f"expected a whole multiple of the step dt = {step:.6g} s (law {plan.name}), "
                 f"got {float(np.broadcast_to(periods, ratio.shape)[i]):.6g} s ({ratio[i]:.6g} steps)",
             )
+        steps = np.broadcast_to(np.asarray(dt, float), (plan.n_points,))
+        out.append(dataclasses.replace(plan, sampled_dt=steps.copy()) if np.unique(steps).size > 1 else plan)
+    return out
 
 
 #: how far Ts / dt may be from a whole number (rounding of the two floats)
 SAMPLE_RTOL = 1e-9
+#: the grouping column of ``static_options`` for a sampled loop's step
+SAMPLED_DT = "dt"
 
 
 def static_options(law_plan, points) -> list:
@@ -261,6 +278,8 @@ def static_options(law_plan, points) -> list:
     ``t0``, swept implementation numbers), grouped: ``[(kwargs, mask over points), ...]``, one per value."""
     points = np.asarray(points)
     columns = ([("t0", law_plan.t0)] if law_plan.t0 is not None else []) + list(law_plan.implementation.items())
+    if law_plan.sampled_dt is not None:  # grouped by it, not an argument: the law's T gives it
+        columns.append((SAMPLED_DT, law_plan.sampled_dt))
     if not columns:
         return [({}, np.ones(len(points), bool))]
     table = np.stack([np.asarray(values, float)[points] for _, values in columns], axis=-1)
@@ -269,6 +288,8 @@ def static_options(law_plan, points) -> list:
         mask = np.all(table == row, axis=-1)
         kwargs = {}
         for (name, _), value in zip(columns, row, strict=True):
+            if name == SAMPLED_DT:
+                continue
             if name == "t0":
                 kwargs["t0"] = float(value)
             else:

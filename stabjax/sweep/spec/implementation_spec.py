@@ -60,6 +60,11 @@ class ImplementationSpec:
     def is_set(self) -> bool:
         return bool(self.fixed) or bool(self.swept)
 
+    @property
+    def samples(self) -> bool:
+        """Whether the loop is sampled (a fixed or swept ``sample_period``)."""
+        return "sample_period" in self.fixed or "sample_period" in self.swept
+
     def key(self, name: str) -> str:
         """The spec key of an implementation number: where it is swept, else in the table."""
         return dict(zip(self.swept, self.swept_keys, strict=True)).get(name, f"{TABLE}.{name}")
