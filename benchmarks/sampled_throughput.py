@@ -3,7 +3,8 @@
     python -m benchmarks.sampled_throughput [--states 1024] [--steps-per-half-period 500] [--repeats 5]
 
 Times the compiled batch (``stabjax.simulation.simulate_batch``, the function ``simulate`` calls per
-chunk, warm-up first, best of ``repeats``) on the unicycle at the paper's point from the README,
+chunk; compiled first, then ``repeats`` interleaved rounds, best of each case, in CPU seconds of this
+process (what a loaded machine distorts least) and wall seconds) on the unicycle at the paper's point from the README,
 one period, for: the continuous loop with RK4 and with ``method="auto"`` (the semi-implicit scheme),
 the sampled loop (zero-order hold, Ts = 10 dt; ``auto`` takes RK4) and the sampled loop with
 measurement noise, and prints trajectory-steps per second and the ratios to the continuous RK4
@@ -55,16 +56,11 @@ def _case(law, system, x0, plan, t1, method, implementation=None):
     return run
 
 
-def _best(run, repeats):
-    start = time.perf_counter()
-    run()  # compiles
-    compile_s = time.perf_counter() - start
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        run()
-        times.append(time.perf_counter() - start)
-    return min(times), compile_s
+def _timed(run):
+    """(CPU seconds of this process, wall seconds) of one call."""
+    wall, cpu = time.perf_counter(), time.process_time()
+    run()
+    return time.process_time() - cpu, time.perf_counter() - wall
 
 
 @click.command()
@@ -87,14 +83,21 @@ def main(states, steps_per_half_period, repeats, continuous_only):
         cases["sampled + noise 1e-4"] = (stabjax.Implementation(sample_period=10 * dt, noise=1e-4), "rk4")
     steps = states * plan.total_steps
     print(f"{states} states x {plan.total_steps} steps, unicycle paper point, {jax.devices()[0].platform}")
-    rates = {}
+    runs = {}
     for name, (implementation, method) in cases.items():
-        best, compile_s = _best(_case(law, system, x0, plan, t1, method, implementation), repeats)
-        rates[name] = steps / best
-        print(f"{name:36s} {rates[name]:12.4g} trajectory-steps/s  ({best:.3f} s, compile {compile_s:.1f} s)")
-    base = rates["continuous rk4"]
-    for name, rate in rates.items():
-        print(f"ratio to continuous rk4: {name:36s} {rate / base:6.3f}")
+        runs[name] = _case(law, system, x0, plan, t1, method, implementation)
+        compile_s = _timed(runs[name])[1]
+        print(f"compiled {name} ({compile_s:.1f} s)", flush=True)
+    # interleaved repeats, best of each: the cases share whatever else the machine is doing
+    best = {name: [np.inf, np.inf] for name in runs}
+    for _ in range(repeats):
+        for name, run in runs.items():
+            best[name] = np.minimum(best[name], _timed(run))
+    for name, (cpu, wall) in best.items():
+        print(f"{name:36s} {steps / cpu:10.4g} trajectory-steps per CPU-s  {steps / wall:10.4g} per wall-s")
+    base = best["continuous rk4"]
+    for name, (cpu, wall) in best.items():
+        print(f"ratio to continuous rk4: {name:36s} CPU {base[0] / cpu:6.3f}  wall {base[1] / wall:6.3f}")
 
 
 if __name__ == "__main__":

@@ -45,7 +45,7 @@ class LoopRecords(NamedTuple):
         u_first: |u|² at the first step, (B,) (the trapezoid rule's end correction).
         peak, effort, variation: the running max |u_j|, Σ h|u|², Σ |Δu|_1, (B,).
         bound: the peak norm over the final window so far, (B,).
-        last_in_bin: the last step at which the norm was in each bin, (N_BINS, B) int32 (-1: never).
+        last_in_bin: the last step at which the norm was in each bin, (B, N_BINS) int32 (-1: never).
     """
 
     u_previous: jax.Array
@@ -74,15 +74,16 @@ def bin_of(norm):
 
 
 def _record_bins(last_in_bin, bins, k):
-    """``last_in_bin[bins[b], b] = k`` for every trajectory b: a batched scatter (it shards with the batch)."""
-    return jax.vmap(lambda column, j: column.at[j].set(k), in_axes=(1, 0), out_axes=1)(last_in_bin, bins)
+    """``last_in_bin[b, bins[b]] = k`` for every trajectory b: a scatter batched over the trajectories (their
+    rows contiguous: no transposes in the loop, and it shards with the batch)."""
+    return jax.vmap(lambda row, j: row.at[j].set(k))(last_in_bin, bins)
 
 
 def init_records(size0, k0, n_controls) -> LoopRecords:
     """The records at the start, the initial norm in its bin at step ``k0``."""
     batch = size0.shape[0]
     zeros = jnp.zeros_like(size0)
-    last = _record_bins(jnp.full((N_BINS, batch), -1, jnp.int32), bin_of(size0), jnp.asarray(k0, jnp.int32))
+    last = _record_bins(jnp.full((batch, N_BINS), -1, jnp.int32), bin_of(size0), jnp.asarray(k0, jnp.int32))
     return LoopRecords(
         u_previous=jnp.zeros((n_controls, batch), size0.dtype),
         u_first=zeros,
@@ -127,8 +128,8 @@ def finish_records(records: LoopRecords, h, start, u_end=None) -> dict:
         peak = jnp.maximum(peak, jnp.max(jnp.abs(u_end), axis=0))
         variation = variation + jnp.sum(jnp.abs(u_end - records.u_previous), axis=0)
     level = bin_of(PRACTICAL_FACTOR * records.bound)
-    above = jnp.arange(N_BINS)[:, None] > level[None, :]  # every norm in these bins is above the level
-    last = jnp.max(jnp.where(above, records.last_in_bin, -1), axis=0)
+    above = jnp.arange(N_BINS)[None, :] > level[:, None]  # every norm in these bins is above the level
+    last = jnp.max(jnp.where(above, records.last_in_bin, -1), axis=1)
     practical = jnp.where(last >= start, (last + 1 - start).astype(h.dtype) * h, 0.0)
     return dict(
         ultimate_bound=records.bound,
