@@ -179,6 +179,18 @@ def test_spec_errors_name_file_and_key(tmp_path, old, new, key, words):
     assert words in raised.value.message, raised.value.message
 
 
+def test_noise_and_sample_period_swept_together(tmp_path):
+    """A swept noise needs the sample period that is swept beside it (each value is checked with the others')."""
+    both = SAMPLED.replace("[implementation]\nnoise = 1e-3\n", "[implementation]\n").replace(
+        "implementation.sample_period = [0.01, 0.02]", "sample_period = [0.01, 0.02]\nnoise = [0.0, 1e-3]"
+    )
+    spec = load_spec(write(tmp_path, both))
+    assert spec.swept_names == ("k", "sample_period", "noise")
+    assert spec.implementation.build({"sample_period": 0.02, "noise": 1e-3}) == Implementation(
+        sample_period=0.02, noise=1e-3, noise_seed=3
+    )
+
+
 def test_flat_name_is_the_same_axis(tmp_path):
     dotted = load_spec(write(tmp_path, SAMPLED, "a.toml"))
     flat = load_spec(write(tmp_path, SAMPLED.replace("implementation.sample_period", "sample_period"), "b.toml"))

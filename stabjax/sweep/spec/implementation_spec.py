@@ -169,9 +169,10 @@ def parse_implementation(check, table, swept: dict, n_states: int, n_controls: i
     if kinds["disturbance_kind"] == "piecewise" and "disturbance_period" not in given:
         check.fail(f"{TABLE}.disturbance_kind", "disturbance_period set too (a piecewise-constant disturbance)")
     spec = ImplementationSpec(fixed, tuple(swept), tuple(key for key, _ in swept.values()))
-    for name, (key, values) in swept.items():  # every value builds (the class's own checks)
+    first = {name: float(values[0]) for name, (_, values) in swept.items()}
+    for name, (key, values) in swept.items():  # every value builds (the class's own checks), the others at their first
         for value in values:
-            _build(check, spec, {name: float(value)}, key)
+            _build(check, spec, {**first, name: float(value)}, key)
     if spec.is_set:
         _build(check, spec, {name: float(values[0]) for name, (_, values) in swept.items()}, TABLE)
     return spec
