@@ -55,7 +55,6 @@ SAMPLING = {
     "unicycle_sampling": (
         ("", "scaling", {"x": "sample_period", "hue": "noise"}),
         ("_settling", "scaling", {"x": "sample_period", "y": "practical_settling_time", "hue": "noise"}),
-        ("_basin", "basin", {"sel": {"sample_period": 5e-4, "noise": 1e-7}}),
     ),
 }
 

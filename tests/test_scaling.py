@@ -109,28 +109,70 @@ def test_fit_scaling_on_a_dataset(sampled_bounds):
         scaling.fit_scaling(ds, along="noise")
 
 
-def test_simulated_di_ultimate_bound_scales_as_predicted():
-    """Issue 20's check on stabjax.simulate: the DI law's ultimate bound scales as Ts^{1/(-κ)} to 2 %,
-    and each trajectory's bound is the transcription's (the same step points: dt = 0.002)."""
-    import stabjax
-    from stabjax import laws, systems
+SAMPLED_SWEEP = """
+title = "sampled di_g1 over Ts"
+system = "double_integrator"
+law = "di_g1"
 
-    stabjax.configure()
-    law = laws.di_g1(kappa=KAPPA, k1=K1, k2=K2)
-    x0 = np.array([[-1.0, 0.2], [1.0, 0.4]])
-    bounds = []
+[parameters]
+kappa = -0.25
+k1 = 1.0
+k2 = 1.5
+
+[sweep]
+sample_period = [0.004, 0.008, 0.016]
+
+[initial_conditions]
+kind = "grid"
+coordinates = ["x1", "x2"]
+ranges = [[-1.0, 1.0], [0.2, 0.4]]
+resolution = 2
+
+[integration]
+method = "rk4"
+dt = 0.002
+t1 = 10.0
+tol = 1e-4
+norm = "homogeneous"
+
+[measures]
+quantiles = [0.5]
+"""
+
+
+def _sampled_sweep(tmp_path, suffix):
+    from stabjax.sweep import open_result, sweep_to_file
+
+    tmp_path.mkdir(parents=True, exist_ok=True)
+    spec = tmp_path / "sampled.toml"
+    spec.write_text(SAMPLED_SWEEP)
+    out = tmp_path / f"sampled.{suffix}"
+    sweep_to_file(spec, out)
+    return open_result(out)
+
+
+def test_sweep_fits_the_predicted_exponent_of_the_sampled_di(tmp_path):
+    """Issue 20's check through the sweep: the DI law's ultimate bound scales as Ts^{1/(-κ)} to 2 %,
+    each trajectory's bound equals the transcription's, and the dataset carries fit and prediction."""
+    ds = _sampled_sweep(tmp_path, "nc")
+    fitted = ds["ultimate_bound_exponent"].sel(quantile=0.5)
+    np.testing.assert_allclose(fitted, 4.0, rtol=0.02)
+    np.testing.assert_allclose(ds["ultimate_bound_exponent_predicted"], 4.0)
+    assert ds["ultimate_bound_exponent_lower"] <= fitted <= ds["ultimate_bound_exponent_upper"]
+    x0 = ds["initial_state"].values.reshape(-1, 2)
     for ts in PERIODS[:3]:
-        result = stabjax.simulate(
-            systems.double_integrator(),
-            law,
-            x0,
-            t1=10.0,
-            dt=0.002,
-            method="rk4",
-            implementation=stabjax.Implementation(sample_period=ts),
-        )
         expected = sampled_di(x0, ts, 10.0, KAPPA, K1, K2, substeps=int(round(ts / 0.002)))[2]
-        np.testing.assert_allclose(result.ultimate_bound, expected, rtol=1e-6)
-        bounds.append(result.ultimate_bound)
-    fit = scaling.fit_power_law(PERIODS[:3], np.array(bounds), axis=0)
-    np.testing.assert_allclose(fit.exponent, scaling.predicted_exponent(law), rtol=0.02)
+        got = ds["ultimate_bound"].sel(sample_period=ts).values.reshape(-1)
+        np.testing.assert_allclose(got, expected, rtol=1e-6)
+    again = scaling.fit_scaling(ds, along="sample_period")
+    np.testing.assert_allclose(again["ultimate_bound_exponent"], ds["ultimate_bound_exponent"], rtol=1e-12)
+
+
+@pytest.mark.slow
+def test_zarr_sweep_writes_the_same_exponents(tmp_path):
+    """The streamed Zarr store carries the exponent variables of the in-memory NetCDF path, value for value."""
+    netcdf = _sampled_sweep(tmp_path / "nc", "nc")
+    zarr = _sampled_sweep(tmp_path / "zarr", "zarr")
+    for name in ("ultimate_bound_exponent", "ultimate_bound_exponent_lower", "ultimate_bound_exponent_predicted"):
+        np.testing.assert_array_equal(zarr[name].values, netcdf[name].values)
+        assert zarr[name].attrs["long_name"] == netcdf[name].attrs["long_name"]

@@ -7,6 +7,8 @@ smaller peak control) are joined and labelled with their gains.
 
 from __future__ import annotations
 
+import textwrap
+
 import numpy as np
 
 from . import _data
@@ -85,7 +87,10 @@ def pareto_plot(ds, *, x="peak_control", y=None, sel=None, fig=None):
     ax.set_ylabel(f"median {y.replace('_', ' ')} [{ds[y].attrs.get('units', 's')}]")
     ax.legend(fontsize="small", loc="best")
     title = ds.attrs.get("title") or f"{ds.attrs.get('law', '')}: time against control"
-    ax.set_title(f"{title}\nover {' × '.join(gains)}" + (f"; at {chosen}" if chosen else ""), fontsize="medium")
+    ax.set_title(
+        f"{textwrap.fill(title, 70)}\nover {' × '.join(gains)}" + (f"; at {chosen}" if chosen else ""),
+        fontsize="medium",
+    )
     return fig
 
 

@@ -8,6 +8,8 @@ the fitted power law (``stabjax.scaling.fit_power_law``) and, dashed, the slope 
 
 from __future__ import annotations
 
+import textwrap
+
 import numpy as np
 
 from .. import scaling
@@ -96,7 +98,8 @@ def scaling_plot(ds, *, x="sample_period", y="ultimate_bound", hue=None, sel=Non
     ax.legend(fontsize="small", loc="best")
     title = ds.attrs.get("title") or f"{ds.attrs.get('law', '')} {y}"
     ax.set_title(
-        f"{title}\n{y.replace('_', ' ')} ~ {x.replace('_', ' ')}^p" + (f"; at {chosen}" if chosen else ""),
+        f"{textwrap.fill(title, 70)}\n{y.replace('_', ' ')} ~ {x.replace('_', ' ')}^p"
+        + (f"; at {chosen}" if chosen else ""),
         fontsize="medium",
     )
     return fig
