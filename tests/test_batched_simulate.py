@@ -104,3 +104,40 @@ def test_a_gain_sweep_runs_as_one_batch_and_matches_separate_runs(rng):
         alone = simulate(systems.unicycle(), laws.unicycle(**{**UNICYCLE, "kappa2": kappa2}), x0, **options)
         assert np.allclose(batch.final_state[i], alone.final_state, rtol=0, atol=1e-13)
         assert np.array_equal(batch.status[i], alone.status)
+
+
+def _batch_both_ways(law, system, x0, **options):
+    """The compiled batch with the plan's numbers compiled in and traced, on the same inputs."""
+    from stabjax.integrators.registry import resolve_method
+    from stabjax.simulation import simulate_batch
+    from stabjax.simulation.pairs import split_params
+    from stabjax.simulation.plan import plan_steps
+
+    x0 = jnp.asarray(x0)
+    plan, _, duration = plan_steps(law, **options)
+    params, constants, _ = split_params((system, law), (), x0.dtype)
+    params = jax.tree.map(lambda leaf: jnp.broadcast_to(leaf, (x0.shape[0],)), params)
+    stepper = resolve_method("rk4", law).for_system(system)
+    scalars = dict(horizon=jnp.asarray(float(duration)), tol=jnp.asarray(1e-3), blowup=jnp.asarray(1e6))
+    return tuple(
+        simulate_batch(params, constants, x0, plan=plan, stepper=stepper, norm="homogeneous", traced_steps=t, **scalars)
+        for t in (False, True)
+    )
+
+
+@pytest.mark.parametrize("t0", [0.0, 0.7, 1.3])  # from 0, from inside phase 1, from inside phase 2
+def test_traced_step_counts_give_the_compiled_in_numbers(rng, t0):
+    # the re-runs of escalation and continuation trace the plan (one executable for every step):
+    # the same statuses as the run that compiles it in, and numbers that differ from its by no more
+    # than a change of x0 in its last bit makes (RK4's floor near the origin amplifies rounding)
+    x0 = rng.uniform(-0.1, 0.1, size=(6, 3))
+    law, system, options = laws.unicycle(**UNICYCLE), systems.unicycle(), dict(periods=3, t0=t0, dt=0.02)
+    static, traced = _batch_both_ways(law, system, x0, **options)
+    nudged, _ = _batch_both_ways(law, system, x0 * (1 + 2.2e-16), **options)
+    assert np.isfinite(static.settling_time).sum() >= 4  # the candidates' path is exercised
+    for name in ("status", "tail_spans_switch", "reexcited"):
+        assert np.array_equal(getattr(static, name), getattr(traced, name)), name
+    for name in ("settling_time", "settling_time_error", "settling_time_at_tol", "final_state", "floor"):
+        a, b, c = (np.asarray(getattr(m, name)) for m in (static, traced, nudged))
+        rounding = np.nanmax(np.abs(a - c), initial=0.0) + 1e-12 * np.nanmax(np.abs(a), initial=0.0)
+        assert np.nanmax(np.abs(a - b), initial=0.0) <= 100 * rounding, name

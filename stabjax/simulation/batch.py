@@ -49,7 +49,7 @@ from .metrics import (
 )
 from .pairs import split_params
 from .plan import StepPlan, plan_steps
-from .schedule import fixed_steps, run_schedule
+from .schedule import StepCounts, counted_steps, fixed_steps, run_counted_schedule, run_schedule
 
 
 def settling_weights(law, dtype):
@@ -57,8 +57,11 @@ def settling_weights(law, dtype):
     return jnp.stack([jnp.asarray(w, dtype) for w in law.settling_weights()])
 
 
-def step_size(params, plan: StepPlan, horizon):
-    """h = T/(2·steps_per_half_period) for a periodic law, horizon/steps otherwise."""
+def step_size(params, plan, horizon):
+    """h = T/(2·steps_per_half_period) for a periodic law, horizon/steps otherwise.
+
+    ``plan``: a :class:`StepPlan` or its :class:`~stabjax.simulation.schedule.StepCounts`.
+    """
     _, law = params
     if plan.periodic:
         return law.T / (2 * plan.steps_per_phase)
@@ -132,14 +135,16 @@ def _control_rows(phase: int, constants, loop: LoopConfig | None, inputs):
     return jax.vmap(one, in_axes=(0, 1), out_axes=1)
 
 
-def _last_phase(plan: StepPlan) -> int:
-    """The phase of the run's last step."""
-    if not plan.periodic:
-        return 0
-    return ((plan.start_step + plan.total_steps - 1) // plan.steps_per_phase) % 2
+def _last_phase_control(controls, counts, params, x):
+    """The control at the run's end, in the phase of its last step (a traced phase: ``lax.switch``)."""
+    if not counts.periodic:
+        return controls[0](params, x)
+    phase = ((counts.start_step + counts.total_steps - 1) // counts.steps_per_phase) % len(controls)
+    if isinstance(phase, int):
+        return controls[phase](params, x)
+    return jax.lax.switch(phase, [lambda x, c=c: c(params, x) for c in controls], x)
 
 
-@eqx.filter_jit
 def simulate_batch(
     params,
     constants,
@@ -152,6 +157,7 @@ def simulate_batch(
     norm: str,
     loop: LoopConfig | None = None,
     loop_inputs=None,
+    traced_steps: bool = False,
 ):
     """Simulate every (parameter point, initial state) pair of a chunk.
 
@@ -164,25 +170,43 @@ def simulate_batch(
         horizon: the run's duration (the last step's time from t0 for an autonomous law).
         tol: the settling tolerance.
         blowup: |x|_inf beyond this counts as divergence.
-        plan: the static step plan.
+        plan: the step plan.
         stepper: a fixed-step :class:`~stabjax.integrators.AbstractStepper`, static.
         norm: the settling norm's name, static.
         loop: the implemented loop's structure (``implemented.LoopConfig``), static; ``None``: the law
             in continuous time, as it is.
         loop_inputs: its traced inputs (``implemented.LoopInputs``, state indices (B,) included).
+        traced_steps: compile the plan's numbers in (``False``: the step is a constant of the
+            program, the fastest to run) or trace them (``True``: one executable serves every step,
+            horizon and start time, so the re-runs at h/2, h/4, … and over more periods of the same
+            configuration compile once; it runs about 15 % slower and agrees to the rounding).
 
     Returns:
         The :class:`~stabjax.simulation.metrics.Metrics` of each pair, leaves (B, ...).
     """
+    sampled = loop is not None and loop.steps_per_sample is not None
+    window = bound_window(plan, loop.steps_per_sample if sampled else None)
+    counts = StepCounts.of(plan, window_bounds(plan), plan.start_step + plan.total_steps - window, traced=traced_steps)
+    schedule = None if traced_steps else plan
+    return _compiled_batch(
+        params, constants, x0, horizon, tol, blowup, counts, schedule, stepper, norm, loop, loop_inputs
+    )
+
+
+@eqx.filter_jit
+def _compiled_batch(params, constants, x0, horizon, tol, blowup, counts, schedule, stepper, norm, loop, loop_inputs):
+    # ``counts`` holds Python ints (static: ``schedule`` is the plan, run by ``run_schedule``) or
+    # int32 arrays (traced: ``schedule`` is None, run by ``run_counted_schedule``)
     count_compilation("simulate_batch")  # runs when jit traces, i.e. once per compilation
     system, law = eqx.combine(params, constants)  # structure only: leaves (B,) or constants
+    periodic = counts.periodic
     dtype = x0.dtype
     batch = x0.shape[0]
-    steps = per_trajectory(lambda p: jnp.asarray(step_size(p, plan, horizon), dtype), params, constants, batch)
+    steps = per_trajectory(lambda p: jnp.asarray(step_size(p, counts, horizon), dtype), params, constants, batch)
     inverse_weights_rows = (1.0 / per_trajectory(lambda p: settling_weights(p[1], dtype), params, constants, batch)).T
     levels = settling.levels_for(tol)
     ladder = levels[:, None]
-    first_start, second_start = window_bounds(plan)
+    first_start, second_start = counts.window_first, counts.window_second
 
     def size(x_rows):
         return settling_norm_of_rows(x_rows, inverse_weights_rows, norm)
@@ -192,7 +216,7 @@ def simulate_batch(
         return lambda x: rows_step(params, x, steps)
 
     n_phases = len(law.phase_feedbacks())
-    start = jnp.int32(plan.start_step)
+    start = jnp.int32(counts.start_step)
     sampled = loop is not None and loop.steps_per_sample is not None
     if loop is None:
         step_functions = tuple(phase_step(phase) for phase in range(n_phases))
@@ -209,7 +233,7 @@ def simulate_batch(
 
         return take_one
 
-    bound_start = plan.start_step + plan.total_steps - bound_window(plan, loop.steps_per_sample if sampled else None)
+    bound_start = counts.bound_start
 
     def body(state: BatchState, phase):
         # a trajectory whose step leaves the finite states or the blow-up bound is frozen at its
@@ -237,16 +261,26 @@ def simulate_batch(
 
     last_phase = len(step_functions) - 1
 
-    def advance(state: BatchState, phase, length=plan.steps_per_phase, period_end=True):
-        # ``length`` < steps_per_phase: the partial first or last segment of a run from t0 > 0
-        state, out = fixed_steps(body, length)(state, phase)
-        if plan.periodic:
+    def advance(state: BatchState, phase, length, period_end=None):
+        # ``length`` < steps_per_phase: the partial first or last segment of a run from t0 > 0;
+        # ``period_end``: whether the segment ends at a kT (static), or None: read from the step counter
+        if schedule is None:
+            state = counted_steps(body, length, state, phase)
+        else:
+            state, _ = fixed_steps(body, length)(state, phase)
+        if periodic:
             carry = settling.close_interval(state.ladder, state.ladder.step_above >= state.k - length, state.size)
             state = state._replace(ladder=carry)
-            if phase == last_phase and period_end:  # a period end within tol: a first-settling candidate
+            if phase == last_phase and period_end is not False:  # a period end within tol: a first-settling candidate
                 kept = keep_candidate(state.candidates, carry, state.size, tol, ~state.diverged)
+                if period_end is None:
+                    at_period_end = state.k % (n_phases * counts.steps_per_phase) == 0
+                    kept = jax.tree.map(lambda new, old: jnp.where(at_period_end, new, old), kept, state.candidates)
                 state = state._replace(candidates=kept)
-        return state, out
+        return state
+
+    def advance_static(state, phase, length=counts.steps_per_phase, period_end=True):
+        return advance(state, phase, length, period_end), None
 
     x0_rows = x0.T
     size0 = size(x0_rows)[0]
@@ -264,8 +298,11 @@ def simulate_batch(
         held=init_held(loop or LoopConfig(), n_controls, batch, dtype),
         records=init_records(size0, start, n_controls),
     )
-    final, _ = run_schedule(advance, state, plan)
-    u_end = None if sampled else controls[_last_phase(plan)](params, final.x)
+    if schedule is None:
+        final = run_counted_schedule(advance, state, counts, n_phases)
+    else:
+        final, _ = run_schedule(advance_static, state, schedule)
+    u_end = None if sampled else _last_phase_control(controls, counts, params, final.x)
     loop_found = finish_records(final.records, steps, start, u_end)
 
     def by_trajectory(tree):  # trajectories last -> first: (LEVELS, B) -> (B, LEVELS), (K, LEVELS, B) -> (B, K, LEVELS)
@@ -280,15 +317,15 @@ def simulate_batch(
         final_state=final.x.T,
         final_size=final.size,
     )
-    arrival_phase = arrival_phase_of(law, plan)
+    arrival_phase = arrival_phase_of(law, periodic)
     # elementwise in the parameters, so the structure's (B,) leaves give it per trajectory
     exponent = law.tail_exponent(norm) if arrival_phase is not None else None
     tail_exponent = None if exponent is None else jnp.broadcast_to(jnp.asarray(exponent, dtype), (batch,))
     context = SettlingContext(
         levels=levels,
         step=steps,
-        horizon=steps * (plan.start_step + plan.total_steps),
-        interval=steps * plan.steps_per_phase if plan.periodic else None,
+        horizon=steps * (counts.start_step + counts.total_steps),
+        interval=steps * counts.steps_per_phase if periodic else None,
         tail_exponent=tail_exponent,
         arrival_phase=arrival_phase,
     )
@@ -304,9 +341,9 @@ def simulate_batch(
     found = jax.vmap(metrics_from_ladders, in_axes=(0, context_axes))(records, context)._replace(**loop_found)
     if loop is not None and loop.perturbs:
         found = perturbed_metrics(found)
-    if not plan.start_step:
+    if schedule is not None and not schedule.start_step:
         return found
-    origin = steps * plan.start_step  # times from t0
+    origin = steps * counts.start_step  # times from t0
     return found._replace(
         settling_time=found.settling_time - origin, settling_time_at_tol=found.settling_time_at_tol - origin
     )
@@ -338,6 +375,18 @@ def lowered_batch(system, law, x0, *, horizon=None, step=None, method=DEFAULT_ME
         tol=jnp.asarray(tol, x0.dtype),
         blowup=jnp.asarray(settling.blowup, x0.dtype),
     )
-    return simulate_batch.lower(
-        params, constants, x0, plan=plan, stepper=stepper, norm=settling.norm, **scalars
+    counts = StepCounts.of(
+        plan, window_bounds(plan), plan.start_step + plan.total_steps - bound_window(plan, None), traced=False
+    )
+    return _compiled_batch.lower(
+        params,
+        constants,
+        x0,
+        counts=counts,
+        schedule=plan,
+        stepper=stepper,
+        norm=settling.norm,
+        loop=None,
+        loop_inputs=None,
+        **scalars,
     ).lowered

@@ -264,7 +264,11 @@ def simulate(
         blowup=jnp.asarray(settling.blowup, float_dtype),
     )
 
-    def run(plan_, pairs=(pair_param, pair_state), report=progress):
+    def run(plan_, pairs=None, report=progress):
+        # the full run compiles its step in (fastest); re-runs of chosen pairs (at h/2, h/4, …, over
+        # more periods) trace it, so that all of them share one executable
+        rerun = pairs is not None
+        pairs = (pair_param, pair_state) if pairs is None else pairs
         if stepper.fixed_step and loop is not None:
             loop_ = loop.refined(plan_.steps_per_phase // plan.steps_per_phase)
 
@@ -278,6 +282,7 @@ def simulate(
                     norm=norm,
                     loop=loop_,
                     loop_inputs=inputs._replace(state_index=index),
+                    traced_steps=rerun,
                     **scalars,
                 )
 
@@ -285,7 +290,9 @@ def simulate(
         if stepper.fixed_step:
 
             def chunk_fn(p, x):
-                return simulate_batch(p, constants, x, plan=plan_, stepper=stepper, norm=norm, **scalars)
+                return simulate_batch(
+                    p, constants, x, plan=plan_, stepper=stepper, norm=norm, traced_steps=rerun, **scalars
+                )
         else:
 
             def chunk_fn(p, x):

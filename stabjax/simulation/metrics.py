@@ -98,17 +98,17 @@ def choose_first_settling(candidates: Candidates, levels, floor):
     return jax.tree.map(lambda slots: slots[pick], candidates.slots), sizes[pick], jnp.any(at_rest)
 
 
-def arrival_phase_of(law, plan) -> int | None:
+def arrival_phase_of(law, periodic: bool) -> int | None:
     """The phase in which a periodic law arrives at the origin (``TwoPhasePeriodicLaw.arrival_phase``).
 
     Args:
         law: the feedback law (its structure: batched leaves are fine).
-        plan: the step plan.
+        periodic: whether the run follows the law's phases (``StepPlan.periodic``).
 
     Returns:
         The 0-based phase, or ``None`` for a law run with one phase.
     """
-    return law.arrival_phase if plan.periodic and isinstance(law, TwoPhasePeriodicLaw) else None
+    return law.arrival_phase if periodic and isinstance(law, TwoPhasePeriodicLaw) else None
 
 
 #: the implemented loop's metrics (``loop_metrics``): NaN here, filled in by the fixed-step batch

@@ -91,7 +91,7 @@ def _reference_one(params, x0, horizon, tol, blowup, plan: StepPlan, norm, refer
     carry = observed.carry._replace(diverged=diverged)
     first, _, settled_once = choose_first_settling(observed.candidates, levels, carry.window_second)
     first = first._replace(diverged=diverged)
-    arrival_phase = arrival_phase_of(law, plan)
+    arrival_phase = arrival_phase_of(law, plan.periodic)
     context = SettlingContext(
         levels=levels,
         step=step,

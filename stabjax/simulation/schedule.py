@@ -5,9 +5,15 @@ fixed steps, or one adaptive solve), so no step straddles a switching time and o
 active phase's feedback is evaluated. Periodic laws: phase 1, phase 2, … over
 ``n_half_periods`` half periods, whole periods as one ``lax.scan`` (compile time does not
 grow with the horizon), a trailing half period after it.
+
+The compiled batch runs the same schedule from counts that are traced, not static
+(:func:`run_counted_schedule`): one executable serves every step, horizon and start time
+of a configuration, so the re-runs at h/2, h/4, … and over more periods compile nothing.
 """
 
 from __future__ import annotations
+
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -72,6 +78,60 @@ def _from_phase_one(advance, state, n_half_periods):
     if len(outputs) == 1:
         return state, outputs[0]
     return state, jax.tree.map(lambda *parts: jnp.concatenate(parts, 0), *outputs)
+
+
+class StepCounts(NamedTuple):
+    """A :class:`~stabjax.simulation.plan.StepPlan`'s numbers, static (ints) or traced (int32 arrays).
+
+    Attributes:
+        periodic: whether the run follows a periodic law's phases (always static).
+        steps_per_phase: steps per half period (periodic laws) or the run's steps (autonomous).
+        start_step: the absolute step of t0 (0 for autonomous laws).
+        total_steps: the run's steps from t0.
+        window_first, window_second: the final window's bounds (``metrics.window_bounds``).
+        bound_start: the step after which the ultimate bound's window starts (``loop_metrics.bound_window``).
+    """
+
+    periodic: bool
+    steps_per_phase: jax.Array
+    start_step: jax.Array
+    total_steps: jax.Array
+    window_first: jax.Array
+    window_second: jax.Array
+    bound_start: jax.Array
+
+    @classmethod
+    def of(cls, plan: StepPlan, window_bounds: tuple[int, int], bound_start: int, traced: bool) -> "StepCounts":
+        """The plan's numbers: Python ints (compiled in) or, ``traced``, int32 arrays."""
+        numbers = (plan.steps_per_phase, plan.start_step, plan.total_steps, *window_bounds, bound_start)
+        return cls(plan.periodic, *(jnp.asarray(n, jnp.int32) if traced else int(n) for n in numbers))
+
+
+def run_counted_schedule(advance, state, counts: StepCounts, n_phases: int):
+    """The schedule of :func:`run_schedule` from traced counts, without outputs.
+
+    ``advance(state, phase, length)`` runs ``length`` (traced) steps of the static ``phase`` from
+    ``state.k``; the loop runs segments up to the next switching time (or the end) until the
+    absolute step ``start_step + total_steps``, each in the phase its first step lies in. Step for
+    step the same updates as :func:`run_schedule`'s, in the same order.
+    """
+    if not counts.periodic:
+        return advance(state, 0, counts.total_steps)
+    per_phase = counts.steps_per_phase
+    end = counts.start_step + counts.total_steps
+
+    def segment(state):
+        phase = (state.k // per_phase) % n_phases
+        length = jnp.minimum(per_phase - state.k % per_phase, end - state.k)
+        branches = [lambda s, p=p: advance(s, p, length) for p in range(n_phases)]
+        return jax.lax.switch(phase, branches, state)
+
+    return jax.lax.while_loop(lambda state: state.k < end, segment, state)
+
+
+def counted_steps(body, length, state, phase):
+    """``length`` (traced) steps of ``body(state, phase) -> (state, None)``."""
+    return jax.lax.fori_loop(0, length, lambda _, s: body(s, phase)[0], state)
 
 
 def fixed_steps(body, steps: int):
