@@ -2,9 +2,10 @@
 
 A trajectory inside tol at the horizon has arrived only if its floor is the step's
 (``settling._verdict``): far below tol, or shrinking at dt/2 as the scheme predicts. Those with a floor
-nearer tol are re-run at dt/2 here, only those (certification's dt/2 run is reused where it checked
-the trajectory), and become :attr:`~stabjax.Status.IN_TOL` where the floor does not shrink. Their
-arrival time is then unknown: NaN, with the entry into tol for good as ``settling_time_lower``.
+nearer tol are re-run at dt/2, only those, and in certification's dt/2 call where there is one
+(``escalation.certify_pairs(half_step_rows=...)``: one run at dt/2 per pair, not two); they become
+:attr:`~stabjax.Status.IN_TOL` where the floor does not shrink. Their arrival time is then unknown:
+NaN, with the entry into tol for good as ``settling_time_lower``.
 """
 
 from __future__ import annotations
@@ -14,18 +15,13 @@ from typing import NamedTuple
 import numpy as np
 
 from ..settling import Status, descended_in_window, floor_verdict, ratio, undecided
-from .pairs import run_rows
+from .pairs import block_for, run_rows
 
 #: share of trajectories the discriminating run needs, the largest measured on the shipped specs (64
 #: states at every point, no certification): unicycle_t0 1.0, unicycle_paper_refined 0.97 (coarse
 #: level), unicycle_gains 0.71, unicycle_paper 0.53, double_integrator 0.44, slider 0.33.
 #: ``--check`` counts it for the trajectories certification does not re-run (sweep/plan/preflight.py)
 SHIPPED_SHARE = 1.0
-
-
-def block_of(count: int, total: int) -> int:
-    """Rows of the compiled re-run for ``count`` pairs: a power of two (few compiled shapes over a sweep's chunks)."""
-    return min(total, 1 << (count - 1).bit_length())
 
 
 class Verdict(NamedTuple):
@@ -36,15 +32,24 @@ class Verdict(NamedTuple):
         floor_ratio: floor(h/2)/floor(h), NaN where not needed.
         final_norm_ratio: the same ratio of the norms at the horizon, NaN where not measured.
         rerun: how many pairs this call ran at dt/2.
+        shared: how many pairs' dt/2 values came from certification's run at dt/2 instead.
     """
 
     status: np.ndarray
     floor_ratio: np.ndarray
     final_norm_ratio: np.ndarray
     rerun: int
+    shared: int = 0
 
 
-def discriminate(run, groups, metrics, tol, threshold, pair_param, pair_state, refined_floor=None) -> Verdict:
+def undecided_rows(metrics, tol) -> np.ndarray:
+    """The pairs whose verdict needs the run at dt/2 (bool): inside tol, floor too near it (``settling.undecided``)."""
+    return undecided(np.asarray(metrics.status), metrics.floor, metrics.final_norm, tol)
+
+
+def discriminate(
+    run, groups, metrics, tol, threshold, pair_param, pair_state, refined_floor=None, half_step=None
+) -> Verdict:
     """The step's-floor verdict of every pair, re-running at dt/2 the undecided ones not yet run there.
 
     Where certification ran a pair at dt/2 its floor is reused; the pair is re-run here only if that
@@ -60,6 +65,8 @@ def discriminate(run, groups, metrics, tol, threshold, pair_param, pair_state, r
             its parameter point).
         pair_param, pair_state: each pair's parameter point and initial state.
         refined_floor: each pair's floor at dt/2 where certification ran it (NaN elsewhere), or ``None``.
+        half_step: ``(ran, floor, final_norm)`` of certification's run at dt/2 (``Certified.half_step``),
+            or ``None``: the pairs it ran are not run again; their values are that run's.
 
     Returns:
         The :class:`Verdict`.
@@ -75,19 +82,29 @@ def discriminate(run, groups, metrics, tol, threshold, pair_param, pair_state, r
     unresolved = ~(ratio(floor, known) <= threshold) & descended_in_window(floor, final)
     wanted = need & (np.isnan(known) | unresolved)
     known = known.copy()
+    ran = np.zeros(total, bool) if half_step is None else np.asarray(half_step[0], bool)
+    shared = np.flatnonzero(wanted & ran)
+    if shared.size:
+        _keep(known, refined_final, shared, np.asarray(half_step[1])[shared], np.asarray(half_step[2])[shared])
     rerun = 0
     for plan, member in groups:
-        todo = np.flatnonzero(wanted & member)
+        todo = np.flatnonzero(wanted & ~ran & member)
         if not todo.size:
             continue
         rerun += todo.size
-        refined = run_rows(run, plan.refined(), pair_param, pair_state, todo, block_of(todo.size, total))
-        fresh = np.isnan(known[todo])  # a floor certification measured is the same run's: kept
-        known[todo[fresh]] = refined.floor[fresh]
-        refined_final[todo] = refined.final_norm
+        refined = run_rows(run, plan.refined(), pair_param, pair_state, todo, block_for(todo.size, total))
+        _keep(known, refined_final, todo, refined.floor, refined.final_norm)
     floor_ratio = np.where(need, ratio(floor, known), np.nan)
     final_ratio = np.where(need & descended_in_window(floor, final), ratio(final, refined_final), np.nan)
-    return Verdict(floor_verdict(status, need, floor_ratio, final_ratio, threshold), floor_ratio, final_ratio, rerun)
+    verdict = floor_verdict(status, need, floor_ratio, final_ratio, threshold)
+    return Verdict(verdict, floor_ratio, final_ratio, rerun, shared.size)
+
+
+def _keep(known, refined_final, rows, floor, final_norm):
+    """Store the dt/2 run's values of ``rows``; a floor certification measured is kept (the finest pair's)."""
+    fresh = np.isnan(known[rows])
+    known[rows[fresh]] = np.asarray(floor)[fresh]
+    refined_final[rows] = final_norm
 
 
 def held_in_certification(status, certified, refined_time, refined_status):

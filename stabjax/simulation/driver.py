@@ -24,7 +24,7 @@ from ..systems import ControlSystem
 from ..user_warning import warn
 from .batch import simulate_batch
 from .continuation import continue_descending
-from .discriminate import discriminate, held_in_certification
+from .discriminate import discriminate, held_in_certification, undecided_rows
 from .escalation import arrival_interval, certify_pairs
 from .implemented import loop_config, loop_inputs
 from .metrics import LOOP_FIELDS
@@ -322,6 +322,7 @@ def simulate(
             np.broadcast_to(dt_values, shape),
             n_states,
             period,
+            undecided_rows(metrics, tol) if stepper.fixed_step else None,  # the discriminating run rides along
         )
         metrics = outcome.metrics
         certified, certify_level, cause, refined_time, refined_status, refined_floor, alternative = (
@@ -348,7 +349,8 @@ def simulate(
     floor_ratio = final_norm_ratio = np.full(result_shape, np.nan)
     if stepper.fixed_step:
         threshold = np.broadcast_to(ratio_threshold(law, norm), shape).reshape(-1)[pair_param]
-        verdict = discriminate(run, groups, metrics, tol, threshold, pair_param, pair_state, refined_floor)
+        half_step = outcome.half_step if certification is not None else None
+        verdict = discriminate(run, groups, metrics, tol, threshold, pair_param, pair_state, refined_floor, half_step)
         status, floor_ratio, final_norm_ratio = map(shaped, verdict[:3])
         if certification is not None:
             certified, refined_time, refined_status = held_in_certification(

@@ -8,6 +8,9 @@ compared in (level 1: the run at dt itself), with that pair's step error in its 
 fields from the finer one. A pair whose last two runs both settle, in different periods of a
 periodic law, lies within the step's resolution of a jump of the settling-time function T(x0): it
 becomes ``Status.BOUNDARY``, with both candidate times and an interval that holds them.
+
+The run at dt/2 is the discriminating run's too (``discriminate``): the pairs not checked whose
+verdict needs dt/2 (``half_step_rows``) ride in the same call, so that no pair runs twice at dt/2.
 """
 
 from __future__ import annotations
@@ -19,10 +22,7 @@ import numpy as np
 
 from ..settling import Status
 from .certify import certification_states, compare_runs
-from .pairs import run_rows
-
-#: a level's re-run pads its pairs to a power of two at least this large (few compiled shapes per level)
-MIN_BLOCK = 16
+from .pairs import MIN_BLOCK, block_for, run_rows
 
 
 class Certified(NamedTuple):
@@ -37,6 +37,8 @@ class Certified(NamedTuple):
         step_error: ``STEP_ERROR_FACTOR`` |t(coarse) - t(fine)| of the last pair, where both settled.
         alternative: BOUNDARY pairs: the finer run's time (the other candidate); NaN elsewhere.
         lower, upper: BOUNDARY pairs: an interval that contains both candidates; NaN elsewhere.
+        half_step: ``(ran, floor, final_norm)`` of the run at dt/2 (level 1) of every pair it ran,
+            checked or in ``half_step_rows`` (NaN elsewhere), for the discriminating run.
     """
 
     metrics: object
@@ -50,6 +52,7 @@ class Certified(NamedTuple):
     alternative: np.ndarray
     lower: np.ndarray
     upper: np.ndarray
+    half_step: tuple
 
 
 def _per_pair(values, pair_param, n_points):
@@ -75,7 +78,9 @@ def _take(metrics, rows):
     return jax.tree.map(lambda field: np.asarray(field)[rows], metrics)
 
 
-def certify_pairs(run, groups, metrics, certification, pair_param, pair_state, dt_values, n_states, period=None):
+def certify_pairs(
+    run, groups, metrics, certification, pair_param, pair_state, dt_values, n_states, period=None, half_step_rows=None
+):
     """Certify the chosen pairs by escalation (module docstring).
 
     Args:
@@ -88,6 +93,8 @@ def certify_pairs(run, groups, metrics, certification, pair_param, pair_state, d
         dt_values: the step (an array over the parameter points, or a float).
         n_states: initial states per parameter point.
         period: the law's period T (an array over the parameter points, or a float); None: autonomous.
+        half_step_rows: bool over pairs, or None: pairs to run at dt/2 in the same call as the checked
+            ones though not checked (the undecided floors of ``discriminate``).
 
     Returns:
         A :class:`Certified`.
@@ -102,17 +109,32 @@ def certify_pairs(run, groups, metrics, certification, pair_param, pair_state, d
     refined_time, refined_floor, step_error, alternative, lower, upper = (np.full(total, np.nan) for _ in range(6))
     step = _per_pair(dt_values, pair_param, n_points)
     period = _per_pair(period, pair_param, n_points)
-    chosen_all = np.flatnonzero(certification_states(n_states, certification)[pair_state])
+    half_ran = np.zeros(total, bool)
+    half_floor, half_final = np.full(total, np.nan), np.full(total, np.nan)
+    checked = certification_states(n_states, certification)[pair_state]
+    chosen_all = np.flatnonzero(checked)
+    riders = np.zeros(total, bool) if half_step_rows is None else np.asarray(half_step_rows, bool) & ~checked
     for plan, member in groups:
         pending = chosen_all[member[chosen_all]]
         coarse = _take(metrics, pending)
         level_plan = plan
         for level in range(1, certification.levels + 1):
-            if pending.size == 0:
+            extra = np.flatnonzero(riders & member) if level == 1 else np.zeros(0, int)
+            if pending.size + extra.size == 0:
                 break
             level_plan = level_plan.refined()
-            block = _block(pending.size, total, level == 1, certification.population)
-            fine = run_rows(run, level_plan, pair_param, pair_state, pending, block)
+            if extra.size:  # one call at dt/2 for both; the checked pairs' rows taken from it
+                rows = np.union1d(pending, extra)
+                ran = run_rows(run, level_plan, pair_param, pair_state, rows, block_for(rows.size, total))
+                fine = _take(ran, np.searchsorted(rows, pending))
+            else:
+                rows, block = pending, _block(pending.size, total, level == 1, certification.population)
+                ran = fine = run_rows(run, level_plan, pair_param, pair_state, pending, block)
+            if level == 1:
+                half_ran[rows] = True
+                half_floor[rows], half_final[rows] = ran.floor, ran.final_norm
+            if pending.size == 0:
+                break
             h = step[pending] / 2 ** (level - 1)
             compared = compare_runs(coarse, fine, h, certification.rtol, None if period is None else period[pending])
             for name, field in zip(metrics._fields, coarse, strict=True):
@@ -148,6 +170,7 @@ def certify_pairs(run, groups, metrics, certification, pair_param, pair_state, d
         alternative,
         lower,
         upper,
+        (half_ran, half_floor, half_final),
     )
 
 

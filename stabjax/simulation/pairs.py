@@ -145,6 +145,29 @@ def _round_up(value, multiple):
     return -(-value // multiple) * multiple
 
 
+#: re-run blocks are multiples of this many pairs (and at least this many): with two XLA CPU devices
+#: that is 8 rows per device, a whole AVX-512 vector of float64, so a pair's numbers do not depend on
+#: the block it is re-run in (a row in a partial vector can differ in the last bit)
+MIN_BLOCK = 16
+#: each re-run block size is this many times the next smaller one (few compiled shapes per call)
+BLOCK_RATIO = 4
+
+
+def block_for(count: int, total: int) -> int:
+    """Rows of a compiled re-run of ``count`` of a call's ``total`` pairs.
+
+    The smallest of ``total``, ``total/4``, ``total/16``, … (each rounded up to a multiple of
+    ``MIN_BLOCK``) that holds ``count``: at most four times the rows needed, and few compiled shapes
+    over a sweep's calls (a compilation costs as much as thousands of trajectories at dt/2).
+    """
+    block = max(total, count)
+    while True:
+        smaller = _round_up(-(-block // BLOCK_RATIO), MIN_BLOCK)
+        if smaller >= block or smaller < count:
+            return block
+        block = smaller
+
+
 def run_rows(run, plan, pair_param, pair_state, rows, block):
     """The metrics of the pairs ``rows`` (indices into ``pair_param``/``pair_state``) re-run at ``plan``.
 

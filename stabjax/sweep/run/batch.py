@@ -18,7 +18,8 @@ def run_batch(plan: SweepPlan, batch: Batch, simulate) -> dict:
 
     With swept start times or implementation numbers the batch's points are run in one call per
     value (each is static in a compiled call: the step at which the run starts, the steps per sample),
-    each padded to the batch's shape.
+    each padded to the most points that value has in the sweep (at most the batch's shape), not to the
+    batch's shape: the other values' rows would be simulated as padding (8 times the work with 8 t0s).
 
     Args:
         plan: the sweep's plan.
@@ -33,8 +34,13 @@ def run_batch(plan: SweepPlan, batch: Batch, simulate) -> dict:
     states = batch.states if batch.states is not None else plan.initial_conditions.rows(batch.ics.start, batch.ics.stop)
     groups = static_options(law_plan, points)
     if len(groups) == 1:
-        return _run_points(plan, batch, points, states, simulate, groups[0][0])
-    parts = [(mask, _run_points(plan, batch, points[mask], states, simulate, extra)) for extra, mask in groups]
+        return _run_points(plan, batch, points, states, simulate, groups[0][0], batch.point_block)
+    everywhere = static_options(law_plan, np.arange(law_plan.n_points))
+    blocks = [(extra, min(batch.point_block, int(mask.sum()))) for extra, mask in everywhere]
+    parts = []
+    for extra, mask in groups:
+        block = next(size for values, size in blocks if values == extra)  # the same for every batch
+        parts.append((mask, _run_points(plan, batch, points[mask], states, simulate, extra, block)))
     out = {}
     for name in parts[0][1]:
         value = np.empty((len(points), len(states)), dtype=schema.dtype_of(name))
@@ -44,10 +50,10 @@ def run_batch(plan: SweepPlan, batch: Batch, simulate) -> dict:
     return out
 
 
-def _run_points(plan, batch, points, states, simulate, extra) -> dict:
+def _run_points(plan, batch, points, states, simulate, extra, point_block) -> dict:
     spec = plan.spec
     law_plan = plan.laws[batch.law]
-    params = {p: pad_rows(v[points], batch.point_block) for p, v in law_plan.values.items()}
+    params = {p: pad_rows(v[points], point_block) for p, v in law_plan.values.items()}
     law = LAWS[law_plan.name](**params)
     x0 = pad_rows(states, batch.state_block)
     system = build_system(spec, law_plan.name)
@@ -65,5 +71,5 @@ def _run_points(plan, batch, points, states, simulate, extra) -> dict:
             value = np.asarray(getattr(result, name))
         except AttributeError:
             raise RuntimeError(f"stabjax.simulate returned no field {name!r} (see docs/DESIGN.md)") from None
-        out[name] = value.reshape(batch.point_block, batch.state_block)[: len(points), : len(states)]
+        out[name] = value.reshape(point_block, batch.state_block)[: len(points), : len(states)]
     return schema.encode(out)
