@@ -35,12 +35,12 @@ ROOT = Path(__file__).resolve().parent.parent
 #: the last commit before issue 19's work on the simulator (35287c5, the IN_TOL and BOUNDARY codes, is
 #: its first); the shipped specs are the same at both
 OLD_COMMIT = "eee704f"
-SPECS = ("unicycle_t0", "unicycle_paper_refined", "unicycle_gains", "unicycle_paper", "double_integrator", "slider")
+SPECS = ("unicycle_t0", "unicycle_paper_refined", "unicycle_paper", "double_integrator", "slider", "unicycle_gains")
 #: the documented reduced variants: (section, key) -> value, the rest of the spec as shipped
 REDUCED = {
-    "unicycle_t0": {("initial_conditions", "count"): 64, ("integration", "certify"): 64},  # all, as shipped
-    "unicycle_paper_refined": {("initial_conditions", "refine"): 2},
-    "unicycle_gains": {("initial_conditions", "count"): 512},  # at most two batches of 256 per point
+    "unicycle_t0": {("initial_conditions", "count"): 32, ("integration", "certify"): 32},  # all, as shipped
+    "unicycle_paper_refined": {("initial_conditions", "refine"): 1},
+    "unicycle_gains": {("initial_conditions", "count"): 256},  # one batch of 256 per point
     "unicycle_paper": {("initial_conditions", "resolution"): 8},
     "double_integrator": {("initial_conditions", "resolution"): 5},
     "slider": {("initial_conditions", "count"): 2},
