@@ -44,10 +44,10 @@ def main(argv=None) -> None:
     stats = collections.defaultdict(lambda: [0, 0, 0.0, 0])  # calls, pairs, seconds, compilations
     original = driver.run_pairs
 
-    def timed(chunk_fn, params_flat, x0, pair_param, pair_state, chunk_size, progress):
+    def timed(chunk_fn, params_flat, x0, pair_param, pair_state, *rest):
         caller = next((f.function for f in inspect.stack()[1:10] if f.function not in PLUMBING), "?")
         compiled, start = compile_count(), time.perf_counter()
-        out = original(chunk_fn, params_flat, x0, pair_param, pair_state, chunk_size, progress)
+        out = original(chunk_fn, params_flat, x0, pair_param, pair_state, *rest)
         entry = stats[caller]
         entry[0] += 1
         entry[1] += pair_param.size

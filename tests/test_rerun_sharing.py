@@ -135,7 +135,6 @@ def test_the_walltime_benchmarks_reduced_variants_are_the_shipped_specs_with_few
 
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
     from benchmarks.sweep_walltime import REDUCED, SPECS, spec_text
-
     from stabjax.sweep.spec.sweep_spec import load_spec
 
     for name in SPECS:
