@@ -40,7 +40,8 @@ SPECS = ("unicycle_t0", "unicycle_paper_refined", "unicycle_paper", "double_inte
 REDUCED = {
     "unicycle_t0": {("initial_conditions", "count"): 32, ("integration", "certify"): 32},  # all, as shipped
     "unicycle_paper_refined": {("initial_conditions", "refine"): 1},
-    "unicycle_gains": {("initial_conditions", "count"): 256},  # one batch of 256 per point
+    # one batch of 256 states per point, the κ2 = -0.2 plane (36 of 72 points)
+    "unicycle_gains": {("initial_conditions", "count"): 256, ("sweep", "kappa2"): "[-0.2]"},
     "unicycle_paper": {("initial_conditions", "resolution"): 8},
     "double_integrator": {("initial_conditions", "resolution"): 5},
     "slider": {("initial_conditions", "count"): 2},

@@ -146,8 +146,9 @@ def test_the_walltime_benchmarks_reduced_variants_are_the_shipped_specs_with_few
             if section == "initial_conditions":
                 assert np.all(np.asarray(getattr(reduced.initial_conditions, key)) == value)
                 assert np.all(value < np.asarray(getattr(shipped.initial_conditions, key)))
-        # the same structure: axes, step, horizon, method, tolerance
-        assert [(k, list(v)) for k, v in reduced.swept] == [(k, list(v)) for k, v in shipped.swept]
+        # the same structure: the same axes (some with fewer values), step, horizon, method
+        assert [k for k, _ in reduced.swept] == [k for k, _ in shipped.swept]
+        assert all(set(v) <= set(dict(shipped.swept)[k]) for k, v in reduced.swept)
         assert reduced.integration.step == shipped.integration.step
         assert reduced.integration.horizon == shipped.integration.horizon
         assert reduced.integration.method == shipped.integration.method
