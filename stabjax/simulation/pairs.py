@@ -145,9 +145,9 @@ def _round_up(value, multiple):
     return -(-value // multiple) * multiple
 
 
-#: re-run blocks are multiples of this many pairs (and at least this many): with two XLA CPU devices
-#: that is 8 rows per device, a whole AVX-512 vector of float64, so a pair's numbers do not depend on
-#: the block it is re-run in (a row in a partial vector can differ in the last bit)
+#: re-run blocks are multiples of this many pairs (and at least this many): with two XLA CPU devices,
+#: whole AVX-512 vectors of float64 on each. A pair's numbers can still differ in the last bits between
+#: blocks of different sizes (XLA compiles each shape on its own), never its status in the snapshot cases
 MIN_BLOCK = 16
 #: each re-run block size is this many times the next smaller one (few compiled shapes per call)
 BLOCK_RATIO = 4
