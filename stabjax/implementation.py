@@ -14,6 +14,8 @@ import math
 
 import equinox as eqx
 
+from .options import _number, _whole
+
 #: the practical settling time is the entry, for good, into this multiple of the ultimate bound
 PRACTICAL_FACTOR = 2.0
 #: … resolved to logarithmic bins of the settling norm, this many per octave (the level within 2^(1/4) below)
@@ -50,22 +52,6 @@ def _amplitudes(value):
         return float(value)
     except (TypeError, ValueError):
         return value
-
-
-def _scalar(value):
-    if value is None or isinstance(value, bool):
-        return value
-    try:
-        return float(value)
-    except (TypeError, ValueError):
-        return value
-
-
-def _count(value):
-    number = _scalar(value)
-    if isinstance(number, float) and math.isfinite(number) and number == int(number):
-        return int(number)
-    return number
 
 
 def _check_amplitudes(name, value, positive) -> None:
@@ -108,16 +94,16 @@ class Implementation(eqx.Module):
             control arrives.
     """
 
-    sample_period: float | None = eqx.field(default=None, converter=_scalar, static=True)
+    sample_period: float | None = eqx.field(default=None, converter=_number, static=True)
     noise: float | tuple | None = eqx.field(default=None, converter=_amplitudes, static=True)
     noise_kind: str = eqx.field(default="uniform", static=True)
-    noise_seed: int = eqx.field(default=0, converter=_count, static=True)
+    noise_seed: int = eqx.field(default=0, converter=_whole, static=True)
     disturbance: float | tuple | None = eqx.field(default=None, converter=_amplitudes, static=True)
     disturbance_kind: str = eqx.field(default="constant", static=True)
-    disturbance_frequency: float | None = eqx.field(default=None, converter=_scalar, static=True)
-    disturbance_period: float | None = eqx.field(default=None, converter=_scalar, static=True)
+    disturbance_frequency: float | None = eqx.field(default=None, converter=_number, static=True)
+    disturbance_period: float | None = eqx.field(default=None, converter=_number, static=True)
     saturation: float | tuple | None = eqx.field(default=None, converter=_amplitudes, static=True)
-    delay: int | None = eqx.field(default=None, converter=_count, static=True)
+    delay: int | None = eqx.field(default=None, converter=_whole, static=True)
 
     def __check_init__(self):
         _check_positive("sample_period", self.sample_period)

@@ -7,7 +7,7 @@ import math
 import click
 import numpy as np
 
-from ..implementation import DISTURBANCE_KINDS, NOISE_KINDS, Implementation
+from ..implementation import DISTURBANCE_KINDS, NOISE_KINDS, OPTIONS, Implementation
 
 #: the loop metrics of every result (``stabjax.schema``), in output order, with their table headers
 LOOP_METRICS = (
@@ -63,21 +63,7 @@ def implementation_options(command):
 
 
 #: option of each Implementation field, for messages
-OPTION = {
-    name: "--" + name.replace("_", "-")
-    for name in (
-        "sample_period",
-        "noise",
-        "noise_kind",
-        "noise_seed",
-        "disturbance",
-        "disturbance_kind",
-        "disturbance_frequency",
-        "disturbance_period",
-        "saturation",
-        "delay",
-    )
-}
+OPTION = {name: "--" + name.replace("_", "-") for name in OPTIONS}
 
 
 def build_implementation(values: dict, n_states: int, n_controls: int, dt: float | None) -> Implementation | None:
