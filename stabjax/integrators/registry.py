@@ -26,6 +26,12 @@ METHOD_NAMES = tuple(METHODS)
 FIXED_STEP_METHODS = tuple(name for name in METHODS if name != "reference")
 #: the method the law chooses (:func:`auto_method`): the default of ``simulate``, ``trajectory``, specs and the CLI
 AUTO = "auto"
+#: what ``method="auto"`` takes for a sampled loop: the input is held between samples, so the plant is smooth in x
+SAMPLED_AUTO_METHOD = "rk4"
+#: the ``method_choice`` attribute of that choice
+SAMPLED_CHOICE = (
+    f"auto: {SAMPLED_AUTO_METHOD}, as the sampled loop holds the input between samples (the plant is smooth in x)"
+)
 #: what every edge accepts as a method name: ``"auto"`` and the table's names
 METHOD_CHOICES = (AUTO, *METHOD_NAMES)
 #: what ``auto`` takes (name, options): for laws with sign-like or non-Lipschitz controls the semi-implicit

@@ -35,7 +35,6 @@ from .reference_batch import reference_batch
 from .result import SimulationResult
 
 #: what results files say when ``method="auto"`` meets a sample period
-SAMPLED_CHOICE = "auto: rk4, as the sampled loop holds the input between samples (the plant is smooth in x)"
 
 
 def check_state_index(state_index, n_states: int) -> np.ndarray:
@@ -211,7 +210,10 @@ def simulate(
     auto = isinstance(method, str) and method == registry.AUTO
     sampled = implementation is not None and implementation.sample_period is not None
     if auto and sampled:
-        stepper, method_choice = registry.method_class("rk4")().for_system(system), SAMPLED_CHOICE
+        stepper, method_choice = (
+            registry.method_class(registry.SAMPLED_AUTO_METHOD)().for_system(system),
+            registry.SAMPLED_CHOICE,
+        )
     else:
         stepper = registry.resolve_method(method, law).for_system(system)
         method_choice = registry.auto_choice(law) if auto else ""

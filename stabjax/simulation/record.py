@@ -147,7 +147,7 @@ def trajectory(
         registry.check_method(method, (registry.AUTO, *registry.FIXED_STEP_METHODS))
     implementation = check_implementation(implementation)
     if isinstance(method, str) and method == registry.AUTO and implementation and implementation.sample_period:
-        method = "rk4"
+        method = registry.SAMPLED_AUTO_METHOD
     stepper = registry.resolve_method(method, law).for_system(system)
     if not stepper.fixed_step:
         raise ValueError(f"trajectory method must be one of {registry.FIXED_STEP_METHODS}, got {method!r}")

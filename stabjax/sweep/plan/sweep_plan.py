@@ -13,12 +13,11 @@ import dataclasses
 import numpy as np
 
 from ...config import configure_defaults
-from ...integrators.registry import AUTO, auto_choice, resolve_method
+from ...integrators.registry import AUTO, SAMPLED_AUTO_METHOD, SAMPLED_CHOICE, auto_choice, resolve_method
 from ...integrators.semi_implicit import SemiImplicitEuler
 from ...laws import LAWS
 from ...settling import default_tolerance
 from ...simulation import plan_steps
-from ...simulation.driver import SAMPLED_CHOICE
 from ..spec.sweep_spec import START_TIME, Spec, SpecError, build_system
 from .initial_conditions import InitialConditions, from_spec
 from .layout import flat_boxes
@@ -97,7 +96,7 @@ class SweepPlan:
         """Results-file attributes of the method: the spec's, or with ``"auto"`` what each law took and why."""
         integration = self.spec.integration
         if integration.method == AUTO and self.spec.implementation.samples:
-            return {"method": "rk4", "method_choice": SAMPLED_CHOICE}
+            return {"method": SAMPLED_AUTO_METHOD, "method_choice": SAMPLED_CHOICE}
         if integration.method != AUTO:
             semi_implicit = integration.method == "semi_implicit_euler"
             return {
@@ -172,7 +171,7 @@ def _tolerance(spec, law_plans) -> float:
     tolerances = []
     method = integration.simulate_kwargs()["method"]
     if integration.method == AUTO and spec.implementation.samples:
-        method = "rk4"  # what simulate's "auto" takes for a sampled loop
+        method = SAMPLED_AUTO_METHOD
     for plan in law_plans:
         law = LAWS[plan.name](**plan.values)
         _, dt_values, _ = plan_steps(law, integration.horizon, integration.step)
