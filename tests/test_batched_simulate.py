@@ -106,6 +106,27 @@ def test_a_gain_sweep_runs_as_one_batch_and_matches_separate_runs(rng):
         assert np.array_equal(batch.status[i], alone.status)
 
 
+def test_a_small_call_traces_its_scalars_and_agrees_with_a_compiled_in_run(rng):
+    # at most SMALL_CALL pairs: scalars and step plan traced, one executable for the run and its re-runs
+    # (here certification at dt/2 and dt/4); above it the scalars are compiled in (sqrt, not exp·log)
+    from stabjax.simulation import compile_count
+    from stabjax.simulation.pairs import SMALL_CALL
+
+    x0 = rng.uniform(-0.1, 0.1, size=(11, 3))
+    law, options = laws.unicycle(**{**UNICYCLE, "k3": 7.0}), dict(periods=2, steps_per_half_period=200, tol=1e-4)
+    before = compile_count("simulate_batch")
+    small = simulate(systems.unicycle(), law, x0, certify=True, **options)
+    assert compile_count("simulate_batch") - before <= 1  # 0 where an earlier test made the same program
+    assert (small.certify_level >= 0).all()  # every pair was checked: re-run at dt/2 (or finer) there
+    large = simulate(systems.unicycle(), law, np.resize(x0, (SMALL_CALL + 2, 3)), certify=True, **options)
+    assert np.array_equal(small.status, large.status[:11]) and np.isfinite(small.settling_time).sum() >= 4
+    # exp·log instead of sqrt moves the last bits; the extrapolated time, from exits near the floor, by
+    # up to 3.9e-9 relative (measured), the statuses not at all
+    np.testing.assert_allclose(small.settling_time, large.settling_time[:11], rtol=1e-7)
+    # the states at the horizon sit on the step's floor (|x3| ~ 1e-8), where the rounding grows: 2.4e-10 measured
+    np.testing.assert_allclose(small.final_state, large.final_state[:11], rtol=0, atol=1e-9)
+
+
 def _batch_both_ways(law, system, x0, **options):
     """The compiled batch with the plan's numbers compiled in and traced, on the same inputs."""
     from stabjax.integrators.registry import resolve_method
@@ -125,7 +146,9 @@ def _batch_both_ways(law, system, x0, **options):
     )
 
 
-@pytest.mark.parametrize("t0", [0.0, 0.7, 1.3])  # from 0, from inside phase 1, from inside phase 2
+# from 0 (slow: 10 s; the small-call test above compares traced and compiled-in runs from 0), from
+# inside phase 1, from inside phase 2
+@pytest.mark.parametrize("t0", [pytest.param(0.0, marks=pytest.mark.slow), 0.7, 1.3])
 def test_traced_step_counts_give_the_compiled_in_numbers(rng, t0):
     # the re-runs of escalation and continuation trace the plan (one executable for every step):
     # the same statuses as the run that compiles it in, and numbers that differ from its by no more

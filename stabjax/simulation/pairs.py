@@ -42,22 +42,27 @@ class FlatParams(NamedTuple):
     size: int
 
 
-def split_params(params, shape, dtype) -> SplitParams:
+def split_params(params, shape, dtype, trace_all: bool = False) -> SplitParams:
     """Split the parameters into batched leaves, flattened to (P,), and constants.
 
     Unbatched (shape ()) leaves become Python numbers (rounded to ``dtype``), so that jit
     treats them as static: the laws' exponents are then known at trace time and the signed
-    powers specialise (sqrt, multiplies, see ``signed_power``).
+    powers specialise (sqrt, multiplies, see ``signed_power``). With ``trace_all`` (a small call,
+    ``SMALL_CALL``) every numeric leaf is batched instead, so no value is compiled in.
 
     Args:
         params: the pytree ``(system, law)``.
         shape: the parameters' broadcast batch shape (:func:`batch_shape`).
         dtype: the float dtype of the run.
+        trace_all: batch every numeric leaf, scalars included.
 
     Returns:
         :class:`SplitParams`: two pytrees with ``None`` where the other holds the leaf, and P.
     """
-    batched, constants = eqx.partition(params, lambda leaf: eqx.is_array(leaf) and jnp.ndim(leaf) > 0)
+    if trace_all:
+        batched, constants = eqx.partition(params, _numeric)
+    else:
+        batched, constants = eqx.partition(params, lambda leaf: eqx.is_array(leaf) and jnp.ndim(leaf) > 0)
 
     def constant(leaf):
         array = jnp.asarray(leaf)
@@ -67,6 +72,10 @@ def split_params(params, shape, dtype) -> SplitParams:
 
     batched_flat, size = flatten_params(batched, shape, dtype)
     return SplitParams(batched_flat, jax.tree.map(constant, constants), size)
+
+
+def _numeric(leaf) -> bool:
+    return eqx.is_array_like(leaf) and not isinstance(leaf, bool)
 
 
 def flatten_params(params, shape, dtype) -> FlatParams:
@@ -151,6 +160,13 @@ def _round_up(value, multiple):
 MIN_BLOCK = 16
 #: each re-run block size is this many times the next smaller one (few compiled shapes per call)
 BLOCK_RATIO = 4
+#: a call of at most this many pairs traces its full run's step plan and its scalar parameters
+#: (``split_params(trace_all=True)``) and re-runs in its own shape: the run, all its re-runs (h/2,
+#: h/4, …, more periods) and later small calls with other steps, horizons, start times or gain values
+#: share one executable. A compilation (4–9 s for the unicycle on the 2-core CPU) costs more than such
+#: a call's whole run; traced exponents (exp·log, not sqrt) and the traced loop cost it well under a
+#: second, and its numbers agree with a compiled-in run's to the rounding (``tests/test_batched_simulate``)
+SMALL_CALL = 64
 
 
 def block_for(count: int, total: int) -> int:
@@ -172,9 +188,12 @@ def run_rows(run, plan, pair_param, pair_state, rows, block):
     """The metrics of the pairs ``rows`` (indices into ``pair_param``/``pair_state``) re-run at ``plan``.
 
     The rows are padded (wrapped) to ``block`` pairs, so that re-runs of varying size compile few
-    shapes; ``run(plan, pairs=..., report=None)`` is ``simulate``'s runner. Returns the metrics of
-    ``rows`` only, as numpy arrays.
+    shapes; ``run(plan, pairs=..., report=None)`` is ``simulate``'s runner. A call of at most
+    ``SMALL_CALL`` pairs re-runs in its own shape instead. Returns the metrics of ``rows`` only, as
+    numpy arrays.
     """
+    if pair_param.size <= SMALL_CALL:
+        block = pair_param.size  # the full run's shape (``SMALL_CALL``)
     padded = np.resize(rows, block)
     fine = run(plan, pairs=(pair_param[padded], pair_state[padded]), report=None)
     return jax.tree.map(lambda field: np.asarray(field)[: rows.size], fine)
