@@ -2,6 +2,7 @@
 with a seed: the same states at every parameter point, whatever the chunking."""
 
 import numpy as np
+import pytest
 from _quiet import quiet
 from test_sweep_real import GRID
 from test_sweep_spec import write
@@ -36,6 +37,7 @@ def test_a_sweeps_certification_does_not_depend_on_chunk_size(tmp_path):
     np.testing.assert_array_equal(checked[0], checked[1])
 
 
+@pytest.mark.slow  # 19 s; the sample by index stays in the default run (chunk-size and index tests)
 def test_simulate_checks_the_same_states_at_every_point():
     law = laws.integrator_power(k=np.array([1.0, 2.0, 3.0]), kappa=-0.5)
     x0 = np.linspace(-1, 1, 40)[:, None]

@@ -51,6 +51,7 @@ def test_two_worker_processes_write_the_in_process_file(tmp_path, reference, cli
     assert open_result(tmp_path / "cluster.nc").attrs["device"].startswith("dask: 2 worker(s), 2 thread(s)")
 
 
+@pytest.mark.slow  # 11 s; test_worker_loss kills a worker without a nanny in the default run
 def test_a_worker_killed_mid_sweep_loses_nothing(tmp_path, reference, client):
     before = client.run(os.getpid)
     victim = sorted(before.values())[0]

@@ -222,6 +222,7 @@ def test_field_quantiles_count_finite_not_diverged_sampled_in_any_blocks():
     assert {m.value_field for m in LOOP_QUANTILES} == set(LOOP)
 
 
+@pytest.mark.slow  # 15 s; the sample-period axis against simulate and the Dask path stay in the default run
 def test_dask_worker_runs_the_sample_period_axis_in_other_chunks(tmp_path, sampled):
     """A real worker process, one point per chunk: the file of the in-process run, two points per chunk
     (the noise follows the state index, not the chunking)."""

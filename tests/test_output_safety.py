@@ -198,7 +198,8 @@ def test_restart_removes_only_what_stabjax_wrote_and_says_what_it_left(tmp_path,
 # -- 4. the lock is held until the output is in place ----------------------------------------------------------
 
 
-@pytest.mark.parametrize("suffix", [".nc", ".zarr"])
+# 14 s each: the NetCDF case in the slow set (the lock is held the same way for both formats)
+@pytest.mark.parametrize("suffix", [pytest.param(".nc", marks=pytest.mark.slow), ".zarr"])
 def test_a_second_run_during_the_final_write_is_refused(tmp_path, monkeypatch, suffix):
     if suffix == ".zarr":
         pytest.importorskip("zarr")

@@ -195,8 +195,9 @@ SIMULATIONS = {
 }
 
 
-#: 17 s and 9 s: in the slow set; the paper figure and the DI laws stay in the default run
-SLOW_SIMULATIONS = ("slider variant", "unicycle stiff")
+#: 9 – 21 s each: in the slow set; di_g1 stays in the default run (the unicycle's and the slider's
+#: Newton solves against a 40-digit root stay there too, in test_newton_matches_a_40_digit_root…)
+SLOW_SIMULATIONS = ("slider variant", "unicycle stiff", "unicycle paper figure", "di_desingularized")
 
 
 @pytest.mark.parametrize(

@@ -39,15 +39,21 @@ quantiles = [0.5]
 """
 
 
-@pytest.fixture(scope="module")
-def refined(tmp_path_factory):
+def _refined(tmp_path_factory, text):
     folder = tmp_path_factory.mktemp("refine")
-    spec = write(folder, SLICE)
+    spec = write(folder, text)
     return quiet(sweep_to_file, spec, folder / "refined.nc"), spec, folder
 
 
-def test_refined_map_against_the_uniform_map(refined):
-    ds, _, _ = refined
+@pytest.fixture(scope="module")
+def refined(tmp_path_factory):
+    """A 6 x 6 slice refined twice (24 x 24 effective): 36 coarse cells, one small compiled call each level."""
+    return _refined(tmp_path_factory, SLICE.replace("resolution = 12", "resolution = 6"))
+
+
+@pytest.mark.slow  # 90 s; the default run keeps the refined path end to end on the 6 x 6 slice below
+def test_refined_map_against_the_uniform_map(tmp_path_factory):
+    ds, _, _ = _refined(tmp_path_factory, SLICE)
     assert ds["status"].shape == (48, 48) and ds.attrs["refine"] == 2
     # the effective grid is the centres of 48 x 48 equal cells of [-0.3, 0.3]^2
     np.testing.assert_allclose(ds["x2"].values, -0.3 + (np.arange(48) + 0.5) * 0.6 / 48, rtol=0, atol=1e-15)

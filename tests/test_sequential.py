@@ -80,6 +80,7 @@ def test_sequential_zarr_equals_netcdf_and_resumes(sequential, tmp_path):
     assert_same_result(ds, open_result(out))
 
 
+@pytest.mark.slow  # 10 s; the sequential path stays in the default run (sampled rows, narrow intervals, Zarr)
 def test_the_basin_map_draws_only_the_sampled_states(tmp_path):
     from stabjax import plots
 

@@ -74,6 +74,7 @@ def test_coarse_step_leaves_x6_on_a_floor_above_tol(rng):
     assert np.all(np.abs(result.final_state[:, 5]) < 1e-3)
 
 
+@pytest.mark.slow  # 11 s; the slider law as written, not settling, stays in the default run
 @pytest.mark.filterwarnings("ignore:.*stalled on a floor")
 def test_k6_below_K6_does_not_settle(rng):
     # the theorem's "k6 >= K6(k5)": at k5 = 64, k6 = 64 is not enough (x6 cannot follow x̄6)

@@ -68,6 +68,7 @@ dt = 0.01
 """
 
 
+@pytest.mark.slow  # 14 s; the CLI warning test above runs a sweep in the default run
 def test_a_zarr_sweep_on_the_command_line_prints_no_library_noise(tmp_path):
     spec = write(tmp_path, ZARR_SPEC)
     run = subprocess.run(
