@@ -28,8 +28,8 @@ from .discriminate import discriminate, held_in_certification, undecided_rows
 from .escalation import arrival_interval, certify_pairs
 from .implemented import loop_config, loop_inputs
 from .metrics import LOOP_FIELDS
-from .pairs import SMALL_CALL, flatten_params, run_pairs, split_params
 from .pairs import batch_shape as parameter_batch_shape
+from .pairs import flatten_params, run_pairs, small_call, split_params
 from .plan import plan_steps
 from .reference_batch import reference_batch
 from .result import SimulationResult
@@ -251,8 +251,8 @@ def simulate(
     if implementation is not None:
         loop = loop_config(implementation, dt_values)
         inputs = loop_inputs(implementation, system.n_states, system.n_controls, float_dtype)
+    small = stepper.fixed_step and small_call(int(np.prod(shape, dtype=int)) * x0.shape[0], plan.total_steps)
     if stepper.fixed_step:
-        small = int(np.prod(shape, dtype=int)) * x0.shape[0] <= SMALL_CALL
         params_flat, constants, n_points = split_params(params, shape, float_dtype, trace_all=small)
     else:
         params_flat, n_points = flatten_params(params, shape, float_dtype)
@@ -270,7 +270,7 @@ def simulate(
     def run(plan_, pairs=None, report=progress):
         # the full run compiles its step in (fastest); re-runs of chosen pairs (at h/2, h/4, …, over more
         # periods) trace it, to share one executable, and so does a small call's full run (``SMALL_CALL``)
-        traced = pairs is not None or pair_param.size <= SMALL_CALL
+        traced = pairs is not None or small
         pairs = (pair_param, pair_state) if pairs is None else pairs
         if stepper.fixed_step and loop is not None:
             loop_ = loop.refined(plan_.steps_per_phase // plan.steps_per_phase)

@@ -167,6 +167,14 @@ BLOCK_RATIO = 4
 #: a call's whole run; traced exponents (exp·log, not sqrt) and the traced loop cost it well under a
 #: second, and its numbers agree with a compiled-in run's to the rounding (``tests/test_batched_simulate``)
 SMALL_CALL = 64
+#: … and of at most this many trajectory-steps: a longer small call (0.4–1 s compiled in) keeps its
+#: scalars compiled in, as traced exponents (exp·log) would cost it up to 2.3× its run time
+SMALL_CALL_STEPS = 2**22
+
+
+def small_call(pairs: int, steps: int) -> bool:
+    """Whether a call of ``pairs`` pairs over ``steps`` steps traces everything (``SMALL_CALL``)."""
+    return pairs <= SMALL_CALL and pairs * steps <= SMALL_CALL_STEPS
 
 
 def block_for(count: int, total: int) -> int:
