@@ -222,20 +222,25 @@ def test_field_quantiles_count_finite_not_diverged_sampled_in_any_blocks():
     assert {m.value_field for m in LOOP_QUANTILES} == set(LOOP)
 
 
+def _sweep_on_cluster(workers, spec, out):
+    """``spec`` swept to ``out`` on a LocalCluster of ``workers`` real worker processes, closed afterwards."""
+    distributed = pytest.importorskip("distributed")
+    from stabjax.sweep.run.distributed import local_cluster
+
+    cluster = local_cluster(workers)
+    try:
+        with distributed.Client(cluster) as client:
+            return quiet(sweep_to_file, spec, out, client=client)
+    finally:
+        cluster.close()
+
+
 @pytest.mark.slow  # 15 s; the sample-period axis against simulate and the Dask path stay in the default run
 def test_dask_worker_runs_the_sample_period_axis_in_other_chunks(tmp_path, sampled):
     """A real worker process, one point per chunk: the file of the in-process run, two points per chunk
     (the noise follows the state index, not the chunking)."""
-    distributed = pytest.importorskip("distributed")
-    from stabjax.sweep.run.distributed import local_cluster
-
     _, nc, _ = sampled
-    cluster = local_cluster(1)
-    try:
-        with distributed.Client(cluster) as client:
-            on_cluster = quiet(sweep_to_file, write(tmp_path, ONE_POINT_CHUNKS), tmp_path / "cluster.nc", client=client)
-    finally:
-        cluster.close()
+    on_cluster = _sweep_on_cluster(1, write(tmp_path, ONE_POINT_CHUNKS), tmp_path / "cluster.nc")
     assert on_cluster.attrs["device"].startswith("dask: 1 worker(s)")
     assert_same_but_chunking(nc, on_cluster)
 
@@ -266,17 +271,8 @@ def test_restart_from_partial_gives_the_same_file(tmp_path, sampled):
 
 @pytest.mark.slow
 def test_dask_workers_stream_the_axis_to_zarr(tmp_path, sampled):
-    distributed = pytest.importorskip("distributed")
-    from stabjax.sweep.run.distributed import local_cluster
-
     _, nc, _ = sampled
-    cluster = local_cluster(2)
-    try:
-        with distributed.Client(cluster) as client:
-            on_cluster = quiet(sweep_to_file, write(tmp_path, SAMPLED), tmp_path / "z.zarr", client=client)
-    finally:
-        cluster.close()
-    assert_same_result(nc, on_cluster)
+    assert_same_result(nc, _sweep_on_cluster(2, write(tmp_path, SAMPLED), tmp_path / "z.zarr"))
 
 
 #: a DI law held over Ts with noise, its slice refined once from 4 x 4 coarse cells
