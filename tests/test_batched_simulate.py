@@ -107,28 +107,31 @@ def test_a_gain_sweep_runs_as_one_batch_and_matches_separate_runs(rng):
 
 
 def test_a_small_call_traces_its_scalars_and_agrees_with_a_compiled_in_run(rng):
-    # at most SMALL_CALL pairs: scalars and step plan traced, one executable for the run and its re-runs
-    # (here certification at dt/2 and dt/4); above it the scalars are compiled in (sqrt, not exp·log)
+    # at most SMALL_CALL_STEPS trajectory-steps: scalars and step plan traced, one executable for the
+    # run, its re-runs (here certification at dt/2 and dt/4) and the next call with another gain value
     from stabjax.simulation import compile_count
-    from stabjax.simulation.pairs import SMALL_CALL
 
     x0 = rng.uniform(-0.1, 0.1, size=(11, 3))
     law, options = laws.unicycle(**{**UNICYCLE, "k3": 7.0}), dict(periods=2, steps_per_half_period=200, tol=1e-4)
     before = compile_count("simulate_batch")
-    small = simulate(systems.unicycle(), law, x0, certify=True, **options)
+    certified = simulate(systems.unicycle(), law, x0, certify=True, **options)
     assert compile_count("simulate_batch") - before <= 1  # 0 where an earlier test made the same program
-    assert (small.certify_level >= 0).all()  # every pair was checked: re-run at dt/2 (or finer) there
-    large = simulate(systems.unicycle(), law, np.resize(x0, (SMALL_CALL + 2, 3)), certify=True, **options)
-    assert np.array_equal(small.status, large.status[:11]) and np.isfinite(small.settling_time).sum() >= 4
+    assert (certified.certify_level >= 0).all()  # every pair was checked: re-run at dt/2 (or finer) there
+    simulate(systems.unicycle(), law.replace(k3=7.5), x0, **options)
+    assert compile_count("simulate_batch") - before <= 1
+    # the batch with every scalar traced against the same batch with them compiled in (sqrt, not exp·log)
+    compiled, traced = _batch_both_ways(law, systems.unicycle(), x0, "semi_implicit_euler", True, **options)
+    assert np.array_equal(compiled.status, traced.status) and np.isfinite(compiled.settling_time).sum() >= 4
     # exp·log instead of sqrt moves the last bits; the extrapolated time, from exits near the floor, by
     # up to 3.9e-9 relative (measured), the statuses not at all
-    np.testing.assert_allclose(small.settling_time, large.settling_time[:11], rtol=1e-7)
+    np.testing.assert_allclose(traced.settling_time, compiled.settling_time, rtol=1e-7)
     # the states at the horizon sit on the step's floor (|x3| ~ 1e-8), where the rounding grows: 2.4e-10 measured
-    np.testing.assert_allclose(small.final_state, large.final_state[:11], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(traced.final_state, compiled.final_state, rtol=0, atol=1e-9)
 
 
-def _batch_both_ways(law, system, x0, **options):
-    """The compiled batch with the plan's numbers compiled in and traced, on the same inputs."""
+def _batch_both_ways(law, system, x0, method="rk4", trace_all=False, tol=1e-3, **options):
+    """The compiled batch with the plan's numbers compiled in and traced, on the same inputs (with
+    ``trace_all``, as a small call runs it: the scalar parameters traced too)."""
     from stabjax.integrators.registry import resolve_method
     from stabjax.simulation import simulate_batch
     from stabjax.simulation.pairs import split_params
@@ -136,14 +139,18 @@ def _batch_both_ways(law, system, x0, **options):
 
     x0 = jnp.asarray(x0)
     plan, _, duration = plan_steps(law, **options)
-    params, constants, _ = split_params((system, law), (), x0.dtype)
-    params = jax.tree.map(lambda leaf: jnp.broadcast_to(leaf, (x0.shape[0],)), params)
-    stepper = resolve_method("rk4", law).for_system(system)
-    scalars = dict(horizon=jnp.asarray(float(duration)), tol=jnp.asarray(1e-3), blowup=jnp.asarray(1e6))
-    return tuple(
-        simulate_batch(params, constants, x0, plan=plan, stepper=stepper, norm="homogeneous", traced_steps=t, **scalars)
-        for t in (False, True)
-    )
+    stepper = resolve_method(method, law).for_system(system)
+    scalars = dict(horizon=jnp.asarray(float(duration)), tol=jnp.asarray(tol), blowup=jnp.asarray(1e6))
+    runs = []
+    for traced in (False, True):
+        params, constants, _ = split_params((system, law), (), x0.dtype, trace_all=traced and trace_all)
+        params = jax.tree.map(lambda leaf: jnp.broadcast_to(leaf, (x0.shape[0],)), params)
+        runs.append(
+            simulate_batch(
+                params, constants, x0, plan=plan, stepper=stepper, norm="homogeneous", traced_steps=traced, **scalars
+            )
+        )
+    return tuple(runs)
 
 
 # from 0 (slow: 10 s; the small-call test above compares traced and compiled-in runs from 0), from

@@ -10,7 +10,7 @@ import stabjax
 from stabjax import Status, laws, simulate, systems
 from stabjax.laws import UnicycleLaw
 from stabjax.simulation import compile_count, plan_steps
-from stabjax.simulation.pairs import SMALL_CALL
+from stabjax.simulation.pairs import SMALL_CALL_STEPS
 
 UNICYCLE = dict(T=2.0, nu=0.5, kappa1=-0.5, kappa2=-0.1, l=3.0, k1=10.0, k2=1.0, k3=5.0)
 
@@ -98,11 +98,11 @@ def test_sweeping_T_does_not_recompile():
         result = simulate(system, law, x0, periods=1, steps_per_half_period=50, method="rk4")
         assert np.allclose(result.dt, np.array(T) / 100)
     assert compile_count("simulate_batch") - before == 1
-    # a small call (at most SMALL_CALL pairs) traces its scalars too: a new T compiles nothing more
+    # a small call (at most SMALL_CALL_STEPS trajectory-steps) traces its scalars too: a new T compiles nothing more
     simulate(system, UnicycleLaw(**{**UNICYCLE, "T": 5.25}), x0, periods=1, steps_per_half_period=50, method="rk4")
     assert compile_count("simulate_batch") - before == 1
     # in a larger call a scalar T is compiled in as a constant: a new value compiles once, a repeated one not again
-    many = np.repeat(x0, SMALL_CALL + 1, axis=0)
+    many = np.repeat(x0, SMALL_CALL_STEPS // 100 + 1, axis=0)  # 100 steps each
     options = dict(periods=1, steps_per_half_period=50, method="rk4")
     simulate(system, UnicycleLaw(**{**UNICYCLE, "T": 5.25}), many, **options)
     compiled = compile_count("simulate_batch")

@@ -48,7 +48,7 @@ def split_params(params, shape, dtype, trace_all: bool = False) -> SplitParams:
     Unbatched (shape ()) leaves become Python numbers (rounded to ``dtype``), so that jit
     treats them as static: the laws' exponents are then known at trace time and the signed
     powers specialise (sqrt, multiplies, see ``signed_power``). With ``trace_all`` (a small call,
-    ``SMALL_CALL``) every numeric leaf is batched instead, so no value is compiled in.
+    ``SMALL_CALL_STEPS``) every numeric leaf is batched instead, so no value is compiled in.
 
     Args:
         params: the pytree ``(system, law)``.
@@ -160,21 +160,23 @@ def _round_up(value, multiple):
 MIN_BLOCK = 16
 #: each re-run block size is this many times the next smaller one (few compiled shapes per call)
 BLOCK_RATIO = 4
-#: a call of at most this many pairs traces its full run's step plan and its scalar parameters
-#: (``split_params(trace_all=True)``) and re-runs in its own shape: the run, all its re-runs (h/2,
-#: h/4, …, more periods) and later small calls with other steps, horizons, start times or gain values
-#: share one executable. A compilation (4–9 s for the unicycle on the 2-core CPU) costs more than such
-#: a call's whole run; traced exponents (exp·log, not sqrt) and the traced loop cost it well under a
-#: second, and its numbers agree with a compiled-in run's to the rounding (``tests/test_batched_simulate``)
-SMALL_CALL = 64
-#: … and of at most this many trajectory-steps: a longer small call (0.4–1 s compiled in) keeps its
-#: scalars compiled in, as traced exponents (exp·log) would cost it up to 2.3× its run time
+#: a call of at most this many trajectory-steps (pairs × steps; 0.1–0.4 s of the unicycle compiled in on
+#: the 2-core CPU) traces its full run's step plan and its scalar parameters (``split_params(trace_all=True)``):
+#: the run, its re-runs (h/2, h/4, …, more periods) and later small calls of the same shape with other
+#: steps, horizons, start times or gain values share one executable. A compilation (4–9 s for the
+#: unicycle) costs more than such a call's whole run; traced exponents (exp·log, not sqrt) cost it up to
+#: 2.3× its run time, under a second, and its numbers agree with a compiled-in run's to the rounding
+#: (``tests/test_batched_simulate``). No shipped sweep's batch is this small but the slider's (48 pairs
+#: over 64,000 steps)
 SMALL_CALL_STEPS = 2**22
+#: a small call re-runs chosen pairs in its own shape (padded) while that costs at most this many
+#: trajectory-steps (4× a small call: its dt/4 re-run), not in smaller compiled shapes
+OWN_SHAPE_STEPS = 2**24
 
 
 def small_call(pairs: int, steps: int) -> bool:
-    """Whether a call of ``pairs`` pairs over ``steps`` steps traces everything (``SMALL_CALL``)."""
-    return pairs <= SMALL_CALL and pairs * steps <= SMALL_CALL_STEPS
+    """Whether a call of ``pairs`` pairs over ``steps`` steps traces everything (``SMALL_CALL_STEPS``)."""
+    return pairs * steps <= SMALL_CALL_STEPS
 
 
 def block_for(count: int, total: int) -> int:
@@ -196,12 +198,9 @@ def run_rows(run, plan, pair_param, pair_state, rows, block):
     """The metrics of the pairs ``rows`` (indices into ``pair_param``/``pair_state``) re-run at ``plan``.
 
     The rows are padded (wrapped) to ``block`` pairs, so that re-runs of varying size compile few
-    shapes; ``run(plan, pairs=..., report=None)`` is ``simulate``'s runner. A call of at most
-    ``SMALL_CALL`` pairs re-runs in its own shape instead. Returns the metrics of ``rows`` only, as
-    numpy arrays.
+    shapes; ``run(plan, pairs=..., report=None)`` is ``simulate``'s runner (a small call's pads them
+    further, to its own shape: ``OWN_SHAPE_STEPS``). Returns the metrics of ``rows`` only, as numpy arrays.
     """
-    if pair_param.size <= SMALL_CALL:
-        block = pair_param.size  # the full run's shape (``SMALL_CALL``)
     padded = np.resize(rows, block)
     fine = run(plan, pairs=(pair_param[padded], pair_state[padded]), report=None)
     return jax.tree.map(lambda field: np.asarray(field)[: rows.size], fine)
