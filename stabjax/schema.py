@@ -201,6 +201,16 @@ _BUILTIN = (
         in_batch=True,
     ),
     Field(
+        "dwell_levels",
+        "int8",
+        "1",
+        "ladder levels a periodic law's trajectory left for good a period or more before its final "
+        "descent (a plateau it dwelt on across a switch; 0: none, or an autonomous law)",
+        fill_value=0,
+        in_batch=True,
+        stored=False,
+    ),
+    Field(
         "ultimate_bound",
         "float64",
         "1",
@@ -273,7 +283,7 @@ _BUILTIN = (
         "float64",
         "s",
         "BOUNDARY: the other candidate arrival time (the finer run of the finest pair, whose settling "
-        "period differs; NaN elsewhere)",
+        "period differs, or its time a period earlier where its plateau still moves; NaN elsewhere)",
         group="certification",
     ),
     Field(
@@ -281,8 +291,8 @@ _BUILTIN = (
         "int8",
         "1",
         "why certification failed at the finest pair: 0 certified, 1 status differs, 2 settling period flips, "
-        "3 finer time outside the coarser interval, 4 error bar wider than 10 % and the step allowance "
-        "(-1: not checked)",
+        "3 finer time outside the coarser interval, 4 error bar wider than 10 % and the step allowance, "
+        "5 plateau before the arrival moves with the step (-1: not checked)",
         group="certification",
         fill_value=-1,
     ),

@@ -10,12 +10,13 @@ from stabjax import Certification, Horizon
 from stabjax.simulation.certify import CAUSES, compare_runs
 
 
-def _runs(times, errors, statuses=0):
+def _runs(times, errors, statuses=0, dwell=0):
     times = np.asarray(times, float)
     return SimpleNamespace(
         settling_time=times,
         settling_time_error=np.broadcast_to(np.asarray(errors, float), times.shape),
         status=np.broadcast_to(np.asarray(statuses, np.int8), times.shape),
+        dwell_levels=np.broadcast_to(np.asarray(dwell, np.int8), times.shape),
     )
 
 
@@ -30,25 +31,38 @@ def test_the_pair_rule_checks_honesty_and_allows_a_few_steps():
     # 5: settled at h, not at h/2
     # 6: di_g2 at h = 0.25: 3.06 s at h and h/2 (4.10 s in truth), bars of 3.3 steps that do not shrink
     #    with the step: an extrapolation's bar, not the step's, so no allowance
-    coarse = _runs([0.20, 5.0, 5.0, 5.0, 7.0, 5.0, 3.065], [3 * h, 0.25, 0.25, 1.0, 3 * h, 3 * h, 0.81], 0)
-    fine = _runs(
-        [0.19, 5.1, 5.3, 5.0, 5.0, np.inf, 3.063], [1.5 * h, 0.1, 0.1, 1.0, 1.5 * h, np.inf, 0.79], [0] * 5 + [1, 0]
+    # 7: as 0, but the runs left different numbers of ladder levels a period before the arrival: the
+    #    plateau they dwelt on across a switch moves with the step
+    coarse = _runs(
+        [0.20, 5.0, 5.0, 5.0, 7.0, 5.0, 3.065, 5.002],
+        [3 * h, 0.25, 0.25, 1.0, 3 * h, 3 * h, 0.81, 3 * h],
+        0,
+        [0] * 7 + [2],
     )
-    steps = np.array([h] * 6 + [0.25])
+    fine = _runs(
+        [0.19, 5.1, 5.3, 5.0, 5.0, np.inf, 3.063, 5.001],
+        [1.5 * h, 0.1, 0.1, 1.0, 1.5 * h, np.inf, 0.79, 1.5 * h],
+        [0] * 5 + [1, 0, 0],
+        [0] * 7 + [4],
+    )
+    steps = np.array([h] * 6 + [0.25, h])
     compared = compare_runs(coarse, fine, steps, rtol=0.01, period=2.0)
-    np.testing.assert_array_equal(compared.agree, [True, True, False, False, False, False, False])
+    np.testing.assert_array_equal(compared.agree, [True, True, False, False, False, False, False, False])
     assert [CAUSES[c] for c in compared.cause[2:]] == [
         "time outside the coarser interval",
         "wide bar",
         "settling period flips",
         "status differs",
         "wide bar",
+        "plateau before the arrival moves with the step",
     ]
-    np.testing.assert_array_equal(compared.flips, [False, False, False, False, True, False, False])
+    np.testing.assert_array_equal(compared.flips, [False, False, False, False, True, False, False, False])
+    np.testing.assert_array_equal(compared.plateau_moves, [False] * 7 + [True])
     np.testing.assert_allclose(compared.step_error[:2], [0.03, 0.3])
     assert np.isnan(compared.step_error[5])
-    # an autonomous law has no period to flip
-    assert not compare_runs(coarse, fine, steps, rtol=0.01).flips.any()
+    # an autonomous law has no period to flip, no plateau across a switch
+    autonomous = compare_runs(coarse, fine, steps, rtol=0.01)
+    assert not autonomous.flips.any() and not autonomous.plateau_moves.any() and autonomous.agree[7]
 
 
 def test_options_validate_levels_and_max_periods():
@@ -132,6 +146,29 @@ def test_a_state_at_a_jump_of_the_settling_time_is_a_boundary_holding_both_candi
     assert result.settling_time_error[1] >= candidates[1] - candidates[0]
     for factor in (8, 16):
         assert lower <= _reference(AT_JUMP, 5, factor)[0] <= upper
+
+
+def test_a_plateau_that_moves_with_the_step_is_escalated_until_the_interval_holds_the_reference():
+    from _quiet import quiet
+
+    from benchmarks.verdict_check import paper_reference
+    from stabjax import laws, simulate, systems
+
+    # benchmarks/verdict_check.py's paper point (seed 1, 0.2-box, defaults): states 4, 12 and 58 arrive a
+    # period earlier in the reference than at h and h/2 (5.002, 5.002, 3.004 s: their phase 1 ends (x2, x3)
+    # just after T/2, and the plateau left waits a period); dt/2 certified them before. States 0, 1 arrive
+    # straight away (controls)
+    x0 = np.random.default_rng(1).uniform(-0.2, 0.2, size=(60, 3))[[4, 12, 58, 0, 1]]
+    law = laws.unicycle(**PAPER)
+    result = quiet(simulate, systems.unicycle(), law, x0, periods=4, steps_per_half_period=500, certify=True)
+    references = paper_reference(PAPER, x0, periods=4, steps_per_half_period=4000, depth=result.tol * 1e-4)
+    for reference in references:  # 8x and 16x the step
+        # the periods of arrival (3.0136, 3.0147, 1.0402, 5.0090, 5.0125 s at 8x)
+        np.testing.assert_array_equal(np.floor(reference / PAPER["T"]), [1, 1, 0, 2, 2])
+        assert np.all((result.settling_time_lower <= reference) & (reference <= result.settling_time_upper))
+    # the three were re-run beyond dt/2; the controls are certified by the first pair, with narrow bars
+    assert np.all(result.certify_level[:3] != 1) and np.all(result.certify_level[3:] == 1)
+    assert np.all(result.settling_time_error[3:] < 0.02)
 
 
 def test_a_trajectory_still_descending_at_the_horizon_is_run_on_to_max_periods():

@@ -24,6 +24,7 @@ from ._estimate import (
     STEP_ERROR,
     SettlingContext,
     classify,
+    dwell_levels,
     settling_estimate,
 )
 from ._extrapolation import ERROR_SAFETY, extrapolated_settling_time, known_exponent_settling_time
@@ -86,6 +87,7 @@ __all__ = [
     "SettlingContext",
     "Status",
     "classify",
+    "dwell_levels",
     "close_interval",
     "default_tolerance",
     "exit_times",

@@ -63,6 +63,34 @@ def tail_interval_levels(carry: SettlingCarry, usable, h, interval):
     return usable & (index == index[deepest]), index[deepest].astype(jnp.int32)
 
 
+def dwell_levels(carry: SettlingCarry, levels, h, interval, n_phases: int = 2):
+    """How many ladder levels a periodic law's trajectory left for good a period or more before the
+    phase interval of its final descent: the depth of a plateau it dwelt on across a switch.
+
+    A phase whose sub-arrival comes just after its switch (the unicycle's (x2, x3) after T/2) leaves a
+    plateau that the next period's phase clears: the levels above it are exited a period early. Where
+    the plateau is the scheme's (a sub-arrival late by O(h)), it sinks at h/2 and this count grows;
+    a residual of the true trajectory keeps it (``certify.compare_runs``).
+
+    Args:
+        carry: the trajectory's :class:`SettlingCarry`.
+        levels: the ladder, shape (LEVELS,).
+        h: the step.
+        interval: the phase interval T/2 (``None``: an autonomous law, 0 levels).
+        n_phases: phases per period.
+
+    Returns:
+        The count (int8).
+    """
+    if interval is None:
+        return jnp.zeros((), jnp.int8)
+    usable = usable_levels(carry, levels) & jnp.isfinite(exit_times(carry, levels, h))
+    _, tail_index = tail_interval_levels(carry, usable, h, interval)
+    index = jnp.floor((carry.t_above + 0.5 * h) / interval)
+    early = carry.ever_above & (index <= tail_index - n_phases) & jnp.any(usable)
+    return jnp.sum(early).astype(jnp.int8)
+
+
 class SettlingContext(eqx.Module):
     """What the settling estimate of a trajectory needs besides its carry.
 

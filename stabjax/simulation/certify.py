@@ -32,8 +32,23 @@ STEP_BAR_SHRINK = 0.75
 #: two settled runs whose times differ by more than this share of the period T arrive in different
 #: periods (the settling period flips: T(x0) jumps by T across the boundaries of the refined map)
 FLIP_SHARE = 0.25
-#: why a checked pair was not certified (``certify_cause``): the first that applies, in this order
-CAUSES = ("certified", "status differs", "settling period flips", "time outside the coarser interval", "wide bar")
+#: a periodic law's pair in which both runs arrive but left different numbers of ladder levels for good a
+#: period before the final descent (``dwell_levels``): the plateau they dwelt on across a switch moves
+#: with the step, so the step decides the period of arrival (a phase's sub-arrival O(h) late after its
+#: switch). Measured at the paper point (60 states, h = T/1000, tol 1e-8): 8 arrivals a period late in
+#: the reference, certified at h/2 before; their re-runs flip to its period at h/4 (4 states), h/8 (1),
+#: h/32 (1) or not by h/32 (1). A residual of the true trajectory keeps its plateau at h/2
+PLATEAU_MOVES = "plateau before the arrival moves with the step"
+#: why a checked pair was not certified (``certify_cause``): the first that applies, in this order (the
+#: index is the stored code: ``PLATEAU_MOVES``, added last, ranks after the period flip)
+CAUSES = (
+    "certified",
+    "status differs",
+    "settling period flips",
+    "time outside the coarser interval",
+    "wide bar",
+    PLATEAU_MOVES,
+)
 
 
 @functools.lru_cache(maxsize=8)
@@ -83,12 +98,14 @@ class PairComparison(NamedTuple):
         agree: the pair is certified by these two runs (same status; where settled, the finer
             time inside the coarser run's interval and both error estimates narrow).
         flips: both settled, in different periods of a periodic law (gap > ``FLIP_SHARE`` T).
+        plateau_moves: both settled, with different ``dwell_levels`` (``PLATEAU_MOVES``).
         step_error: ``STEP_ERROR_FACTOR`` |t(h) - t(h/2)| where both settled, else NaN.
         cause: the index in :data:`CAUSES` of why the pair did not agree (0: it did), int8.
     """
 
     agree: np.ndarray
     flips: np.ndarray
+    plateau_moves: np.ndarray
     step_error: np.ndarray
     cause: np.ndarray
 
@@ -106,7 +123,8 @@ def compare_runs(coarse, fine, h, rtol, period=None) -> PairComparison:
         A :class:`PairComparison`. Honesty: the finer time lies inside the coarser run's interval
         t(h) ± max(its error estimate, ``rtol`` t, h/2). Narrowness: both error estimates within
         ``CERTIFY_ERROR_RTOL`` of the time, or within ``ALLOWANCE_STEPS`` coarse steps and shrinking
-        with the step (the finer at most ``STEP_BAR_SHRINK`` of the coarser). Agreement in
+        with the step (the finer at most ``STEP_BAR_SHRINK`` of the coarser). A periodic law's pair
+        whose plateau before the arrival moves with the step (``PLATEAU_MOVES``) does not agree. Agreement in
         time alone would not do: where the ladder could not extrapolate (error estimate as large as
         the tail) both runs report nearly the same exit time, and the shared bias goes unseen (di_g2
         at h = 0.25: 3.06 s at h and h/2, 4.10 s in truth, error estimate 0.81 s).
@@ -125,11 +143,13 @@ def compare_runs(coarse, fine, h, rtol, period=None) -> PairComparison:
         narrow = (coarse_error <= relative_bar) & (fine_error <= relative_bar)
         step_bar = (coarse_error <= ALLOWANCE_STEPS * h) & (fine_error <= STEP_BAR_SHRINK * coarse_error)
         narrow |= step_bar & (fine_error <= ALLOWANCE_STEPS * h)
-    agree = same_status & np.where(both_settled, honest & narrow, True)
     if period is None:
-        flips = np.zeros(agree.shape, bool)
+        flips = plateau_moves = np.zeros(coarse_time.shape, bool)
     else:
         flips = both_settled & (gap > FLIP_SHARE * np.asarray(period, dtype=float))
+        plateau_moves = both_settled & (np.asarray(coarse.dwell_levels) != np.asarray(fine.dwell_levels))
+    agree = same_status & np.where(both_settled, honest & narrow & ~plateau_moves, True)
     step_error = np.where(both_settled, STEP_ERROR_FACTOR * np.where(both_settled, gap, 0.0), np.nan)
-    cause = np.select([agree, ~same_status, flips, ~honest], [0, 1, 2, 3], default=4).astype(np.int8)
-    return PairComparison(agree, flips, step_error, cause)
+    moves = CAUSES.index(PLATEAU_MOVES)
+    cause = np.select([agree, ~same_status, flips, plateau_moves, ~honest], [0, 1, 2, moves, 3], default=4)
+    return PairComparison(agree, flips, plateau_moves, step_error, cause.astype(np.int8))

@@ -344,9 +344,7 @@ def simulate(
     if certification is not None:
         # where the step was refined, the error bar covers the step as well as the ladder
         step_error = shaped(outcome.step_error)
-        settling_time_error = np.where(
-            np.isfinite(step_error), np.fmax(settling_time_error, step_error), settling_time_error
-        )
+        settling_time_error = np.fmax(settling_time_error, np.where(np.isfinite(step_error), step_error, np.nan))
 
     status = shaped(metrics.status)
     floor_ratio = final_norm_ratio = np.full(result_shape, np.nan)
@@ -394,6 +392,7 @@ def simulate(
         floor=shaped(metrics.floor),
         reexcited=np.where(held, 0, shaped(metrics.reexcited)).astype(np.int8),
         tail_spans_switch=np.where(held, 0, shaped(metrics.tail_spans_switch)).astype(np.int8),
+        dwell_levels=shaped(metrics.dwell_levels),
         **{name: shaped(getattr(metrics, name)) for name in LOOP_FIELDS},
         certified=certified,
         settling_time_refined=refined_time,

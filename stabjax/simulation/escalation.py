@@ -7,7 +7,9 @@ settling time, status and other metrics then come from the coarser run of the la
 compared in (level 1: the run at dt itself), with that pair's step error in its bar, and the refined
 fields from the finer one. A pair whose last two runs both settle, in different periods of a
 periodic law, lies within the step's resolution of a jump of the settling-time function T(x0): it
-becomes ``Status.BOUNDARY``, with both candidate times and an interval that holds them.
+becomes ``Status.BOUNDARY``, with both candidate times and an interval that holds them. So does a pair
+whose plateau before the arrival still moves with the step at the finest level
+(``certify.PLATEAU_MOVES``), its other candidate a period earlier.
 
 The run at dt/2 is the discriminating run's too (``discriminate``): the pairs not checked whose
 verdict needs dt/2 (``half_step_rows``) ride in the same call, so that no pair runs twice at dt/2.
@@ -21,7 +23,7 @@ import jax
 import numpy as np
 
 from ..settling import Status
-from .certify import certification_states, compare_runs
+from .certify import ALLOWANCE_STEPS, certification_states, compare_runs
 from .pairs import MIN_BLOCK, block_for, run_rows
 
 
@@ -148,11 +150,12 @@ def certify_pairs(
             step_error[pending] = compared.step_error
             if level == certification.levels:
                 both = (np.asarray(coarse.status) == Status.SETTLED) & (np.asarray(fine.status) == Status.SETTLED)
-                flips = ~compared.agree & compared.flips & both
-                _mark_boundary(
-                    metrics, pending[flips], _take(coarse, flips), _take(fine, flips), alternative, lower, upper
-                )
-                step_error[pending[flips]] = np.nan  # the bar is the interval, set by _mark_boundary
+                flips = ~compared.agree & (compared.flips | compared.plateau_moves) & both  # only if periodic
+                if flips.any():
+                    other = _other_candidate(_take(fine, flips), compared.flips[flips], period[pending][flips])
+                    boundary = (pending[flips], _take(coarse, flips), other, h[flips])
+                    _mark_boundary(metrics, *boundary, alternative, lower, upper)
+                    step_error[pending[flips]] = np.nan  # the bar is the interval, set by _mark_boundary
             # escalate where the question is an arrival's: a pair in which neither run arrives agrees on
             # membership, and its finer runs would cost 2**level the steps (the slider's 19 of 96 checked)
             arrives = (np.asarray(coarse.status) == Status.SETTLED) | (np.asarray(fine.status) == Status.SETTLED)
@@ -174,12 +177,28 @@ def certify_pairs(
     )
 
 
-def _mark_boundary(metrics, rows, coarse, fine, alternative, lower, upper):
-    """BOUNDARY: both candidates kept, the interval [min candidate - its bar, max candidate + its bar]."""
+def _other_candidate(fine, flipped, period):
+    """The other candidate of a BOUNDARY pair: the finer run where the settling period flipped; where the
+    plateau before the arrival still moves (``certify.PLATEAU_MOVES``), the finer run's time a period
+    earlier, when the plateau would have been cleared."""
+    earlier = np.asarray(fine.settling_time) - np.where(flipped, 0.0, period)
+    return fine._replace(settling_time=earlier)
+
+
+def _mark_boundary(metrics, rows, coarse, fine, h, alternative, lower, upper):
+    """BOUNDARY: both candidates kept, the interval [min candidate - its bar, max candidate + its bar].
+
+    Each candidate's bar is at least ``ALLOWANCE_STEPS`` of its run's steps (``h``, ``h/2``): no finer run
+    agrees with it, so it has no step error of its own (the paper point's state 4 at h = T/8000: 3.0144 s
+    with a 3 h bar, 3.01364 s in the reference, 3.04 h away).
+    """
     if rows.size == 0:
         return
     times = np.stack([coarse.settling_time, fine.settling_time])
-    errors = np.stack([coarse.settling_time_error, fine.settling_time_error])
+    allowance = ALLOWANCE_STEPS * np.asarray(h, dtype=float)
+    errors = np.stack(
+        [np.fmax(coarse.settling_time_error, allowance), np.fmax(fine.settling_time_error, allowance / 2)]
+    )
     low = np.min(times - errors, axis=0)
     high = np.max(times + errors, axis=0)
     metrics.status[rows] = Status.BOUNDARY

@@ -241,5 +241,10 @@ def perturbed_metrics(metrics):
     never = jnp.full_like(metrics.settling_time, jnp.inf)
     zero = jnp.zeros_like(metrics.reexcited)
     return metrics._replace(
-        status=status, settling_time=never, settling_time_error=never, reexcited=zero, tail_spans_switch=zero
+        status=status,
+        settling_time=never,
+        settling_time_error=never,
+        reexcited=zero,
+        tail_spans_switch=zero,
+        dwell_levels=zero,
     )

@@ -168,6 +168,9 @@ def metrics_from_carry(
         floor=full.window_second,
         reexcited=(converged & reexcited).astype(jnp.int8),
         tail_spans_switch=(converged & spans_switch).astype(jnp.int8),
+        dwell_levels=jnp.where(
+            converged, settling.dwell_levels(carry, levels, step, context.interval, context.n_phases), 0
+        ).astype(jnp.int8),
         **{name: jnp.full_like(final_size, jnp.nan) for name in LOOP_FIELDS},
     )
 

@@ -128,8 +128,10 @@ SimulationResult = dataclasses.make_dataclass(
     the final descent of the first settling (``simulation.metrics``); ``settling_time_at_tol``
     the time after which the trajectory stays within tol until t1; ``reexcited`` (int8) marks
     trajectories that left the tol ball after their first settling, ``tail_spans_switch``
-    (int8) those whose tail could not be extrapolated within one phase interval. Constructed
-    with keyword arguments only.
+    (int8) those whose tail could not be extrapolated within one phase interval, ``dwell_levels``
+    (int8, not stored in sweeps) how many ladder levels a periodic law's trajectory left a period or
+    more before its final descent (certification compares it at h and h/2). Constructed with keyword
+    arguments only.
     """
     },
 )
