@@ -205,7 +205,7 @@ _BUILTIN = (
         "int8",
         "1",
         "ladder levels a periodic law's trajectory left for good a period or more before its final "
-        "descent (a plateau it dwelt on across a switch; 0: none, or an autonomous law)",
+        "descent (a plateau it dwelt on across a switch; 0: none, not arrived, or an autonomous law)",
         fill_value=0,
         in_batch=True,
         stored=False,

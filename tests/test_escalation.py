@@ -31,24 +31,25 @@ def test_the_pair_rule_checks_honesty_and_allows_a_few_steps():
     # 5: settled at h, not at h/2
     # 6: di_g2 at h = 0.25: 3.06 s at h and h/2 (4.10 s in truth), bars of 3.3 steps that do not shrink
     #    with the step: an extrapolation's bar, not the step's, so no allowance
-    # 7: as 0, but the runs left different numbers of ladder levels a period before the arrival: the
-    #    plateau they dwelt on across a switch moves with the step
+    # 7: as 0, but the finer run left more ladder levels a period before the arrival: the plateau
+    #    they dwelt on across a switch sinks with the step
+    # 8: as 7 with the counts the other way (the finer run lost its plateau): not the case, agrees
     coarse = _runs(
-        [0.20, 5.0, 5.0, 5.0, 7.0, 5.0, 3.065, 5.002],
-        [3 * h, 0.25, 0.25, 1.0, 3 * h, 3 * h, 0.81, 3 * h],
+        [0.20, 5.0, 5.0, 5.0, 7.0, 5.0, 3.065, 5.002, 5.002],
+        [3 * h, 0.25, 0.25, 1.0, 3 * h, 3 * h, 0.81, 3 * h, 3 * h],
         0,
-        [0] * 7 + [2],
+        [0] * 7 + [2, 4],
     )
     fine = _runs(
-        [0.19, 5.1, 5.3, 5.0, 5.0, np.inf, 3.063, 5.001],
-        [1.5 * h, 0.1, 0.1, 1.0, 1.5 * h, np.inf, 0.79, 1.5 * h],
-        [0] * 5 + [1, 0, 0],
-        [0] * 7 + [4],
+        [0.19, 5.1, 5.3, 5.0, 5.0, np.inf, 3.063, 5.001, 5.001],
+        [1.5 * h, 0.1, 0.1, 1.0, 1.5 * h, np.inf, 0.79, 1.5 * h, 1.5 * h],
+        [0] * 5 + [1, 0, 0, 0],
+        [0] * 7 + [4, 2],
     )
-    steps = np.array([h] * 6 + [0.25, h])
+    steps = np.array([h] * 6 + [0.25, h, h])
     compared = compare_runs(coarse, fine, steps, rtol=0.01, period=2.0)
-    np.testing.assert_array_equal(compared.agree, [True, True, False, False, False, False, False, False])
-    assert [CAUSES[c] for c in compared.cause[2:]] == [
+    np.testing.assert_array_equal(compared.agree, [True, True, False, False, False, False, False, False, True])
+    assert [CAUSES[c] for c in compared.cause[2:-1]] == [
         "time outside the coarser interval",
         "wide bar",
         "settling period flips",
@@ -56,8 +57,8 @@ def test_the_pair_rule_checks_honesty_and_allows_a_few_steps():
         "wide bar",
         "plateau before the arrival moves with the step",
     ]
-    np.testing.assert_array_equal(compared.flips, [False, False, False, False, True, False, False, False])
-    np.testing.assert_array_equal(compared.plateau_moves, [False] * 7 + [True])
+    np.testing.assert_array_equal(compared.flips, [False, False, False, False, True, False, False, False, False])
+    np.testing.assert_array_equal(compared.plateau_moves, [False] * 7 + [True, False])
     np.testing.assert_allclose(compared.step_error[:2], [0.03, 0.3])
     assert np.isnan(compared.step_error[5])
     # an autonomous law has no period to flip, no plateau across a switch

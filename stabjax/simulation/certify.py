@@ -32,7 +32,7 @@ STEP_BAR_SHRINK = 0.75
 #: two settled runs whose times differ by more than this share of the period T arrive in different
 #: periods (the settling period flips: T(x0) jumps by T across the boundaries of the refined map)
 FLIP_SHARE = 0.25
-#: a periodic law's pair in which both runs arrive but left different numbers of ladder levels for good a
+#: a periodic law's pair in which both runs arrive and the finer left more ladder levels for good a
 #: period before the final descent (``dwell_levels``): the plateau they dwelt on across a switch moves
 #: with the step, so the step decides the period of arrival (a phase's sub-arrival O(h) late after its
 #: switch). Measured at the paper point (60 states, h = T/1000, tol 1e-8): 8 arrivals a period late in
@@ -98,7 +98,7 @@ class PairComparison(NamedTuple):
         agree: the pair is certified by these two runs (same status; where settled, the finer
             time inside the coarser run's interval and both error estimates narrow).
         flips: both settled, in different periods of a periodic law (gap > ``FLIP_SHARE`` T).
-        plateau_moves: both settled, with different ``dwell_levels`` (``PLATEAU_MOVES``).
+        plateau_moves: both settled, the finer run with more ``dwell_levels`` (``PLATEAU_MOVES``).
         step_error: ``STEP_ERROR_FACTOR`` |t(h) - t(h/2)| where both settled, else NaN.
         cause: the index in :data:`CAUSES` of why the pair did not agree (0: it did), int8.
     """
@@ -114,7 +114,8 @@ def compare_runs(coarse, fine, h, rtol, period=None) -> PairComparison:
     """Compare the metrics of the same pairs at step ``h`` (``coarse``) and ``h/2`` (``fine``).
 
     Args:
-        coarse, fine: metrics (``settling_time``, ``settling_time_error``, ``status``), arrays per pair.
+        coarse, fine: metrics (``settling_time``, ``settling_time_error``, ``status``, and ``dwell_levels``
+            where ``period`` is given), arrays per pair.
         h: the coarse step, per pair or a float.
         rtol: the relative agreement the certification asks for.
         period: the law's period T per pair (or a float), None for an autonomous law.
@@ -147,7 +148,9 @@ def compare_runs(coarse, fine, h, rtol, period=None) -> PairComparison:
         flips = plateau_moves = np.zeros(coarse_time.shape, bool)
     else:
         flips = both_settled & (gap > FLIP_SHARE * np.asarray(period, dtype=float))
-        plateau_moves = both_settled & (np.asarray(coarse.dwell_levels) != np.asarray(fine.dwell_levels))
+        # the plateau sinks at h/2: more levels left a period early (fewer: the finer run lost its usable
+        # levels or its plateau, not the case of a late sub-arrival)
+        plateau_moves = both_settled & (np.asarray(fine.dwell_levels) > np.asarray(coarse.dwell_levels))
     agree = same_status & np.where(both_settled, honest & narrow & ~plateau_moves, True)
     step_error = np.where(both_settled, STEP_ERROR_FACTOR * np.where(both_settled, gap, 0.0), np.nan)
     moves = CAUSES.index(PLATEAU_MOVES)

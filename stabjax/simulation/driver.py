@@ -392,7 +392,7 @@ def simulate(
         floor=shaped(metrics.floor),
         reexcited=np.where(held, 0, shaped(metrics.reexcited)).astype(np.int8),
         tail_spans_switch=np.where(held, 0, shaped(metrics.tail_spans_switch)).astype(np.int8),
-        dwell_levels=shaped(metrics.dwell_levels),
+        dwell_levels=np.where(held, 0, shaped(metrics.dwell_levels)).astype(np.int8),
         **{name: shaped(getattr(metrics, name)) for name in LOOP_FIELDS},
         certified=certified,
         settling_time_refined=refined_time,

@@ -150,12 +150,14 @@ def certify_pairs(
             step_error[pending] = compared.step_error
             if level == certification.levels:
                 both = (np.asarray(coarse.status) == Status.SETTLED) & (np.asarray(fine.status) == Status.SETTLED)
-                flips = ~compared.agree & (compared.flips | compared.plateau_moves) & both  # only if periodic
-                if flips.any():
-                    other = _other_candidate(_take(fine, flips), compared.flips[flips], period[pending][flips])
-                    boundary = (pending[flips], _take(coarse, flips), other, h[flips])
-                    _mark_boundary(metrics, *boundary, alternative, lower, upper)
-                    step_error[pending[flips]] = np.nan  # the bar is the interval, set by _mark_boundary
+                unresolved = ~compared.agree & (compared.flips | compared.plateau_moves) & both  # only if periodic
+                if unresolved.any():
+                    rows = pending[unresolved]
+                    other = _other_candidate(_take(fine, unresolved), compared.flips[unresolved], period[rows])
+                    _mark_boundary(
+                        metrics, rows, _take(coarse, unresolved), other, h[unresolved], alternative, lower, upper
+                    )
+                    step_error[rows] = np.nan  # the bar is the interval, set by _mark_boundary
             # escalate where the question is an arrival's: a pair in which neither run arrives agrees on
             # membership, and its finer runs would cost 2**level the steps (the slider's 19 of 96 checked)
             arrives = (np.asarray(coarse.status) == Status.SETTLED) | (np.asarray(fine.status) == Status.SETTLED)
@@ -178,11 +180,20 @@ def certify_pairs(
 
 
 def _other_candidate(fine, flipped, period):
-    """The other candidate of a BOUNDARY pair: the finer run where the settling period flipped; where the
-    plateau before the arrival still moves (``certify.PLATEAU_MOVES``), the finer run's time a period
-    earlier, when the plateau would have been cleared."""
-    earlier = np.asarray(fine.settling_time) - np.where(flipped, 0.0, period)
-    return fine._replace(settling_time=earlier)
+    """The other candidate of BOUNDARY pairs.
+
+    Args:
+        fine: the finer run's metrics of those pairs.
+        flipped: bool per pair: the settling period flipped (else the plateau still moves,
+            ``certify.PLATEAU_MOVES``).
+        period: the law's period T per pair.
+
+    Returns:
+        ``fine`` with its times replaced: the finer run's own where the period flipped; a period earlier,
+        when the plateau would have been cleared, where it still moves (not before the start, 0).
+    """
+    earlier = np.maximum(np.asarray(fine.settling_time) - np.where(flipped, 0.0, period), 0.0)
+    return fine._replace(settling_time=np.where(flipped, fine.settling_time, earlier))
 
 
 def _mark_boundary(metrics, rows, coarse, fine, h, alternative, lower, upper):
