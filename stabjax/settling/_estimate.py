@@ -63,6 +63,11 @@ def tail_interval_levels(carry: SettlingCarry, usable, h, interval):
     return usable & (index == index[deepest]), index[deepest].astype(jnp.int32)
 
 
+def final_descent_levels(carry: SettlingCarry, levels, times, h, interval):
+    """:func:`tail_interval_levels` of the usable levels whose exit ``times`` are finite: (levels, index)."""
+    return tail_interval_levels(carry, usable_levels(carry, levels) & jnp.isfinite(times), h, interval)
+
+
 def dwell_levels(carry: SettlingCarry, levels, h, interval, n_phases: int = 2):
     """How many ladder levels a periodic law's trajectory left for good a period or more before the
     phase interval of its final descent: the depth of a plateau it dwelt on across a switch.
@@ -84,8 +89,7 @@ def dwell_levels(carry: SettlingCarry, levels, h, interval, n_phases: int = 2):
     """
     if interval is None:
         return jnp.zeros((), jnp.int8)
-    usable = usable_levels(carry, levels) & jnp.isfinite(exit_times(carry, levels, h))
-    _, tail_index = tail_interval_levels(carry, usable, h, interval)
+    usable, tail_index = final_descent_levels(carry, levels, exit_times(carry, levels, h), h, interval)
     index = jnp.floor((carry.t_above + 0.5 * h) / interval)
     early = carry.ever_above & (index <= tail_index - n_phases) & jnp.any(usable)
     return jnp.sum(early).astype(jnp.int8)
@@ -156,7 +160,7 @@ def settling_estimate(carry: SettlingCarry, context: SettlingContext, passes: in
     tail_exponent = context.tail_exponent
     times = exit_times(carry, levels, h)
     time_at_tol = times[TOL_INDEX]
-    usable, tail_index = tail_interval_levels(carry, usable_levels(carry, levels) & jnp.isfinite(times), h, interval)
+    usable, tail_index = final_descent_levels(carry, levels, times, h, interval)
     for _ in range(passes - 1):
         times = exit_times(carry, levels, h, decay_exponent(times, usable, GAP_STEPS * h))
     # the state reaches the origin only after leaving every ball for good: the exit time at tol

@@ -192,8 +192,8 @@ def _other_candidate(fine, flipped, period):
         ``fine`` with its times replaced: the finer run's own where the period flipped; a period earlier,
         when the plateau would have been cleared, where it still moves (not before the start, 0).
     """
-    earlier = np.maximum(np.asarray(fine.settling_time) - np.where(flipped, 0.0, period), 0.0)
-    return fine._replace(settling_time=np.where(flipped, fine.settling_time, earlier))
+    time = np.asarray(fine.settling_time)
+    return fine._replace(settling_time=np.where(flipped, time, np.maximum(time - period, 0.0)))
 
 
 def _mark_boundary(metrics, rows, coarse, fine, h, alternative, lower, upper):
