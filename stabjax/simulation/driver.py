@@ -28,7 +28,7 @@ from .discriminate import discriminate, held_in_certification, undecided_rows
 from .escalation import arrival_interval, certify_pairs
 from .implemented import loop_config, loop_inputs
 from .metrics import LOOP_FIELDS
-from .pairs import OWN_SHAPE_STEPS, flatten_params, run_pairs, small_call, split_params
+from .pairs import OWN_SHAPE_WASTE, flatten_params, run_pairs, small_call, split_params
 from .pairs import batch_shape as parameter_batch_shape
 from .plan import plan_steps
 from .reference_batch import reference_batch
@@ -267,10 +267,10 @@ def simulate(
 
     def run(plan_, pairs=None, report=progress):
         # the full run compiles its step in (fastest); re-runs (h/2, h/4, …, more periods) trace it, to share
-        # one executable, as a small call's full run does, in its own shape while cheap (``OWN_SHAPE_STEPS``)
+        # one executable, as a small call's full run does, in its own shape while padding is cheap (``OWN_SHAPE_WASTE``)
         traced = pairs is not None or small
         pairs = (pair_param, pair_state) if pairs is None else pairs
-        if small and pair_param.size * plan_.total_steps <= OWN_SHAPE_STEPS:
+        if small and (pair_param.size - pairs[0].size) * plan_.total_steps <= OWN_SHAPE_WASTE:
             pairs = tuple(np.resize(p, pair_param.size) for p in pairs)
         if stepper.fixed_step and loop is not None:
             loop_ = loop.refined(plan_.steps_per_phase // plan.steps_per_phase)

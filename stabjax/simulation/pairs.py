@@ -166,12 +166,14 @@ BLOCK_RATIO = 4
 #: steps, horizons, start times or gain values share one executable. A compilation (4–9 s for the
 #: unicycle) costs more than such a call's whole run; traced exponents (exp·log, not sqrt) cost it up to
 #: 2.3× its run time, under a second, and its numbers agree with a compiled-in run's to the rounding
-#: (``tests/test_batched_simulate``). No shipped sweep's batch is this small but the slider's (48 pairs
-#: over 64,000 steps)
+#: (``tests/test_batched_simulate``). Small shipped batches: the slider's (48 pairs over 64,000
+#: steps) and unicycle_gains' sampling batches (256 over 4,000)
 SMALL_CALL_STEPS = 2**22
-#: a small call re-runs chosen pairs in its own shape (padded) while that costs at most this many
-#: trajectory-steps (4× a small call: its dt/4 re-run), not in smaller compiled shapes
-OWN_SHAPE_STEPS = 2**24
+#: a small call re-runs chosen pairs in its own shape (padded, its executable) while the padding wastes at
+#: most this many trajectory-steps (about half a second of the unicycle on the 2-core CPU, a tenth of a
+#: compilation), else in a smaller compiled shape (``block_for``). The waste, not the call's size: a gains
+#: cell's 256 pairs re-running 16 at dt/8 padded to 256 cost 74 M trajectory-steps, 15 of its 56 s
+OWN_SHAPE_WASTE = 2**21
 
 
 def small_call(pairs: int, steps: int) -> bool:
@@ -199,7 +201,7 @@ def run_rows(run, plan, pair_param, pair_state, rows, block):
 
     The rows are padded (wrapped) to ``block`` pairs, so that re-runs of varying size compile few
     shapes; ``run(plan, pairs=..., report=None)`` is ``simulate``'s runner (a small call's pads them
-    further, to its own shape: ``OWN_SHAPE_STEPS``). Returns the metrics of ``rows`` only, as numpy arrays.
+    further, to its own shape: ``OWN_SHAPE_WASTE``). Returns the metrics of ``rows`` only, as numpy arrays.
     """
     padded = np.resize(rows, block)
     fine = run(plan, pairs=(pair_param[padded], pair_state[padded]), report=None)
