@@ -10,7 +10,8 @@ on the same machine under the same load: the old source is checked out into a ``
 (``--old-tree``, made once), and each (spec, variant) is run once per round with old and new
 alternating and the order swapped every round, each as a fresh process (``stabjax sweep`` in
 effect: JAX start-up, compilation, the sweep and its file), so that neither side has the other's
-compiled functions or a warmer machine. Every run gets the same spec text, written to a temporary
+compiled functions or a warmer machine. Each side runs the spec as its own tree ships it (the same
+text but for keys added since, such as unicycle_paper's ``certify_levels``), written to a temporary
 file; the reduced variants keep each spec's structure (axes, step, horizon, certification rule) with
 fewer initial states or refinement levels (``REDUCED``). Wall time is what the issue names; the
 process CPU time (user + system of the child) is printed beside it because on a shared machine it
@@ -72,8 +73,10 @@ def override(text: str, section: str, key: str, value) -> str:
     return text[: header.end()] + body + text[stop:]
 
 
-def spec_text(name: str, full: bool) -> str:
-    text = (ROOT / "sweeps" / f"{name}.toml").read_text()
+def spec_text(name: str, full: bool, tree: Path = ROOT) -> str:
+    """The spec ``name`` as ``tree`` ships it (each side runs its own: the new one may carry keys, such as
+    ``certify_levels``, that the old code refuses), reduced unless ``full``."""
+    text = (tree / "sweeps" / f"{name}.toml").read_text()
     if not full:
         for (section, key), value in REDUCED[name].items():
             text = override(text, section, key, value)
@@ -177,10 +180,11 @@ def main(argv=None) -> None:
         work = Path(work)
         for number in range(args.rounds):
             for index, name in enumerate(args.only):
-                spec = work / f"{name}.toml"
-                spec.write_text(spec_text(name, args.full))
                 order = ("old", "new") if (number + index) % 2 == 0 else ("new", "old")
                 for side in order:
+                    spec = work / side / f"{name}.toml"
+                    spec.parent.mkdir(exist_ok=True)
+                    spec.write_text(spec_text(name, args.full, trees[side]))
                     result = run_once(trees[side], spec, work / f"{name}_{side}.nc")
                     rows.setdefault(name, {"old": [], "new": []})[side].append(result)
                     print(

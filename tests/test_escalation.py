@@ -226,13 +226,16 @@ def test_spec_keys_reach_the_options_and_the_check_counts_the_reruns(tmp_path):
     assert spec.integration.certification.levels == 3 and spec.integration.horizon.max_periods == 2
     one, three = (estimate(plan_sweep(s), streaming=False, calibrate=False) for s in (plain, spec))
     # per chunk of P pairs at 100 steps (1 period of 2 x 50): the run, its dt/2 re-run, then the
-    # escalated share at dt/4 and dt/8 (padded to at least 16 pairs), and the continued pairs' 200 steps
+    # escalated share at dt/4 and dt/8 and the continued pairs' 200 steps, each padded as simulate pads a
+    # re-run: to the call's P pairs, P/4 or P/16 (multiples of 16), whichever is the smallest that holds it
     chunks, pairs = one.chunks, one.trajectories // one.chunks
     assert one.trajectory_steps == chunks * pairs * (100 + 200)
+    assert pairs == 300  # below a re-run chunk (512): no whole-chunk padding here
 
     def rerun(expected):
         size = int(np.ceil(expected))
-        return min(pairs, max(1 << (size - 1).bit_length(), 16))
+        fits = [b for b in (pairs, -(-pairs // 64) * 16, -(-pairs // 256) * 16, 16) if b >= size]
+        return min(fits)
 
     escalation = rerun(ESCALATED_SHARE * pairs) * 400 + rerun(ESCALATED_SHARE**2 * pairs) * 800
     assert three.trajectory_steps == one.trajectory_steps + chunks * (escalation + rerun(CONTINUED_SHARE * pairs) * 200)

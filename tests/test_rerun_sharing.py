@@ -6,25 +6,30 @@ import numpy as np
 import pytest
 
 from stabjax import Certification, Status, laws, systems
+from stabjax.options import DEFAULT_CHUNK_SIZE
 from stabjax.simulation import driver
-from stabjax.simulation.pairs import MIN_BLOCK, block_for
+from stabjax.simulation.pairs import MIN_BLOCK, block_for, rerun_chunk
 
 GAINS = dict(T=2.0, nu=0.5, kappa1=-0.5, l=4.0, k1=10.0, k2=5.0, k3=1200.0)
 RUN = dict(periods=1, steps_per_half_period=2000, method="semi_implicit_euler", tol=1e-4)
 
 
-@pytest.mark.parametrize("total", [6, 20, 256, 4096])
+@pytest.mark.parametrize("total", [6, 20, 256, 2700, 4096])
 def test_rerun_blocks_hold_the_rows_in_few_shapes_of_whole_vectors(total):
     blocks = {count: block_for(count, total) for count in range(1, total + 1)}
+    chunk = rerun_chunk(DEFAULT_CHUNK_SIZE)
     assert all(block >= count for count, block in blocks.items())
-    # at most four times the rows needed (or the smallest block), never more than the call's pairs
+    # at most four times the rows needed (or the smallest block); beyond a chunk, whole chunks
     assert all(block <= max(4 * count, MIN_BLOCK) or block == total for count, block in blocks.items())
-    assert max(blocks.values()) == total
-    shapes = sorted(set(blocks.values()))
-    assert len(shapes) <= 1 + max(0, int(np.ceil(np.log(total / MIN_BLOCK) / np.log(4))))
+    assert all(block - count < chunk for count, block in blocks.items() if count > chunk)
+    assert all(block % chunk == 0 for count, block in blocks.items() if count > chunk)
+    # the compiled shapes: a chunk and its quarters (blocks of more rows run a chunk at a time)
+    shapes = sorted({min(block, chunk) for block in blocks.values()})
+    assert len(shapes) <= 1 + max(0, int(np.ceil(np.log(min(total, chunk) / MIN_BLOCK) / np.log(4))))
     # below the call's size every block is whole vectors on each of two devices
     assert all(block % MIN_BLOCK == 0 for block in shapes if block < total)
     assert (block_for(1, 256), block_for(17, 256), block_for(65, 256)) == (16, 64, 256)
+    assert (block_for(129, 2700), block_for(513, 2700), block_for(2700, 2700)) == (512, 1024, 3072)
 
 
 @pytest.fixture(scope="module")

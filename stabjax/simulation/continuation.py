@@ -18,8 +18,7 @@ import jax
 import numpy as np
 
 from ..settling import Status
-from .escalation import MIN_BLOCK
-from .pairs import run_rows
+from .pairs import block_for, run_rows
 
 #: a trajectory not settled at the horizon is continued when its final norm is within this many tol
 NEAR_TOL = 10.0
@@ -65,8 +64,7 @@ def continue_descending(run, plan, metrics, max_periods, tol, pair_param, pair_s
     rows = np.flatnonzero(still_descending(metrics, tol))
     if rows.size == 0:
         return metrics, everyone
-    block = min(max(pair_param.size, rows.size), max(1 << (rows.size - 1).bit_length(), MIN_BLOCK))
-    continued = run_rows(run, longer, pair_param, pair_state, rows, block)
+    continued = run_rows(run, longer, pair_param, pair_state, rows, block_for(rows.size, pair_param.size))
     metrics = jax.tree.map(lambda field: np.array(field), metrics)
     for name, field in zip(metrics._fields, continued, strict=True):
         getattr(metrics, name)[rows] = field

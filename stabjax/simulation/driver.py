@@ -28,7 +28,7 @@ from .discriminate import discriminate, held_in_certification, undecided_rows
 from .escalation import arrival_interval, certify_pairs
 from .implemented import loop_config, loop_inputs
 from .metrics import LOOP_FIELDS
-from .pairs import OWN_SHAPE_WASTE, flatten_params, run_pairs, small_call, split_params
+from .pairs import OWN_SHAPE_WASTE, flatten_params, rerun_chunk, run_pairs, small_call, split_params
 from .pairs import batch_shape as parameter_batch_shape
 from .plan import plan_steps
 from .reference_batch import reference_batch
@@ -269,9 +269,10 @@ def simulate(
         # the full run compiles its step in (fastest); re-runs (h/2, h/4, …, more periods) trace it, to share
         # one executable, as a small call's full run does, in its own shape while padding is cheap (``OWN_SHAPE_WASTE``)
         traced = pairs is not None or small
+        chunk = chunk_size if pairs is None else rerun_chunk(chunk_size)
         pairs = (pair_param, pair_state) if pairs is None else pairs
         if small and (pair_param.size - pairs[0].size) * plan_.total_steps <= OWN_SHAPE_WASTE:
-            pairs = tuple(np.resize(p, pair_param.size) for p in pairs)
+            pairs, chunk = tuple(np.resize(p, pair_param.size) for p in pairs), chunk_size
         if stepper.fixed_step and loop is not None:
             loop_ = loop.refined(plan_.steps_per_phase // plan.steps_per_phase)
 
@@ -289,7 +290,7 @@ def simulate(
                     **scalars,
                 )
 
-            return run_pairs(chunk_fn, params_flat, x0_device, pairs[0], pairs[1], chunk_size, report, state_index)
+            return run_pairs(chunk_fn, params_flat, x0_device, pairs[0], pairs[1], chunk, report, state_index)
         if stepper.fixed_step:
 
             def chunk_fn(p, x):
@@ -301,7 +302,7 @@ def simulate(
             def chunk_fn(p, x):
                 return reference_batch(p, x, plan=plan_, reference=stepper, norm=norm, **scalars)
 
-        return run_pairs(chunk_fn, params_flat, x0_device, pairs[0], pairs[1], chunk_size, report)
+        return run_pairs(chunk_fn, params_flat, x0_device, pairs[0], pairs[1], chunk, report)
 
     if horizon.max_periods is not None and not plan.periodic:
         raise ValueError(f"max_periods = {horizon.max_periods:g}: {law.name} is autonomous (no period to run on)")

@@ -24,7 +24,7 @@ import numpy as np
 
 from ..settling import Status
 from .certify import ALLOWANCE_STEPS, certification_states, compare_runs
-from .pairs import MIN_BLOCK, block_for, run_rows
+from .pairs import block_for, run_rows
 
 
 class Certified(NamedTuple):
@@ -65,15 +65,6 @@ def _per_pair(values, pair_param, n_points):
     if values.ndim == 0:
         return np.full(pair_param.shape, float(values))
     return np.broadcast_to(values.reshape(-1), (n_points,))[pair_param]
-
-
-def _block(size, total, first_level, population):
-    """Pairs a level's re-run is padded to: as today for the dt/2 run, a power of two beyond it."""
-    power = 1 << max(0, (size - 1).bit_length())
-    if first_level:
-        # a share of a larger population varies in count from call to call: power-of-two blocks
-        return size if population is None else min(total, power)
-    return min(max(total, size), max(power, MIN_BLOCK))
 
 
 def _take(metrics, rows):
@@ -130,8 +121,8 @@ def certify_pairs(
                 ran = run_rows(run, level_plan, pair_param, pair_state, rows, block_for(rows.size, total))
                 fine = _take(ran, np.searchsorted(rows, pending))
             else:
-                rows, block = pending, _block(pending.size, total, level == 1, certification.population)
-                ran = fine = run_rows(run, level_plan, pair_param, pair_state, pending, block)
+                rows = pending
+                ran = fine = run_rows(run, level_plan, pair_param, pair_state, pending, block_for(rows.size, total))
             if level == 1:
                 half_ran[rows] = True
                 half_floor[rows], half_final[rows] = ran.floor, ran.final_norm

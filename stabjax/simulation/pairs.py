@@ -160,6 +160,11 @@ def _round_up(value, multiple):
 MIN_BLOCK = 16
 #: each re-run block size is this many times the next smaller one (few compiled shapes per call)
 BLOCK_RATIO = 4
+#: re-runs of more pairs than this run this many at a time, padded to whole chunks: the re-runs at h/2,
+#: h/4, … of a sweep's calls (traced steps) then share one executable, where a shape per level and call
+#: compiled four times in unicycle_paper (4-5 s each; its sweep 28.1 s -> 22.0 s). Measured there on the
+#: 2-core CPU, its dt/16 re-run: 4.9 M trajectory-steps/s in chunks of 512 or 1,024, 2.8 M in chunks of 256
+RERUN_CHUNK = 512
 #: a call of at most this many trajectory-steps (pairs × steps; 0.1–0.4 s of the unicycle compiled in on
 #: the 2-core CPU) traces its full run's step plan and its scalar parameters (``split_params(trace_all=True)``):
 #: the run, its re-runs (h/2, h/4, …, more periods) and later small calls of the same shape with other
@@ -184,16 +189,26 @@ def small_call(pairs: int, steps: int) -> bool:
 def block_for(count: int, total: int) -> int:
     """Rows of a compiled re-run of ``count`` of a call's ``total`` pairs.
 
-    The smallest of ``total``, ``total/4``, ``total/16``, … (each rounded up to a multiple of
-    ``MIN_BLOCK``) that holds ``count``: at most four times the rows needed, and few compiled shapes
-    over a sweep's calls (a compilation costs as much as thousands of trajectories at dt/2).
+    Up to ``chunk = min(total, RERUN_CHUNK)`` rows, the smallest of ``chunk``, ``chunk/4``,
+    ``chunk/16``, … (each rounded up to a multiple of ``MIN_BLOCK``) that holds ``count``: at most four
+    times the rows needed; beyond it, whole chunks (run ``chunk`` rows at a time: :func:`rerun_chunk`).
+    So every re-run of a sweep, at any step and of any size, runs in at most three compiled shapes (a
+    compilation costs as much as thousands of trajectories at dt/2).
     """
-    block = max(total, count)
+    chunk = min(total, RERUN_CHUNK)
+    if count > chunk:
+        return _round_up(count, chunk)
+    block = chunk
     while True:
         smaller = _round_up(-(-block // BLOCK_RATIO), MIN_BLOCK)
         if smaller >= block or smaller < count:
             return block
         block = smaller
+
+
+def rerun_chunk(chunk_size: int) -> int:
+    """Pairs per compiled call of a re-run (``block_for``'s chunks), for ``simulate``'s ``chunk_size``."""
+    return min(chunk_size, RERUN_CHUNK)
 
 
 def run_rows(run, plan, pair_param, pair_state, rows, block):

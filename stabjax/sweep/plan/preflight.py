@@ -23,7 +23,7 @@ from ...laws import LAWS
 from ...simulation import plan_steps
 from ...simulation.continuation import extended_plan
 from ...simulation.discriminate import SHIPPED_SHARE as DISCRIMINATION_SHARE
-from ...simulation.escalation import MIN_BLOCK
+from ...simulation.pairs import block_for
 from ..spec.sweep_spec import build_system
 from .memory import BYTES_PER_TRAJECTORY, chunk_memory, results_memory
 from .sweep_plan import SweepPlan, static_options
@@ -36,6 +36,8 @@ CALIBRATION_LARGE = 4096
 ESCALATED_SHARE = 0.3
 #: share of the trajectories continued to ``max_periods`` (still descending near tol at the horizon)
 CONTINUED_SHARE = 0.1
+#: compiled shapes of a call's re-runs: a chunk and its quarter and sixteenth (``simulation.pairs.block_for``)
+RERUN_SHAPES = 3
 
 
 @dataclasses.dataclass(frozen=True)
@@ -161,9 +163,8 @@ def extended_steps(step_plan, max_periods) -> int:
 
 
 def _rerun(expected: float, padded: int) -> int:
-    """Pairs of a re-run of ``expected`` pairs: padded to a power of two, at least ``MIN_BLOCK``."""
-    size = max(1, int(np.ceil(expected)))
-    return min(max(padded, size), max(1 << (size - 1).bit_length(), MIN_BLOCK))
+    """Pairs of a re-run of ``expected`` of a call's ``padded`` pairs, as ``simulate`` pads them (``block_for``)."""
+    return block_for(max(1, int(np.ceil(expected))), padded)
 
 
 def reruns(spec) -> int:
@@ -205,8 +206,9 @@ def estimate(plan: SweepPlan, streaming: bool, calibrate: bool = True) -> Prefli
     if not calibrate:
         return preflight
     rate, call_seconds, compile_seconds, sizes = calibration(plan)
-    # each re-run's step plan (and the verdict's block) is compiled on its own, for every static value
-    compiles = (2 + reruns(spec)) * static_values
+    # for every static value: the run compiled in, and the re-runs (traced steps) in their padded shapes,
+    # at most a chunk and its two quarters (``simulation.pairs.block_for``), one per re-run call at most
+    compiles = (1 + min(RERUN_SHAPES, 1 + reruns(spec))) * static_values
     return dataclasses.replace(
         preflight,
         rate=rate,
