@@ -26,6 +26,7 @@ import os
 import platform
 import re
 import resource
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -161,6 +162,7 @@ def main(argv=None) -> None:
     parser.add_argument("--rounds", type=int, default=1)
     parser.add_argument("--markdown", type=Path)
     parser.add_argument("--json", type=Path)
+    parser.add_argument("--keep", type=Path, help="copy each new-side result to KEEP/NAME.nc (make_figures reuses it)")
     args = parser.parse_args(argv)
     trees = {"old": old_tree(args.old, args.old_tree), "new": args.new_tree}
     commits = {
@@ -186,6 +188,9 @@ def main(argv=None) -> None:
                     spec.parent.mkdir(exist_ok=True)
                     spec.write_text(spec_text(name, args.full, trees[side]))
                     result = run_once(trees[side], spec, work / f"{name}_{side}.nc")
+                    if side == "new" and args.keep:
+                        args.keep.mkdir(parents=True, exist_ok=True)
+                        shutil.copyfile(work / f"{name}_{side}.nc", args.keep / f"{name}.nc")
                     rows.setdefault(name, {"old": [], "new": []})[side].append(result)
                     print(
                         f"{name:24s} {side}: wall {result['wall_s']:7.1f} s, CPU {result['cpu_s']:7.1f} s, "

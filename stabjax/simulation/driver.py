@@ -28,11 +28,14 @@ from .discriminate import discriminate, held_in_certification, undecided_rows
 from .escalation import arrival_interval, certify_pairs
 from .implemented import loop_config, loop_inputs
 from .metrics import LOOP_FIELDS
-from .pairs import OWN_SHAPE_WASTE, flatten_params, rerun_chunk, run_pairs, small_call, split_params
+from .pairs import OWN_SHAPE_WASTE, flatten_params, rerun_chunk, run_pairs, split_params, traced_parts
 from .pairs import batch_shape as parameter_batch_shape
 from .plan import plan_steps
 from .reference_batch import reference_batch
 from .result import SimulationResult
+
+#: certification's per-pair outputs (``escalation.Certified``), in the order ``simulate`` unpacks them
+CERTIFICATION_FIELDS = ("certified", "level", "cause", "refined_time", "refined_status", "refined_floor", "alternative")
 
 
 def check_state_index(state_index, n_states: int) -> np.ndarray:
@@ -249,7 +252,8 @@ def simulate(
     if implementation is not None:
         loop = loop_config(implementation, dt_values)
         inputs = loop_inputs(implementation, system.n_states, system.n_controls, float_dtype)
-    small = stepper.fixed_step and small_call(int(np.prod(shape, dtype=int)) * x0.shape[0], plan.total_steps)
+    small, shared = traced_parts(int(np.prod(shape, dtype=int)) * x0.shape[0], plan.total_steps)
+    small, shared = small and stepper.fixed_step, shared and stepper.fixed_step
     if stepper.fixed_step:
         params_flat, constants, n_points = split_params(params, shape, float_dtype, trace_all=small)
     else:
@@ -266,13 +270,14 @@ def simulate(
     )
 
     def run(plan_, pairs=None, report=progress):
-        # the full run compiles its step in (fastest); re-runs (h/2, h/4, …, more periods) trace it, to share
-        # one executable, as a small call's full run does, in its own shape while padding is cheap (``OWN_SHAPE_WASTE``)
-        traced = pairs is not None or small
-        chunk = chunk_size if pairs is None else rerun_chunk(chunk_size)
+        # only a large call's full run compiles its step in (``SHARED_CALL_STEPS``); a small call pads a
+        # re-run to its chunk, its executable, while that is cheap (``OWN_SHAPE_WASTE``)
+        traced = pairs is not None or small or shared
+        chunk = chunk_size if pairs is None and not traced else rerun_chunk(chunk_size)
         pairs = (pair_param, pair_state) if pairs is None else pairs
-        if small and (pair_param.size - pairs[0].size) * plan_.total_steps <= OWN_SHAPE_WASTE:
-            pairs, chunk = tuple(np.resize(p, pair_param.size) for p in pairs), chunk_size
+        own = min(pair_param.size, chunk)
+        if small and pairs[0].size < own and (own - pairs[0].size) * plan_.total_steps <= OWN_SHAPE_WASTE:
+            pairs = tuple(np.resize(p, own) for p in pairs)
         if stepper.fixed_step and loop is not None:
             loop_ = loop.refined(plan_.steps_per_phase // plan.steps_per_phase)
 
@@ -330,16 +335,7 @@ def simulate(
         )
         metrics = outcome.metrics
         certified, certify_level, cause, refined_time, refined_status, refined_floor, alternative = (
-            shaped(getattr(outcome, name))
-            for name in (
-                "certified",
-                "level",
-                "cause",
-                "refined_time",
-                "refined_status",
-                "refined_floor",
-                "alternative",
-            )
+            shaped(getattr(outcome, name)) for name in CERTIFICATION_FIELDS
         )
     settling_time_error = shaped(metrics.settling_time_error)
     if certification is not None:

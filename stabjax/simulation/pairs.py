@@ -174,6 +174,12 @@ RERUN_CHUNK = 512
 #: (``tests/test_batched_simulate``). Small shipped batches: the slider's (48 pairs over 64,000
 #: steps) and unicycle_gains' sampling batches (256 over 4,000)
 SMALL_CALL_STEPS = 2**22
+#: a call of at most this many trajectory-steps traces its step plan and runs in re-run chunks
+#: (``RERUN_CHUNK``) even where its scalars are compiled in: its run and re-runs, and the next calls of
+#: its configuration (a refined map's levels), share one executable. A compilation (4-5 s) costs more
+#: than the traced plan's 15 % below this. Measured (2-core CPU): unicycle_paper 24.8-26.4 s -> 21.0-22.3 s,
+#: unicycle_paper_refined 110.3 s -> 86.2 s (simulate calls: 6 -> 2 compilations)
+SHARED_CALL_STEPS = 2**27
 #: a small call re-runs chosen pairs in its own shape (padded, its executable) while the padding wastes at
 #: most this many trajectory-steps (about half a second of the unicycle on the 2-core CPU, a tenth of a
 #: compilation), else in a smaller compiled shape (``block_for``). The waste, not the call's size: a gains
@@ -181,9 +187,10 @@ SMALL_CALL_STEPS = 2**22
 OWN_SHAPE_WASTE = 2**21
 
 
-def small_call(pairs: int, steps: int) -> bool:
-    """Whether a call of ``pairs`` pairs over ``steps`` steps traces everything (``SMALL_CALL_STEPS``)."""
-    return pairs * steps <= SMALL_CALL_STEPS
+def traced_parts(pairs: int, steps: int) -> tuple[bool, bool]:
+    """``(scalars traced, steps traced)`` for a call of ``pairs`` pairs over ``steps`` steps: at most
+    ``SMALL_CALL_STEPS`` and ``SHARED_CALL_STEPS`` trajectory-steps."""
+    return pairs * steps <= SMALL_CALL_STEPS, pairs * steps <= SHARED_CALL_STEPS
 
 
 def block_for(count: int, total: int) -> int:
