@@ -253,7 +253,9 @@ def simulate(
         loop = loop_config(implementation, dt_values)
         inputs = loop_inputs(implementation, system.n_states, system.n_controls, float_dtype)
     small, shared = traced_parts(int(np.prod(shape, dtype=int)) * x0.shape[0], plan.total_steps)
-    small, shared = small and stepper.fixed_step, shared and stepper.fixed_step
+    # a traced plan pays only where re-runs share it: a perturbed loop cannot arrive (no verdict's run)
+    rerunnable = certification is not None or loop is None or not loop.perturbs
+    small, shared = small and stepper.fixed_step, shared and stepper.fixed_step and rerunnable
     if stepper.fixed_step:
         params_flat, constants, n_points = split_params(params, shape, float_dtype, trace_all=small)
     else:
