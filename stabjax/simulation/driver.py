@@ -275,7 +275,7 @@ def simulate(
         # only a large call's full run compiles its step in (``SHARED_CALL_STEPS``); a small call pads a
         # re-run to its chunk, its executable, while that is cheap (``OWN_SHAPE_WASTE``)
         traced = pairs is not None or small or shared
-        chunk = chunk_size if pairs is None and not traced else rerun_chunk(chunk_size)
+        chunk = rerun_chunk(chunk_size) if traced else chunk_size
         pairs = (pair_param, pair_state) if pairs is None else pairs
         own = min(pair_param.size, chunk)
         if small and pairs[0].size < own and (own - pairs[0].size) * plan_.total_steps <= OWN_SHAPE_WASTE:

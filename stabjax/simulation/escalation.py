@@ -116,13 +116,10 @@ def certify_pairs(
             if pending.size + extra.size == 0:
                 break
             level_plan = level_plan.refined()
-            if extra.size:  # one call at dt/2 for both; the checked pairs' rows taken from it
-                rows = np.union1d(pending, extra)
-                ran = run_rows(run, level_plan, pair_param, pair_state, rows, block_for(rows.size, total))
-                fine = _take(ran, np.searchsorted(rows, pending))
-            else:
-                rows = pending
-                ran = fine = run_rows(run, level_plan, pair_param, pair_state, pending, block_for(rows.size, total))
+            # one call at dt/2 for the checked pairs and the riders; the checked pairs' rows taken from it
+            rows = np.union1d(pending, extra)
+            ran = run_rows(run, level_plan, pair_param, pair_state, rows, block_for(rows.size, total))
+            fine = _take(ran, np.searchsorted(rows, pending)) if extra.size else ran
             if level == 1:
                 half_ran[rows] = True
                 half_floor[rows], half_final[rows] = ran.floor, ran.final_norm

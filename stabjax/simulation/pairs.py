@@ -193,24 +193,28 @@ def traced_parts(pairs: int, steps: int) -> tuple[bool, bool]:
     return pairs * steps <= SMALL_CALL_STEPS, pairs * steps <= SHARED_CALL_STEPS
 
 
+def rerun_shapes(total: int) -> list[int]:
+    """The compiled shapes of the re-runs of a call of ``total`` pairs, largest first: its chunk
+    ``min(total, RERUN_CHUNK)``, then each ``1/BLOCK_RATIO`` of the last (rounded up to a multiple of
+    ``MIN_BLOCK``) down to ``MIN_BLOCK`` (512, 128, 32, 16 for a large call)."""
+    shapes = [min(total, RERUN_CHUNK)]
+    while (smaller := _round_up(-(-shapes[-1] // BLOCK_RATIO), MIN_BLOCK)) < shapes[-1]:
+        shapes.append(smaller)
+    return shapes
+
+
 def block_for(count: int, total: int) -> int:
     """Rows of a compiled re-run of ``count`` of a call's ``total`` pairs.
 
-    Up to ``chunk = min(total, RERUN_CHUNK)`` rows, the smallest of ``chunk``, ``chunk/4``,
-    ``chunk/16``, … (each rounded up to a multiple of ``MIN_BLOCK``) that holds ``count``: at most four
-    times the rows needed; beyond it, whole chunks (run ``chunk`` rows at a time: :func:`rerun_chunk`).
-    So every re-run of a sweep, at any step and of any size, runs in at most three compiled shapes (a
-    compilation costs as much as thousands of trajectories at dt/2).
+    The smallest of :func:`rerun_shapes` that holds ``count`` (at most four times the rows needed);
+    beyond the chunk, whole chunks (run a chunk at a time: :func:`rerun_chunk`). So every re-run of a
+    sweep, at any step and of any size, runs in those few compiled shapes (a compilation costs as much
+    as thousands of trajectories at dt/2).
     """
-    chunk = min(total, RERUN_CHUNK)
-    if count > chunk:
-        return _round_up(count, chunk)
-    block = chunk
-    while True:
-        smaller = _round_up(-(-block // BLOCK_RATIO), MIN_BLOCK)
-        if smaller >= block or smaller < count:
-            return block
-        block = smaller
+    shapes = rerun_shapes(total)
+    if count > shapes[0]:
+        return _round_up(count, shapes[0])
+    return min(shape for shape in shapes if shape >= count)
 
 
 def rerun_chunk(chunk_size: int) -> int:

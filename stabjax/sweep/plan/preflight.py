@@ -23,7 +23,7 @@ from ...laws import LAWS
 from ...simulation import plan_steps
 from ...simulation.continuation import extended_plan
 from ...simulation.discriminate import SHIPPED_SHARE as DISCRIMINATION_SHARE
-from ...simulation.pairs import block_for
+from ...simulation.pairs import block_for, rerun_shapes
 from ..spec.sweep_spec import build_system
 from .memory import BYTES_PER_TRAJECTORY, chunk_memory, results_memory
 from .sweep_plan import SweepPlan, static_options
@@ -36,8 +36,6 @@ CALIBRATION_LARGE = 4096
 ESCALATED_SHARE = 0.3
 #: share of the trajectories continued to ``max_periods`` (still descending near tol at the horizon)
 CONTINUED_SHARE = 0.1
-#: compiled shapes of a call's re-runs: a chunk and its quarter and sixteenth (``simulation.pairs.block_for``)
-RERUN_SHAPES = 3
 
 
 @dataclasses.dataclass(frozen=True)
@@ -206,9 +204,10 @@ def estimate(plan: SweepPlan, streaming: bool, calibrate: bool = True) -> Prefli
     if not calibrate:
         return preflight
     rate, call_seconds, compile_seconds, sizes = calibration(plan)
-    # for every static value: the run compiled in, and the re-runs (traced steps) in their padded shapes,
-    # at most a chunk and its two quarters (``simulation.pairs.block_for``), one per re-run call at most
-    compiles = (1 + min(RERUN_SHAPES, 1 + reruns(spec))) * static_values
+    # for every static value: the run compiled in, and the re-runs (traced steps) in their padded shapes
+    # (``simulation.pairs.rerun_shapes``), one per re-run call at most
+    shapes = len(rerun_shapes(plan.point_block * plan.ic_block))
+    compiles = (1 + min(shapes, 1 + reruns(spec))) * static_values
     return dataclasses.replace(
         preflight,
         rate=rate,
