@@ -15,9 +15,10 @@ convention, since the true value is +inf). The derivative with respect to ``a`` 
 
 Constant exponents: when ``a`` is a Python number (not an array or tracer) the power is
 specialised at trace time, with the same values at 0 and the same derivative conventions:
-a = 1 is x itself, 1/2 and 1/4 are square roots, 3/2 is |x|·sqrt|x|, a positive integer
-n ≤ 4 is n − 1 multiplies, other values exp(a log|x|) as for traced exponents (an exponent
-within 1e-12 of a special value counts as that value). ``simulate`` passes unbatched law
+a = 1 is x itself, 1/2 and 1/4 are square roots, 3/2 is |x|·sqrt|x|, an integer
+2 ≤ n ≤ ``MAX_INTEGER_POWER`` is a few multiplies (repeated squaring), other values exp(a log|x|)
+as for traced exponents (an exponent within 1e-12 of a special value counts as that value: the
+unicycle's Newton power 1/q = l(1+κ2-ν)/(1+2κ2-ν) is 12.000000000000005 at κ2 = -0.2). ``simulate`` passes unbatched law
 parameters as Python numbers so that the laws' exponents reach this path.
 """
 
@@ -53,12 +54,23 @@ def _is_constant(a):
     return isinstance(a, numbers.Real) and not isinstance(a, bool) and not isinstance(a, jax.Array)
 
 
+#: the largest integer exponent evaluated by multiplies (at most 2 log2 n of them) instead of exp·log
+MAX_INTEGER_POWER = 16
+
+
 def _special(a):
     """The special value ``a`` stands for (1e-12 tolerance), or ``None``."""
-    for value in (0.0, 1.0, 0.5, 0.25, 1.5, 2.0, 3.0, 4.0):
+    for value in (0.0, 0.5, 0.25, 1.5):
         if abs(a - value) <= 1e-12:
             return value
+    nearest = round(a)
+    if 1 <= nearest <= MAX_INTEGER_POWER and abs(a - nearest) <= 1e-12:
+        return float(nearest)
     return None
+
+
+def _is_integer_power(special) -> bool:
+    return special is not None and special >= 2 and special == int(special)
 
 
 def _constant_power(magnitude, a):
@@ -83,7 +95,7 @@ def _spow_constant_value(x, a):
     special = _special(a)
     if special == 1.0:
         return x
-    if special in (2.0, 3.0, 4.0):
+    if _is_integer_power(special):
         n = int(special)
         # odd powers keep the sign by themselves; even ones as x·|x|^(n-1)
         return jax.lax.integer_pow(x, n) if n % 2 else x * jax.lax.integer_pow(jnp.abs(x), n - 1)
@@ -97,7 +109,7 @@ def _abspow_constant_value(x, a):
     special = _special(a)
     if special == 0.0:
         return jnp.ones_like(x)  # |0|^0 = 1
-    if special in (2.0, 4.0):
+    if _is_integer_power(special) and int(special) % 2 == 0:
         return jax.lax.integer_pow(x, int(special))
     if special is not None:
         return _constant_power(jnp.abs(x), special)  # 0 at 0 for a > 0

@@ -169,7 +169,7 @@ class DoubleIntegrator(ControlSystem):
 class ModifiedDoubleIntegrator(ControlSystem):
     """ẋ1 = |x1|^ν x2, ẋ2 = u with 0 <= ν < 1 (``DI_modif_nu``)."""
 
-    nu: jnp.ndarray = eqx.field(converter=jnp.asarray)
+    nu: jnp.ndarray = eqx.field(converter=jnp.asarray, metadata={"exponent": True})
 
     system_name = "modified_double_integrator"
     label = "DI_modif_nu"

@@ -73,7 +73,8 @@ def test_sample_period_axis_equals_direct_simulate(sampled):
         result = quiet(
             stabjax.simulate,
             systems.integrator(),
-            laws.integrator_power(kappa=np.array([-0.5, -0.5]), k=np.array([1.0, 2.0])),  # as the sweep: batched
+            # as the sweep runs it: the gains batched, the exponent, one value over the batch, a number
+            laws.integrator_power(kappa=-0.5, k=np.array([1.0, 2.0])),
             x0,
             **options,
             implementation=Implementation(sample_period=period, noise=1e-3, noise_seed=3),

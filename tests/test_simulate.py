@@ -101,12 +101,19 @@ def test_sweeping_T_does_not_recompile():
     # a small call (at most SMALL_CALL_STEPS trajectory-steps) traces its scalars too: a new T compiles nothing more
     simulate(system, UnicycleLaw(**{**UNICYCLE, "T": 5.25}), x0, periods=1, steps_per_half_period=50, method="rk4")
     assert compile_count("simulate_batch") - before == 1
+    # but its exponents are compiled in (the signed powers specialise): a new κ2 compiles once, a new gain
+    # at that κ2 not again
+    kappa2 = dict(UNICYCLE, kappa2=-0.1375)  # a value no other test runs
+    simulate(system, UnicycleLaw(**kappa2), x0, periods=1, steps_per_half_period=50, method="rk4")
+    assert compile_count("simulate_batch") - before == 2
+    simulate(system, UnicycleLaw(**{**kappa2, "k3": 6.5}), x0, periods=1, steps_per_half_period=50, method="rk4")
+    assert compile_count("simulate_batch") - before == 2
     # in a larger call a scalar T is compiled in as a constant: a new value compiles once, a repeated one not again
     many = np.repeat(x0, SMALL_CALL_STEPS // 100 + 1, axis=0)  # 100 steps each
     options = dict(periods=1, steps_per_half_period=50, method="rk4")
     simulate(system, UnicycleLaw(**{**UNICYCLE, "T": 5.25}), many, **options)
     compiled = compile_count("simulate_batch")
-    assert compiled > before + 1
+    assert compiled > before + 2
     simulate(system, UnicycleLaw(**{**UNICYCLE, "T": 5.25}), many, **options)
     assert compile_count("simulate_batch") == compiled
     assert compile_count() >= compile_count("simulate_batch")

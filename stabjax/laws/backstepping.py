@@ -61,7 +61,7 @@ class PowerVirtualControl(VirtualControl):
     """ȳ(x1) = -k{x1}^a: with weight r1 = 1 it has degree a (``FLDI1`` with a = 1+κ)."""
 
     k: jnp.ndarray = parameter()
-    exponent: jnp.ndarray = parameter()
+    exponent: jnp.ndarray = parameter(exponent=True)
 
     def __check_init__(self):
         value = concrete(self.exponent)
@@ -95,8 +95,8 @@ class BacksteppingStep(VirtualControl):
     """v(x, y) = -k{{y}^l - {ȳ(x)}^l}^{(κ+r_{n+1})/(l r_{n+1})} (``feedback-v(x,y)``), r_{n+1} = ȳ's degree."""
 
     inner: VirtualControl
-    l: jnp.ndarray = parameter()
-    kappa: jnp.ndarray = parameter()
+    l: jnp.ndarray = parameter(exponent=True)
+    kappa: jnp.ndarray = parameter(exponent=True)
     k: jnp.ndarray = parameter()
 
     def __check_init__(self):
@@ -172,7 +172,7 @@ class BacksteppingLaw(AutonomousLaw):
     """The feedback u = v(x) of a chain of integrators, v built by backstepping steps."""
 
     virtual: VirtualControl
-    kappa: jnp.ndarray = parameter()
+    kappa: jnp.ndarray = parameter(exponent=True)
 
     law_name = "backstepping"
     label = "feedback-v(x,y)"

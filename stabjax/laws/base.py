@@ -48,9 +48,22 @@ def as_parameter(value):
     return array
 
 
-def parameter(**kwargs):
-    """A numeric law parameter field: converted by :func:`as_parameter` (``eqx.field`` options pass through)."""
-    return eqx.field(converter=as_parameter, **kwargs)
+def parameter(*, exponent: bool = False, **kwargs):
+    """A numeric law parameter field: converted by :func:`as_parameter` (``eqx.field`` options pass through).
+
+    ``exponent=True``: the parameter sets powers of the law (κ, ν, l), not a gain; unbatched, it is compiled
+    in even where a small call traces the gains (``simulation.pairs.split_params``: the powers specialise).
+    """
+    metadata = {**kwargs.pop("metadata", {}), "exponent": exponent}
+    return eqx.field(converter=as_parameter, metadata=metadata, **kwargs)
+
+
+def is_exponent(module, name: str) -> bool:
+    """Whether field ``name`` of ``module`` (a law or system) is declared ``exponent=True``."""
+    if not dataclasses.is_dataclass(module):
+        return False
+    found = {field.name: field for field in dataclasses.fields(module)}.get(name)
+    return found is not None and bool(found.metadata.get("exponent", False))
 
 
 #: annotations of a plain numeric parameter field (by their last dotted name)

@@ -17,7 +17,7 @@ from .base import AutonomousLaw, PhaseHomogeneity, concrete, parameter
 class DoubleIntegratorG1(AutonomousLaw):
     """u = -k1{x1}^{1+2κ} - k2{x2}^{(1+2κ)/(1+κ)} (``FLDIBP``, Theorem ``thmG1``)."""
 
-    kappa: jnp.ndarray = parameter()
+    kappa: jnp.ndarray = parameter(exponent=True)
     k1: jnp.ndarray = parameter()
     k2: jnp.ndarray = parameter()
 
@@ -63,7 +63,7 @@ class DoubleIntegratorG1(AutonomousLaw):
 class DoubleIntegratorG2(AutonomousLaw):
     """u = -k2{{x2}^{(1-κ)/(1+κ)} + k1^{(1-κ)/(1+κ)}{x1}^{1-κ}}^{(1+2κ)/(1-κ)} (``FLDIH``, ``thmG2``)."""
 
-    kappa: jnp.ndarray = parameter()
+    kappa: jnp.ndarray = parameter(exponent=True)
     k1: jnp.ndarray = parameter()
     k2: jnp.ndarray = parameter()
 
@@ -114,8 +114,8 @@ class DoubleIntegratorG2(AutonomousLaw):
 class DoubleIntegratorDesingularized(AutonomousLaw):
     """u = -k2{{x2}^l - {x̄2}^l}^{(1+2κ)/(l(1+κ))}, x̄2 = -k1{x1}^{1+κ} (``FLDI``, ``FLDI1``, ``thmDI``)."""
 
-    kappa: jnp.ndarray = parameter()
-    l: jnp.ndarray = parameter()
+    kappa: jnp.ndarray = parameter(exponent=True)
+    l: jnp.ndarray = parameter(exponent=True)
     k1: jnp.ndarray = parameter()
     k2: jnp.ndarray = parameter()
 
@@ -171,9 +171,9 @@ class ModifiedDoubleIntegratorLaw(AutonomousLaw):
     itself, as implemented, uses {x2}^l.)
     """
 
-    nu: jnp.ndarray = parameter()
-    kappa: jnp.ndarray = parameter()
-    l: jnp.ndarray = parameter()
+    nu: jnp.ndarray = parameter(exponent=True)
+    kappa: jnp.ndarray = parameter(exponent=True)
+    l: jnp.ndarray = parameter(exponent=True)
     k1: jnp.ndarray = parameter()
     k2: jnp.ndarray = parameter()
 

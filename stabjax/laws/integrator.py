@@ -17,7 +17,7 @@ from .base import AutonomousLaw, PhaseHomogeneity, parameter
 class IntegratorPowerLaw(AutonomousLaw):
     """u = -k{x}^{1+κ}; closed loop ẋ = -k{x}^{1+κ}, homogeneous of degree κ with r = 1."""
 
-    kappa: jnp.ndarray = parameter()
+    kappa: jnp.ndarray = parameter(exponent=True)
     k: jnp.ndarray = parameter()
 
     law_name = "integrator_power"

@@ -51,9 +51,9 @@ class SliderLaw(TwoPhasePeriodicLaw):
     """Theorem ``thm:slider_LFTS`` law (see the module docstring for the formulas)."""
 
     T: jnp.ndarray = parameter()
-    kappa1: jnp.ndarray = parameter()
-    kappa2: jnp.ndarray = parameter()
-    mu: jnp.ndarray = parameter()
+    kappa1: jnp.ndarray = parameter(exponent=True)
+    kappa2: jnp.ndarray = parameter(exponent=True)
+    mu: jnp.ndarray = parameter(exponent=True)
     k1: jnp.ndarray = parameter()
     k2: jnp.ndarray = parameter()
     k3: jnp.ndarray = parameter()

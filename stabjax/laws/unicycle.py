@@ -24,10 +24,10 @@ class UnicycleLaw(TwoPhasePeriodicLaw):
     """Theorem ``thm:unicycle_LFTS_1`` law (see the module docstring for the formulas)."""
 
     T: jnp.ndarray = parameter()
-    nu: jnp.ndarray = parameter()
-    kappa1: jnp.ndarray = parameter()
-    kappa2: jnp.ndarray = parameter()
-    l: jnp.ndarray = parameter()
+    nu: jnp.ndarray = parameter(exponent=True)
+    kappa1: jnp.ndarray = parameter(exponent=True)
+    kappa2: jnp.ndarray = parameter(exponent=True)
+    l: jnp.ndarray = parameter(exponent=True)
     k1: jnp.ndarray = parameter()
     k2: jnp.ndarray = parameter()
     k3: jnp.ndarray = parameter()

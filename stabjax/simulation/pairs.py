@@ -9,6 +9,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ..laws.base import is_exponent
+
 
 def batch_shape(params) -> tuple:
     """The broadcast shape of every parameter leaf of ``params`` (``ValueError`` if they do not broadcast)."""
@@ -48,19 +50,23 @@ def split_params(params, shape, dtype, trace_all: bool = False) -> SplitParams:
     Unbatched (shape ()) leaves become Python numbers (rounded to ``dtype``), so that jit
     treats them as static: the laws' exponents are then known at trace time and the signed
     powers specialise (sqrt, multiplies, see ``signed_power``). With ``trace_all`` (a small call,
-    ``SMALL_CALL_STEPS``) every numeric leaf is batched instead, so no value is compiled in.
+    ``SMALL_CALL_STEPS``) every other numeric leaf is batched instead, gains, T and steps: only
+    the unbatched exponents (fields declared ``parameter(exponent=True)``) are compiled in.
 
     Args:
         params: the pytree ``(system, law)``.
         shape: the parameters' broadcast batch shape (:func:`batch_shape`).
         dtype: the float dtype of the run.
-        trace_all: batch every numeric leaf, scalars included.
+        trace_all: batch every numeric leaf but the unbatched exponents.
 
     Returns:
         :class:`SplitParams`: two pytrees with ``None`` where the other holds the leaf, and P.
     """
     if trace_all:
-        batched, constants = eqx.partition(params, _numeric)
+        traced = jax.tree_util.tree_map_with_path(
+            lambda path, leaf: _numeric(leaf) and (jnp.ndim(leaf) > 0 or not _is_exponent(params, path)), params
+        )
+        batched, constants = eqx.partition(params, traced)
     else:
         batched, constants = eqx.partition(params, lambda leaf: eqx.is_array(leaf) and jnp.ndim(leaf) > 0)
 
@@ -76,6 +82,22 @@ def split_params(params, shape, dtype, trace_all: bool = False) -> SplitParams:
 
 def _numeric(leaf) -> bool:
     return eqx.is_array_like(leaf) and not isinstance(leaf, bool)
+
+
+def _is_exponent(root, path) -> bool:
+    """Whether the leaf at ``path`` in ``root`` is a field declared an exponent (``laws.base.is_exponent``)."""
+    node = root
+    for key in path[:-1]:
+        if isinstance(key, jax.tree_util.GetAttrKey):
+            node = getattr(node, key.name)
+        elif isinstance(key, jax.tree_util.SequenceKey):
+            node = node[key.idx]
+        elif isinstance(key, jax.tree_util.DictKey):
+            node = node[key.key]
+        else:
+            return False
+    last = path[-1] if path else None
+    return isinstance(last, jax.tree_util.GetAttrKey) and is_exponent(node, last.name)
 
 
 def flatten_params(params, shape, dtype) -> FlatParams:
@@ -166,13 +188,15 @@ BLOCK_RATIO = 4
 #: 2-core CPU, its dt/16 re-run: 4.9 M trajectory-steps/s in chunks of 512 or 1,024, 2.8 M in chunks of 256
 RERUN_CHUNK = 512
 #: a call of at most this many trajectory-steps (pairs × steps; 0.1–0.4 s of the unicycle compiled in on
-#: the 2-core CPU) traces its full run's step plan and its scalar parameters (``split_params(trace_all=True)``):
-#: the run, its re-runs (h/2, h/4, …, more periods) and later small calls of the same shape with other
-#: steps, horizons, start times or gain values share one executable. A compilation (4–9 s for the
-#: unicycle) costs more than such a call's whole run; traced exponents (exp·log, not sqrt) cost it up to
-#: 2.3× its run time, under a second, and its numbers agree with a compiled-in run's to the rounding
-#: (``tests/test_batched_simulate``). Small shipped batches: the slider's (48 pairs over 64,000
-#: steps) and unicycle_gains' sampling batches (256 over 4,000)
+#: the 2-core CPU) traces its full run's step plan and its scalar parameters but the exponents
+#: (``split_params(trace_all=True)``): the run, its re-runs (h/2, h/4, …, more periods) and later small
+#: calls of the same shape and exponents with other steps, horizons, start times or gain values share one
+#: executable. A compilation (4–9 s for the unicycle) costs more than such a call's whole run. Exponents
+#: stay compiled in: traced (exp·log, not sqrt or multiplies) they cost a unicycle_gains cell 1.4× its run
+#: (0.45 -> 0.32 s, 256 pairs × 8,000 steps), and a sweep has few exponent values (the sweep passes a
+#: swept exponent as a number where its batch has one value: ``sweep.run.batch``). Its numbers agree with
+#: a compiled-in run's to the rounding (``tests/test_batched_simulate``). Small shipped batches: the
+#: slider's (48 pairs over 64,000 steps) and unicycle_gains' sampling batches (256 over 4,000)
 SMALL_CALL_STEPS = 2**22
 #: a call of at most this many trajectory-steps traces its step plan and runs in re-run chunks
 #: (``RERUN_CHUNK``) even where its scalars are compiled in: its run and re-runs, and the next calls of
