@@ -130,6 +130,19 @@ def test_calls_and_compiles_per_value():
     assert len(plan.chunks) == 4 and calls_and_values(plan) == (4, 2)
 
 
+def test_a_swept_exponent_compiles_once_per_value_where_a_batch_has_one():
+    """--check: sequential sampling runs one point per batch, so its two κ2 values are compiled in, each once
+    (``sweep.run.batch``); a chunk of points with several κ2 values traces it (one setting)."""
+    from pathlib import Path
+
+    from stabjax.sweep.plan.preflight import exponent_settings
+
+    shipped = Path(__file__).resolve().parent.parent / "sweeps"
+    for name, settings in (("unicycle_gains", 2), ("unicycle_paper", 1)):
+        plan = plan_sweep(load_spec(shipped / f"{name}.toml"))
+        assert [exponent_settings(plan, law_plan) for law_plan in plan.laws] == [settings], name
+
+
 BAD = [
     ("noise = 1e-3\n", "noise = -1e-3\n", "implementation.noise", ">= 0"),
     ("noise = 1e-3\n", "noise = [1e-3, 1e-3]\n", "implementation.noise", "a list of 1 items"),

@@ -20,6 +20,7 @@ import warnings
 import numpy as np
 
 from ...laws import LAWS
+from ...laws.base import is_exponent
 from ...simulation import plan_steps
 from ...simulation.continuation import extended_plan
 from ...simulation.discriminate import SHIPPED_SHARE as DISCRIMINATION_SHARE
@@ -154,6 +155,22 @@ def calls_and_values(plan: SweepPlan) -> tuple[int, int]:
     return calls, values
 
 
+def exponent_settings(plan: SweepPlan, law_plan) -> int:
+    """Distinct compiled-in exponent settings of a law's batches: ``sweep.run.batch`` passes the exponents
+    (``parameter(exponent=True)``) as numbers where a batch has one value of each, and each setting compiles
+    (unicycle_gains: a sampled point per batch, two κ2 values); a batch with several is traced (one setting)."""
+    names = [name for name in law_plan.values if is_exponent(LAWS[law_plan.name], name)]
+    if not names:
+        return 1
+    table = np.stack([np.asarray(law_plan.values[name], float) for name in names], axis=-1)
+    if plan.spec.basin_halfwidth:  # sequential sampling: one point per batch
+        blocks = [slice(point, point + 1) for point in range(law_plan.n_points)]
+    else:
+        blocks = [chunk.points for chunk in plan.chunks if chunk.law == law_plan.index]
+    settings = {tuple(table[b][0]) if np.all(table[b] == table[b][0]) else None for b in blocks}
+    return max(1, len(settings))
+
+
 def extended_steps(step_plan, max_periods) -> int:
     """Steps of a trajectory continued to ``max_periods`` (0: no continuation)."""
     longer = extended_plan(step_plan, max_periods)
@@ -204,10 +221,14 @@ def estimate(plan: SweepPlan, streaming: bool, calibrate: bool = True) -> Prefli
     if not calibrate:
         return preflight
     rate, call_seconds, compile_seconds, sizes = calibration(plan)
-    # for every static value: the run compiled in, and the re-runs (traced steps) in their padded shapes
-    # (``simulation.pairs.rerun_shapes``), one per re-run call at most
+    # for every static value and exponent setting: the run compiled in, and the re-runs (traced steps) in
+    # their padded shapes (``simulation.pairs.rerun_shapes``), one per re-run call at most
     shapes = len(rerun_shapes(plan.point_block * plan.ic_block))
-    compiles = (1 + min(shapes, 1 + reruns(spec))) * static_values
+    configurations = sum(
+        len(static_options(law_plan, np.arange(law_plan.n_points))) * exponent_settings(plan, law_plan)
+        for law_plan in plan.laws
+    )
+    compiles = (1 + min(shapes, 1 + reruns(spec))) * configurations
     return dataclasses.replace(
         preflight,
         rate=rate,
