@@ -18,8 +18,9 @@ specialised at trace time, with the same values at 0 and the same derivative con
 a = 1 is x itself, 1/2 and 1/4 are square roots, 3/2 is |x|·sqrt|x|, an integer
 2 ≤ n ≤ ``MAX_INTEGER_POWER`` is a few multiplies (repeated squaring), other values exp(a log|x|)
 as for traced exponents (an exponent within 1e-12 of a special value counts as that value: the
-unicycle's Newton power 1/q = l(1+κ2-ν)/(1+2κ2-ν) is 12.000000000000005 at κ2 = -0.2). ``simulate`` passes unbatched law
-parameters as Python numbers so that the laws' exponents reach this path.
+unicycle's Newton power 1/q = l(1+κ2-ν)/(1+2κ2-ν) is 12.000000000000005 at κ2 = -0.2).
+``simulate`` passes unbatched law parameters as Python numbers so that the laws' exponents reach
+this path.
 """
 
 import functools

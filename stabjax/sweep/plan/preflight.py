@@ -26,6 +26,7 @@ from ...simulation.continuation import extended_plan
 from ...simulation.discriminate import SHIPPED_SHARE as DISCRIMINATION_SHARE
 from ...simulation.pairs import block_for, rerun_shapes
 from ..spec.sweep_spec import build_system
+from .layout import batch_values
 from .memory import BYTES_PER_TRAJECTORY, chunk_memory, results_memory
 from .sweep_plan import SweepPlan, static_options
 
@@ -156,18 +157,20 @@ def calls_and_values(plan: SweepPlan) -> tuple[int, int]:
 
 
 def exponent_settings(plan: SweepPlan, law_plan) -> int:
-    """Distinct compiled-in exponent settings of a law's batches: ``sweep.run.batch`` passes the exponents
-    (``parameter(exponent=True)``) as numbers where a batch has one value of each, and each setting compiles
-    (unicycle_gains: a sampled point per batch, two κ2 values); a batch with several is traced (one setting)."""
-    names = [name for name in law_plan.values if is_exponent(LAWS[law_plan.name], name)]
-    if not names:
-        return 1
-    table = np.stack([np.asarray(law_plan.values[name], float) for name in names], axis=-1)
+    """Distinct compiled-in exponent settings of a law's batches: the sweep passes an exponent as a number
+    where a batch has one value of it (``layout.batch_values``), and each setting compiles (unicycle_gains:
+    a sampled point per batch, two κ2 values); an exponent with several values in a batch is traced."""
+    law_class = LAWS[law_plan.name]
+    names = [name for name in law_plan.values if is_exponent(law_class, name)]
     if plan.spec.basin_halfwidth:  # sequential sampling: one point per batch
         blocks = [slice(point, point + 1) for point in range(law_plan.n_points)]
     else:
         blocks = [chunk.points for chunk in plan.chunks if chunk.law == law_plan.index]
-    settings = {tuple(table[b][0]) if np.all(table[b] == table[b][0]) else None for b in blocks}
+    settings = set()
+    for block in blocks:
+        columns = {name: law_plan.values[name][block] for name in names}
+        values = [batch_values(law_class, name, column, len(column)) for name, column in columns.items()]
+        settings.add(tuple(float(value) if np.ndim(value) == 0 else None for value in values))
     return max(1, len(settings))
 
 

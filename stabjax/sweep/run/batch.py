@@ -6,9 +6,8 @@ import numpy as np
 
 from ... import schema
 from ...laws import LAWS
-from ...laws.base import is_exponent
 from ..plan.fields import simulated_fields
-from ..plan.layout import pad_rows
+from ..plan.layout import batch_values, pad_rows
 from ..plan.sweep_plan import SweepPlan, static_options
 from ..sampling.strategy import Batch
 from ..spec.sweep_spec import build_system
@@ -55,7 +54,7 @@ def _run_points(plan, batch, points, states, simulate, extra, point_block) -> di
     spec = plan.spec
     law_plan = plan.laws[batch.law]
     law_class = LAWS[law_plan.name]
-    params = {p: _batch_values(law_class, p, v[points], point_block) for p, v in law_plan.values.items()}
+    params = {p: batch_values(law_class, p, v[points], point_block) for p, v in law_plan.values.items()}
     law = law_class(**params)
     x0 = pad_rows(states, batch.state_block)
     system = build_system(spec, law_plan.name)
@@ -77,12 +76,3 @@ def _run_points(plan, batch, points, states, simulate, extra, point_block) -> di
             value = np.broadcast_to(value.reshape(batch.state_block), (point_block, batch.state_block))
         out[name] = value.reshape(point_block, batch.state_block)[: len(points), : len(states)]
     return schema.encode(out)
-
-
-def _batch_values(law_class, name, values, point_block):
-    """The batch's values of parameter ``name``: one number where it is an exponent with one value over the
-    batch (``simulate`` then compiles it in and the signed powers specialise: a sampled gains cell's
-    batch runs 1.4-1.5x faster), else the values padded to ``point_block`` rows (traced)."""
-    if is_exponent(law_class, name) and values.size and np.all(values == values[0]):
-        return values[0]
-    return pad_rows(values, point_block)
