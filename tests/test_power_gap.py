@@ -116,6 +116,27 @@ def test_newton_matches_a_40_digit_root_over_stiff_and_crossing_states(regime):
     assert np.all(np.abs(z - x_bar)[stiff] <= 128 * EPS * np.abs(x_bar)[stiff]), regime
 
 
+@pytest.mark.parametrize("regime", ["unicycle stiff u2", "unicycle phase-2 u1", "FLDIH"])
+def test_stopping_once_every_root_converged_changes_no_root(regime):
+    # a batch iterates until its slowest root converges, a batch of one state repeated (the same
+    # compiled shape) until that state's does: equal bits show that a converged root's state is a
+    # fixed point of the iteration, so the early exit changes nothing
+    gain, inner, outer, _ = REGIMES[regime]
+    rng = np.random.default_rng(7)
+    n = 128
+    x_bar = rng.choice([0.0, 1.0], n) * 10 ** rng.uniform(-8, -1, n) * rng.choice([-1, 1], n)
+    A = x_bar + 10 ** rng.uniform(-12, -1, n) * rng.choice([-1, 1], n)
+    H = 10 ** rng.uniform(-4, -2, n) * gain
+    target = _spow(x_bar, inner)
+    together = np.asarray(solve(jnp.asarray(A), jnp.asarray(H), inner, jnp.asarray(target), outer))
+    mapped = jax.jit(jax.vmap(lambda a, h, x: solve_power_gap(a, h, inner, x, outer)))
+    assert np.array_equal(np.asarray(mapped(jnp.asarray(A), jnp.asarray(H), jnp.asarray(target))), together)
+    alone = [
+        float(solve(jnp.full(n, A[i]), jnp.full(n, H[i]), inner, jnp.full(n, target[i]), outer)[0]) for i in range(n)
+    ]
+    assert np.array_equal(np.asarray(alone), together), regime
+
+
 def test_component_falls_back_to_explicit_where_the_input_gain_changes_sign():
     form = power_gap_form(jnp.asarray(0.3), 2.0, 1.0, 0.0, 0.5)
     h, x = 0.01, 0.3

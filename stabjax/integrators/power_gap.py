@@ -14,7 +14,9 @@ control w = {{z}^l − X}^q the equation reads
     S(w) = {X + {w}^{1/q}}^{1/l} + H w − A = 0,
 
 where 1/q ≥ 1 makes {w}^{1/q} flat, not steep, at w = 0: S is increasing with S' ≥ H, and Newton
-converges in a few steps from the bound min(|w_A|, |A − z0|/H) toward w = 0. What is left steep
+converges in a few steps from the bound min(|w_A|, |A − z0|/H) toward w = 0; the iterations stop
+once every root of the batch has converged (a converged root's iteration is a fixed point, so the
+result is that of all ``iterations``). What is left steep
 is z = 0 when l > 1 ({ζ}^{1/l}); it lies between z0 and A only when they differ in sign (the
 target flips sign with the previous component's 2-cycle), and there the bracket is cut at
 z = 0 to the side that holds the root and the step near z = 0 is taken as a Newton step in z,
@@ -93,15 +95,32 @@ def solve_power_gap(A, H, inner, target, outer, iterations: int = NEWTON_ITERATI
         converged = jnp.abs(S) <= 4 * eps * (jnp.abs(z) + jnp.abs(A))
         w = jnp.where(converged, w, jnp.where(inside, candidate, 0.5 * (lo + hi)))
         # whether the next point is a Newton step from the best one (then it is the better guess)
-        return w, lo, hi, best_w, best_S, improved & (inside | converged)
+        return (w, lo, hi, best_w, best_S, improved & (inside | converged)), converged
+
+    def iterate(state, done, count, near_zero_steps):
+        # an iteration that found |S| converged leaves the state a fixed point (w kept, the bracket
+        # and the best point idempotent), so the loop stops once every root has: the same result as
+        # ``count`` iterations. Under vmap the loop runs while any trajectory is not done and keeps
+        # the done ones as they are
+        def cond(carry):
+            i, _, done = carry
+            return (i < count) & ~jnp.all(done)
+
+        def body(carry):
+            i, state, _ = carry
+            state, converged = newton(state, near_zero_steps)
+            return i + 1, state, converged
+
+        _, state, done = jax.lax.while_loop(cond, body, (0, state, done))
+        return state, done
 
     # loops, not an unrolled chain: XLA would otherwise fuse the iterations and recompute each
     # one's powers in every consumer (measured 4x slower at 6 iterations). The steps in z near
     # z = 0 cost two more powers and are needed only early (a crossing starts at z = 0)
     state = (w, lo, hi, w, jnp.full_like(w, jnp.inf), jnp.zeros(jnp.shape(w), bool))
     hybrid = min(iterations, NEAR_ZERO_ITERATIONS)
-    state = jax.lax.fori_loop(0, hybrid, lambda _, st: newton(st, True), state)
-    state = jax.lax.fori_loop(0, iterations - hybrid, lambda _, st: newton(st, False), state)
+    state, done = iterate(state, jnp.zeros(jnp.shape(w), bool), hybrid, True)
+    state, _ = iterate(state, done, iterations - hybrid, False)
     w, _, _, best_w, _, newton_from_best = state
     w = jnp.where(newton_from_best, w, best_w)
     return A - safe_H * w

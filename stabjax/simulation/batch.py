@@ -50,6 +50,7 @@ from .metrics import (
 from .pairs import split_params
 from .plan import StepPlan, plan_steps
 from .schedule import StepCounts, counted_steps, fixed_steps, run_counted_schedule, run_schedule
+from .sharded import batch_mesh, per_device
 
 
 def settling_weights(law, dtype):
@@ -188,16 +189,32 @@ def simulate_batch(
     window = bound_window(plan, loop.steps_per_sample if sampled else None)
     counts = StepCounts.of(plan, window_bounds(plan), plan.start_step + plan.total_steps - window, traced=traced_steps)
     schedule = None if traced_steps else plan
+    mesh = batch_mesh(x0.shape[0])
     return _compiled_batch(
-        params, constants, x0, horizon, tol, blowup, counts, schedule, stepper, norm, loop, loop_inputs
+        params, constants, x0, horizon, tol, blowup, counts, schedule, stepper, norm, loop, loop_inputs, mesh
     )
 
 
 @eqx.filter_jit
-def _compiled_batch(params, constants, x0, horizon, tol, blowup, counts, schedule, stepper, norm, loop, loop_inputs):
+def _compiled_batch(
+    params, constants, x0, horizon, tol, blowup, counts, schedule, stepper, norm, loop, loop_inputs, mesh
+):
     # ``counts`` holds Python ints (static: ``schedule`` is the plan, run by ``run_schedule``) or
     # int32 arrays (traced: ``schedule`` is None, run by ``run_counted_schedule``)
     count_compilation("simulate_batch")  # runs when jit traces, i.e. once per compilation
+    traced_counts, static_counts = eqx.partition(counts, eqx.is_array)
+    index = None if loop_inputs is None else loop_inputs.state_index
+    amplitudes = None if loop_inputs is None else loop_inputs._replace(state_index=None)
+
+    def local(params, x0, index, horizon, tol, blowup, traced_counts, amplitudes):
+        inputs = None if amplitudes is None else amplitudes._replace(state_index=index)
+        counts = eqx.combine(traced_counts, static_counts)
+        return _batch(params, constants, x0, horizon, tol, blowup, counts, schedule, stepper, norm, loop, inputs)
+
+    return per_device(local, mesh, (params, x0, index), (horizon, tol, blowup, traced_counts, amplitudes))
+
+
+def _batch(params, constants, x0, horizon, tol, blowup, counts, schedule, stepper, norm, loop, loop_inputs):
     system, law = eqx.combine(params, constants)  # structure only: leaves (B,) or constants
     periodic = counts.periodic
     dtype = x0.dtype
@@ -388,5 +405,6 @@ def lowered_batch(system, law, x0, *, horizon=None, step=None, method=DEFAULT_ME
         norm=settling.norm,
         loop=None,
         loop_inputs=None,
+        mesh=None,
         **scalars,
     ).lowered
