@@ -26,6 +26,8 @@ z = A − H w, exact at w = 0 (the control's zero is a fixed point, no 2-cycle).
 
 from __future__ import annotations
 
+import numbers
+
 import jax
 import jax.numpy as jnp
 
@@ -45,15 +47,34 @@ def _power_slope(value, base, exponent):
     return exponent * jnp.where(nonzero, ratio, at_zero)
 
 
+def _is_number(value, special) -> bool:
+    """Whether ``value`` is a Python number (compiled in) within 1e-12 of ``special``."""
+    return isinstance(value, numbers.Real) and not isinstance(value, bool) and abs(value - special) <= 1e-12
+
+
+def _square_root_gap(A, H, target):
+    """The root for inner 1 and outer 1/2 in closed form. With s = {z − X}^{1/2} the equation is
+    s|s| + H s = c, c = A − X: sign(s) = sign(c) and |s| = 2|c|/(H + sqrt(H² + 4|c|)), the form of the
+    quadratic's root without cancellation; z = A − H s as the Newton solve returns it."""
+    c = A - target
+    magnitude = jnp.abs(c)
+    s = jnp.sign(c) * (2 * magnitude) / (H + jnp.sqrt(H * H + 4 * magnitude))
+    return A - H * s
+
+
 def solve_power_gap(A, H, inner, target, outer, iterations: int = NEWTON_ITERATIONS):
     """The root z of z + H{{z}^inner − target}^outer = A, for H > 0 (see the module docstring).
 
     All arguments are arrays of one shape (or broadcast); ``iterations`` is static. Where
-    H <= 0 the result is meaningless and the caller selects another value.
+    H <= 0 the result is meaningless and the caller selects another value. With inner 1 and outer
+    1/2 compiled in (the unicycle's phase 2 at κ1 = -1/2) the equation is a quadratic in
+    {z − X}^{1/2}, solved in closed form (:func:`_square_root_gap`): no iterations.
     """
     dtype = jnp.result_type(A)
     eps = jnp.finfo(dtype).eps
     safe_H = jnp.where(H > 0, H, 1.0)
+    if _is_number(inner, 1.0) and _is_number(outer, 0.5):
+        return _square_root_gap(A, safe_H, target)
     z0 = spow(target, 1 / inner)  # the zero of the control, w = 0
     w_A = spow(spow(A, inner) - target, outer)  # w at z = A: S(w_A) = H w_A, S(0) = z0 - A
     lo, hi = jnp.minimum(0.0, w_A), jnp.maximum(0.0, w_A)
