@@ -116,7 +116,7 @@ def test_newton_matches_a_40_digit_root_over_stiff_and_crossing_states(regime):
     assert np.all(np.abs(z - x_bar)[stiff] <= 128 * EPS * np.abs(x_bar)[stiff]), regime
 
 
-@pytest.mark.parametrize("regime", ["unicycle stiff u2", "unicycle phase-2 u1", "FLDIH"])
+@pytest.mark.parametrize("regime", ["unicycle stiff u2", "unicycle paper u2", "FLDIH"])
 def test_stopping_once_every_root_converged_changes_no_root(regime):
     # a batch iterates until its slowest root converges, a batch of one state repeated (the same
     # compiled shape) until that state's does: equal bits show that a converged root's state is a
@@ -135,6 +135,22 @@ def test_stopping_once_every_root_converged_changes_no_root(regime):
         float(solve(jnp.full(n, A[i]), jnp.full(n, H[i]), inner, jnp.full(n, target[i]), outer)[0]) for i in range(n)
     ]
     assert np.array_equal(np.asarray(alone), together), regime
+
+
+def test_the_closed_form_square_root_gap_matches_newton():
+    # inner 1, outer 1/2 compiled in take the closed form; as arrays (traced) they take Newton
+    rng = np.random.default_rng(11)
+    n = 4000
+    x_bar = rng.choice([0.0, 1.0], n) * 10 ** rng.uniform(-12, -1, n) * rng.choice([-1, 1], n)
+    A = rng.choice([0.0, 1.0], n) * x_bar + rng.choice([0.0, 1.0], n) * 10 ** rng.uniform(-14, -1, n)
+    A *= rng.choice([-1, 1], n)
+    A[:10] = x_bar[:10]  # c = A - X = 0: the step stays at the control's zero
+    H = 10 ** rng.uniform(-6, 2, n)
+    args = (jnp.asarray(A), jnp.asarray(H))
+    closed = np.asarray(solve(*args, 1.0, jnp.asarray(x_bar), 0.5))
+    newton = np.asarray(jax.jit(solve_power_gap)(*args, jnp.asarray(1.0), jnp.asarray(x_bar), jnp.asarray(0.5)))
+    assert np.array_equal(closed[:10], A[:10])
+    assert np.all(np.abs(closed - newton) <= 16 * EPS * np.maximum(np.abs(A), np.abs(x_bar)))
 
 
 def test_component_falls_back_to_explicit_where_the_input_gain_changes_sign():

@@ -16,12 +16,12 @@ control w = {{z}^l − X}^q the equation reads
 where 1/q ≥ 1 makes {w}^{1/q} flat, not steep, at w = 0: S is increasing with S' ≥ H, and Newton
 converges in a few steps from the bound min(|w_A|, |A − z0|/H) toward w = 0; the iterations stop
 once every root of the batch has converged (a converged root's iteration is a fixed point, so the
-result is that of all ``iterations``). What is left steep
-is z = 0 when l > 1 ({ζ}^{1/l}); it lies between z0 and A only when they differ in sign (the
-target flips sign with the previous component's 2-cycle), and there the bracket is cut at
-z = 0 to the side that holds the root and the step near z = 0 is taken as a Newton step in z,
-which is smooth there. Out-of-bracket steps are bisected. The result is returned as
-z = A − H w, exact at w = 0 (the control's zero is a fixed point, no 2-cycle).
+result is that of all ``iterations``; a ``while_loop``, so the solve is forward-, not
+reverse-differentiable). What is left steep is z = 0 when l > 1 ({ζ}^{1/l}); it lies between z0
+and A only when they differ in sign (the target flips sign with the previous component's 2-cycle),
+and there the bracket is cut at z = 0 to the side that holds the root and the step near z = 0 is
+taken as a Newton step in z, which is smooth there. Out-of-bracket steps are bisected. The result
+is returned as z = A − H w, exact at w = 0 (the control's zero is a fixed point, no 2-cycle).
 """
 
 from __future__ import annotations
@@ -48,14 +48,17 @@ def _power_slope(value, base, exponent):
 
 
 def _is_number(value, special) -> bool:
-    """Whether ``value`` is a Python number (compiled in) within 1e-12 of ``special``."""
+    """Whether ``value`` is a Python number (compiled in) within 1e-12 of ``special``: as for
+    ``signed_power``'s special exponents, an exponent computed from parameters (1 + κ1) may miss the
+    value by rounding."""
     return isinstance(value, numbers.Real) and not isinstance(value, bool) and abs(value - special) <= 1e-12
 
 
 def _square_root_gap(A, H, target):
     """The root for inner 1 and outer 1/2 in closed form. With s = {z − X}^{1/2} the equation is
     s|s| + H s = c, c = A − X: sign(s) = sign(c) and |s| = 2|c|/(H + sqrt(H² + 4|c|)), the form of the
-    quadratic's root without cancellation; z = A − H s as the Newton solve returns it."""
+    quadratic's root without cancellation; z = A − H s as the Newton solve returns it. H² overflows
+    beyond H ≈ 1e154 in float64 (1e19 in float32), far beyond any h·gain of a simulation."""
     c = A - target
     magnitude = jnp.abs(c)
     s = jnp.sign(c) * (2 * magnitude) / (H + jnp.sqrt(H * H + 4 * magnitude))

@@ -373,7 +373,8 @@ def lowered_batch(system, law, x0, *, horizon=None, step=None, method=DEFAULT_ME
     A documented internal entry point for benchmarks: the same function and arguments that
     ``simulate`` calls for one chunk of ``x0`` (scalar parameters only). ``horizon``, ``step``,
     ``settling`` and the plain ``keywords`` are those of :func:`~stabjax.simulate`; a tolerance
-    left to the default rule is 1e-6 here.
+    left to the default rule is 1e-6 here. Lowered for one device: ``simulate`` on several runs the
+    same program on each device's share (``sharded``).
     """
     groups = {cls: {key: keywords.pop(key, None) for key in KEYWORDS[cls]} for cls in (Horizon, Step, Settling)}
     if keywords:

@@ -10,6 +10,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..laws.base import is_exponent
+from .sharded import AXIS, device_mesh
 
 
 def batch_shape(params) -> tuple:
@@ -127,8 +128,7 @@ def device_sharding():
     devices = jax.local_devices()
     if len(devices) < 2:
         return None, 1
-    mesh = jax.sharding.Mesh(np.array(devices), ("batch",))
-    return jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("batch")), len(devices)
+    return jax.sharding.NamedSharding(device_mesh(), jax.sharding.PartitionSpec(AXIS)), len(devices)
 
 
 def run_pairs(chunk_fn, params_flat, x0, pair_param, pair_state, chunk_size, progress, state_index=None):

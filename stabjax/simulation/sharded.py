@@ -3,8 +3,7 @@
 The pairs of a chunk are independent, so a device needs nothing from another. Left to XLA's
 partitioner instead, a loop whose trip count depends on the data (the Newton solve that stops once
 every root of the batch has converged, ``integrators.power_gap``) reduces its condition across the
-devices at every iteration. Measured on the 2-core CPU (a unicycle_gains cell, 256 pairs × 8,000
-steps): 0.29 s with a fixed count, 1.1 s with the early exit partitioned, 0.23 s with it per device.
+devices at every iteration: a unicycle_gains cell 4x slower (``benchmarks/RESULTS.md``, run 15).
 """
 
 from __future__ import annotations
@@ -23,7 +22,12 @@ def batch_mesh(pairs: int) -> Mesh | None:
     devices = jax.local_devices()
     if len(devices) < 2 or pairs % len(devices):
         return None
-    return Mesh(np.array(devices), (AXIS,))
+    return device_mesh()
+
+
+def device_mesh() -> Mesh:
+    """The 1-d mesh of the local devices, on the axis ``AXIS`` (``pairs.device_sharding`` shards on it)."""
+    return Mesh(np.array(jax.local_devices()), (AXIS,))
 
 
 def per_device(fn, mesh: Mesh | None, batched: tuple, shared: tuple):
@@ -40,5 +44,7 @@ def per_device(fn, mesh: Mesh | None, batched: tuple, shared: tuple):
         return fn(*batched, *shared)
     split, whole = PartitionSpec(AXIS), PartitionSpec()
     specs = tuple(split for _ in batched) + tuple(whole for _ in shared)
+    # no replication check: every output is per pair (vmap-ed), and the check does not follow the
+    # batched while loops of the solve
     mapped = jax.shard_map(fn, mesh=mesh, in_specs=specs, out_specs=split, check_vma=False)
     return mapped(*batched, *shared)
