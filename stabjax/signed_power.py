@@ -70,6 +70,13 @@ def _special(a):
     return None
 
 
+def special_exponent(a):
+    """The special value (0, 1/2, 1/4, 3/2, an integer 1 … ``MAX_INTEGER_POWER``) that a compiled-in
+    exponent ``a`` (a Python number) stands for, within 1e-12, or ``None`` (traced, or no special value).
+    A caller that specialises on an exponent asks here, so it agrees with the powers' own rule."""
+    return _special(a) if _is_constant(a) else None
+
+
 def _is_integer_power(special) -> bool:
     return special is not None and special >= 2 and special == int(special)
 

@@ -26,12 +26,10 @@ is returned as z = A − H w, exact at w = 0 (the control's zero is a fixed poin
 
 from __future__ import annotations
 
-import numbers
-
 import jax
 import jax.numpy as jnp
 
-from ..signed_power import spow
+from ..signed_power import special_exponent, spow
 
 #: Newton iterations per implicit component (see ``benchmarks/RESULTS.md`` for how it was chosen)
 NEWTON_ITERATIONS = 7
@@ -45,13 +43,6 @@ def _power_slope(value, base, exponent):
     ratio = value / jnp.where(nonzero, base, 1.0)
     at_zero = jnp.where(exponent > 1, 0.0, jnp.where(exponent == 1, 1.0, jnp.inf))
     return exponent * jnp.where(nonzero, ratio, at_zero)
-
-
-def _is_number(value, special) -> bool:
-    """Whether ``value`` is a Python number (compiled in) within 1e-12 of ``special``: as for
-    ``signed_power``'s special exponents, an exponent computed from parameters (1 + κ1) may miss the
-    value by rounding."""
-    return isinstance(value, numbers.Real) and not isinstance(value, bool) and abs(value - special) <= 1e-12
 
 
 def _square_root_gap(A, H, target):
@@ -76,7 +67,8 @@ def solve_power_gap(A, H, inner, target, outer, iterations: int = NEWTON_ITERATI
     dtype = jnp.result_type(A)
     eps = jnp.finfo(dtype).eps
     safe_H = jnp.where(H > 0, H, 1.0)
-    if _is_number(inner, 1.0) and _is_number(outer, 0.5):
+    # the rule of the signed powers' special exponents: 1 + κ1 computed from parameters may miss 1/2 by rounding
+    if special_exponent(inner) == 1.0 and special_exponent(outer) == 0.5:
         return _square_root_gap(A, safe_H, target)
     z0 = spow(target, 1 / inner)  # the zero of the control, w = 0
     w_A = spow(spow(A, inner) - target, outer)  # w at z = A: S(w_A) = H w_A, S(0) = z0 - A
